@@ -1,0 +1,13 @@
+"""make_env: task name -> gymnasium env of the right backend."""
+from __future__ import annotations
+
+from hinflow.tasks import get_task
+
+
+def make_env(task: str, image_size: int = 128, **kwargs):
+    spec = get_task(task)
+    if spec.backend == "maniskill":
+        from hinflow.envs.maniskill import ManiSkillEnv
+
+        return ManiSkillEnv(spec, image_size=image_size, **kwargs)
+    raise NotImplementedError(f"backend {spec.backend!r} of task {spec.name!r} is not available")

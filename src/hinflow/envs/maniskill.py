@@ -1,0 +1,143 @@
+"""ManiSkill3 backend: two cameras, segmentation, depth, camera parameters and body poses per step."""
+from __future__ import annotations
+
+import numpy as np
+import gymnasium as gym
+
+from hinflow.envs.base import VIEWS, check_image_size
+from hinflow.tasks import TaskSpec
+
+
+def _np(x):
+    return x.detach().cpu().numpy()[0] if hasattr(x, "detach") else np.asarray(x)[0]
+
+
+def _pose7_to_mat(raw: np.ndarray) -> np.ndarray:
+    """(N, 7) [x y z qw qx qy qz] -> (N, 4, 4)."""
+    p, q = raw[:, :3], raw[:, 3:] / np.linalg.norm(raw[:, 3:], axis=1, keepdims=True)
+    w, x, y, z = q.T
+    m = np.zeros((len(raw), 4, 4), np.float64)
+    m[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    m[:, 0, 1] = 2 * (x * y - z * w)
+    m[:, 0, 2] = 2 * (x * z + y * w)
+    m[:, 1, 0] = 2 * (x * y + z * w)
+    m[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    m[:, 1, 2] = 2 * (y * z - x * w)
+    m[:, 2, 0] = 2 * (x * z - y * w)
+    m[:, 2, 1] = 2 * (y * z + x * w)
+    m[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    m[:, :3, 3] = p
+    m[:, 3, 3] = 1
+    return m
+
+
+class ManiSkillEnv(gym.Env):
+    """gymnasium env over one ManiSkill3 task at num_envs=1 on the CPU physics and renderer."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, spec: TaskSpec, image_size: int = 128, light_robot: bool = True):
+        import torch
+
+        torch.set_num_threads(1)  # ManiSkill's tensor glue is ~2x slower with more threads on 2 cores
+        import mani_skill.envs  # noqa: F401  (registers the tasks)
+
+        if light_robot:
+            from hinflow.envs.light_panda import register_light_panda
+
+            register_light_panda()
+        self.spec_ = spec
+        self.image_size = check_image_size(image_size)
+        self._env = gym.make(
+            spec.env_id,
+            obs_mode="rgb+depth+segmentation",
+            control_mode=spec.control_mode,
+            sim_backend="physx_cpu",
+            render_backend="cpu",
+            num_envs=1,
+            robot_uids="panda_wristcam",
+            sensor_configs=dict(width=self.image_size, height=self.image_size),
+            max_episode_steps=spec.horizon,
+        )
+        self.u = self._env.unwrapped
+        self._cams = {"third": spec.third_camera, "wrist": spec.wrist_camera}
+        low, high = self._env.action_space.low, self._env.action_space.high
+        self.action_space = gym.spaces.Box(np.asarray(low).reshape(-1), np.asarray(high).reshape(-1), dtype=np.float32)
+        self.body_names: list[str] | None = None  # filled at the first reset, when the scene exists
+        self._t = 0
+
+    # -- segmentation ids -> bodies --------------------------------------------------------------
+    def _index_bodies(self):
+        id_map = self.u.segmentation_id_map
+        n = max(id_map) + 1
+        self.body_names = ["background"] * n
+        self._body_objs = [None] * n
+        for i, obj in id_map.items():
+            self.body_names[i] = obj.name
+            self._body_objs[i] = obj
+
+    def seg_ids(self, names) -> list[int]:
+        """Segmentation ids of the bodies called `names` (exact names as ManiSkill gives them)."""
+        missing = [nm for nm in names if nm not in self.body_names]
+        if missing:
+            raise KeyError(f"bodies {missing} not in this scene; present: {sorted(set(self.body_names))}")
+        return [i for i, nm in enumerate(self.body_names) if nm in names]
+
+    def _body_poses(self) -> np.ndarray:
+        raw = np.stack([_np(o.pose.raw_pose) if o is not None else np.array([0, 0, 0, 1, 0, 0, 0.0])
+                        for o in self._body_objs])
+        return _pose7_to_mat(raw).astype(np.float32)
+
+    # -- observation ---------------------------------------------------------------------------
+    def _convert(self, raw) -> dict:
+        obs = {"rgb": {}, "depth": {}, "seg": {}, "cams": {}}
+        for view, cam in self._cams.items():
+            d = raw["sensor_data"][cam]
+            obs["rgb"][view] = _np(d["rgb"])
+            obs["depth"][view] = _np(d["depth"])[..., 0].astype(np.float32) / 1000.0  # int16 mm -> m
+            obs["seg"][view] = _np(d["segmentation"])[..., 0].astype(np.int32)
+            p = raw["sensor_param"][cam]
+            obs["cams"][view] = {"K": _np(p["intrinsic_cv"]).astype(np.float64), "E": _np(p["extrinsic_cv"]).astype(np.float64)}
+        tcp = _np(raw["extra"]["tcp_pose"]).astype(np.float32)
+        qpos = _np(raw["agent"]["qpos"]).astype(np.float32)
+        obs["proprio"] = np.concatenate([tcp, qpos[-2:].sum(keepdims=True)])  # ee pose (7) + finger opening
+        obs["body_poses"] = self._body_poses()
+        return obs
+
+    def _apply_init_yaw(self):
+        import torch
+
+        agent = self.u.agent
+        qpos = agent.robot.get_qpos().clone()
+        # Joint 7 turns the hand about its own axis, which points straight down at the rest pose.
+        qpos[..., 6] = torch.clamp(qpos[..., 6] + self.spec_.init_gripper_yaw, -2.8973, 2.8973)
+        agent.reset(qpos)
+        agent.controller.reset()
+
+    def reset(self, *, seed: int | None = None, options=None):
+        super().reset(seed=seed)
+        raw, info = self._env.reset(seed=seed, options=options)
+        if self.body_names is None:
+            self._index_bodies()
+        if self.spec_.init_gripper_yaw:
+            self._apply_init_yaw()
+            raw = self.u.get_obs()
+        self._t = 0
+        return self._convert(raw), {"success": bool(_np(info.get("success", [False]))) if "success" in info else False}
+
+    def step(self, action):
+        action = np.asarray(action, np.float32).reshape(1, -1)
+        raw, _reward, _terminated, _truncated, info = self._env.step(action)
+        self._t += 1
+        truncated = self._t >= self.spec_.horizon
+        success = bool(_np(info["success"]))
+        return self._convert(raw), 0.0, False, truncated, {"success": success}
+
+    # -- privileged state, for scripted experts only ---------------------------------------------
+    @property
+    def sim(self):
+        """The raw ManiSkill env (privileged state). Experts may read it; learners must not."""
+        return self.u
+
+    def close(self):
+        self._env.close()

@@ -1,0 +1,112 @@
+"""Task registry: every task-specific fact lives here as data, never as a code path.
+
+A task names its simulator backend and env id, the paper's horizon, the controller, which bodies the
+task-centric sampler puts points on (and how many), which rotation DoFs the policy may use, and an initial
+gripper yaw. Backends read these fields; nothing else in the code branches on a task name.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class BodyPoints:
+    """`count` query points sampled uniformly inside the union of the segmentation masks of `seg_names`."""
+
+    name: str
+    seg_names: tuple[str, ...]
+    count: int
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    name: str
+    backend: str  # "maniskill" | "libero"
+    env_id: str
+    horizon: int  # the paper's episode length, not the simulator's default time limit
+    control_mode: str
+    bodies: tuple[BodyPoints, ...]  # third-person query points, in this order
+    rotation_dofs: tuple[str, ...] = ()  # subset of ("roll", "pitch", "yaw") the policy may command
+    init_gripper_yaw: float = 0.0  # radians about world z, applied after every reset
+    third_camera: str = "base_camera"
+    wrist_camera: str = "hand_camera"
+    wrist_points: int = 32  # fixed double grid on the wrist view
+    description: str = ""
+    aliases: tuple[str, ...] = field(default=())
+
+    @property
+    def third_points(self) -> int:
+        return sum(b.count for b in self.bodies)
+
+
+# Gripper = hand + both fingers (the links a person would call "the gripper" in the third-person view).
+_MS_GRIPPER = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
+
+TASKS: dict[str, TaskSpec] = {
+    t.name: t
+    for t in [
+        TaskSpec(
+            name="maniskill/place-sphere",
+            backend="maniskill",
+            env_id="PlaceSphere-v1",
+            horizon=150,
+            control_mode="pd_ee_delta_pos",
+            bodies=(
+                BodyPoints("gripper", _MS_GRIPPER, 16),
+                BodyPoints("sphere", ("sphere",), 10),
+                BodyPoints("bin", ("bin",), 6),
+            ),
+            description="pick up the sphere and release it inside the bin",
+            aliases=("PlaceSphere-v1", "place-sphere"),
+        ),
+        TaskSpec(
+            name="maniskill/pull-cube-tool",
+            backend="maniskill",
+            env_id="PullCubeTool-v1",
+            horizon=250,
+            control_mode="pd_ee_delta_pos",
+            bodies=(
+                BodyPoints("gripper", _MS_GRIPPER, 16),
+                BodyPoints("tool", ("l_shape_tool",), 8),
+                BodyPoints("cube", ("cube",), 8),
+            ),
+            # At rest the fingers close along world x and the tool handle lies along x: with translation-only
+            # control it can only be grasped across its width after a quarter turn.
+            init_gripper_yaw=math.pi / 2,
+            description="use the L-shaped tool to pull the cube towards the robot",
+            aliases=("PullCubeTool-v1", "pull-cube-tool"),
+        ),
+        TaskSpec(
+            name="maniskill/poke-cube",
+            backend="maniskill",
+            env_id="PokeCube-v1",
+            horizon=200,
+            control_mode="pd_ee_delta_pos",
+            bodies=(
+                BodyPoints("gripper", _MS_GRIPPER, 10),
+                BodyPoints("peg", ("peg",), 8),
+                BodyPoints("cube", ("cube",), 8),
+                BodyPoints("goal", ("goal_region",), 6),
+            ),
+            init_gripper_yaw=math.pi / 2,  # the peg lies along x too
+            description="grasp the peg and poke the cube into the goal region",
+            aliases=("PokeCube-v1", "poke-cube"),
+        ),
+    ]
+}
+
+
+class UnknownTaskError(ValueError):
+    pass
+
+
+def get_task(name: str) -> TaskSpec:
+    """Look a task up by its name or an alias; an unknown name lists every valid choice."""
+    if name in TASKS:
+        return TASKS[name]
+    for spec in TASKS.values():
+        if name in spec.aliases:
+            return spec
+    choices = ", ".join(sorted(TASKS))
+    raise UnknownTaskError(f"unknown task {name!r}; valid tasks: {choices}")

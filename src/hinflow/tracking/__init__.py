@@ -1,0 +1,3 @@
+from hinflow.tracking.base import Clip, Tracker, TrackerInputError  # noqa: F401
+from hinflow.tracking.gt import GroundTruthTracker  # noqa: F401
+from hinflow.tracking.samplers import GridSampler, TaskCentricSampler, sample_frames  # noqa: F401
