@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from hinflow.errors import HinflowError
+
 
 @dataclass(frozen=True)
 class BodyPoints:
@@ -97,7 +99,7 @@ TASKS: dict[str, TaskSpec] = {
 }
 
 
-class UnknownTaskError(ValueError):
+class UnknownTaskError(HinflowError, ValueError):
     pass
 
 

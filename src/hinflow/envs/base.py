@@ -13,11 +13,13 @@ Rewards are withheld (always 0.0): HinFlow learns without reward. `info["success
 """
 from __future__ import annotations
 
+from hinflow.errors import HinflowError
+
 VIEWS = ("third", "wrist")
 VALID_IMAGE_SIZES = tuple(range(32, 257, 16))
 
 
-class EnvConfigError(ValueError):
+class EnvConfigError(HinflowError, ValueError):
     pass
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 # Fraction of triangles kept per link mesh: 0.15 takes 135k -> ~21k triangles, visually identical at 128 px.
 KEEP_FRACTION = 0.15
-BUILD_VERSION = "1"  # bump when the recipe changes so stale caches are rebuilt
+BUILD_VERSION = "3"  # bump when the recipe changes so stale caches are rebuilt
 
 
 def cache_dir() -> Path:
@@ -41,18 +41,19 @@ def _decimate_glb(src: Path, dst: Path, keep: float) -> int:
     out = trimesh.Scene()
     n_tri = 0
     for name, geom in scene.geometry.items():
-        colour = getattr(getattr(geom.visual, "material", None), "baseColorFactor", None)
+        material = getattr(geom.visual, "material", None)
         geom = geom.copy()
         # Without merging, glTF meshes are split at UV seams and decimation leaves "dust" of loose triangles.
         geom.merge_vertices(merge_tex=True, merge_norm=True)
-        if len(geom.faces) > 200:
+        if len(geom.faces) > 1000:  # small parts (the fingers, huge in the wrist view) stay exact
             v, f = fast_simplification.simplify(
                 np.asarray(geom.vertices, np.float32), np.asarray(geom.faces, np.int64), target_reduction=1 - keep
             )
             geom = trimesh.Trimesh(v, f, process=False)
-        material = trimesh.visual.material.PBRMaterial(
-            baseColorFactor=colour if colour is not None else [200, 200, 200, 255], metallicFactor=0.0, roughnessFactor=0.6
-        )
+        # Split vertices at creases so flat faces shade flat and curved ones smooth, as in the stock meshes.
+        geom = trimesh.graph.smooth_shade(geom, angle=np.radians(30))
+        if material is None:
+            material = trimesh.visual.material.PBRMaterial(baseColorFactor=[200, 200, 200, 255])
         geom.visual = trimesh.visual.TextureVisuals(material=material)
         n_tri += len(geom.faces)
         for node in scene.graph.geometry_nodes.get(name, [name]):
@@ -122,6 +123,22 @@ def register_light_panda(urdf_path: Path | None = None) -> None:
 
     logging.getLogger("mani_skill").setLevel(logging.ERROR)  # silence the expected "Overriding" warning
     register_agent(override=True)(LightPandaWristCam)
+
+
+def register_stock_panda() -> None:
+    """Undo `register_light_panda` (for side-by-side comparisons with the original meshes)."""
+    from mani_skill.agents.registration import REGISTERED_AGENTS, register_agent
+    from mani_skill.agents.robots.panda.panda_wristcam import PandaWristCam
+
+    if REGISTERED_AGENTS["panda_wristcam"].agent_cls is not PandaWristCam:
+        register_agent(override=True)(PandaWristCam)
+
+
+def triangle_count(urdf_dir: Path) -> int:
+    import trimesh
+
+    return sum(len(g.faces) for f in sorted(Path(urdf_dir).glob("visual/*.glb"))
+               for g in trimesh.load(f, force="scene").geometry.values())
 
 
 if __name__ == "__main__":

@@ -36,17 +36,18 @@ class ManiSkillEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, spec: TaskSpec, image_size: int = 128, light_robot: bool = True):
+    def __init__(self, spec: TaskSpec, image_size: int = 128, light_robot: bool = True, record_poses: bool = True):
+        """record_poses=False drops `body_poses` from observations (only to measure what tracking costs)."""
         import torch
 
         torch.set_num_threads(1)  # ManiSkill's tensor glue is ~2x slower with more threads on 2 cores
         import mani_skill.envs  # noqa: F401  (registers the tasks)
 
-        if light_robot:
-            from hinflow.envs.light_panda import register_light_panda
+        from hinflow.envs.light_panda import register_light_panda, register_stock_panda
 
-            register_light_panda()
+        register_light_panda() if light_robot else register_stock_panda()
         self.spec_ = spec
+        self.record_poses = record_poses
         self.image_size = check_image_size(image_size)
         self._env = gym.make(
             spec.env_id,
@@ -101,7 +102,8 @@ class ManiSkillEnv(gym.Env):
         tcp = _np(raw["extra"]["tcp_pose"]).astype(np.float32)
         qpos = _np(raw["agent"]["qpos"]).astype(np.float32)
         obs["proprio"] = np.concatenate([tcp, qpos[-2:].sum(keepdims=True)])  # ee pose (7) + finger opening
-        obs["body_poses"] = self._body_poses()
+        if self.record_poses:
+            obs["body_poses"] = self._body_poses()
         return obs
 
     def _apply_init_yaw(self):

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hinflow.errors import HinflowError
 from hinflow.experts.waypoints import CLOSED, OPEN, Waypoint, WaypointFollower
 
 
@@ -99,7 +100,7 @@ EXPERTS = {
 def make_expert(task_name: str, env, rng: np.random.Generator, diverse: bool = False) -> WaypointFollower:
     """Build the expert for the episode that `env` was just reset to."""
     if task_name not in EXPERTS:
-        raise KeyError(f"no scripted expert for {task_name!r}; experts exist for: {', '.join(sorted(EXPERTS))}")
+        raise HinflowError(f"no scripted expert for {task_name!r}; experts exist for: {', '.join(sorted(EXPERTS))}")
     sim = env.sim
     waypoints = EXPERTS[task_name](sim, rng, diverse)
     return WaypointFollower(waypoints, tcp=lambda: _p(sim.agent.tcp.pose), rng=rng, diverse=diverse)

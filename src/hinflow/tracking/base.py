@@ -14,6 +14,8 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
+from hinflow.errors import HinflowError
+
 
 @dataclass
 class Clip:
@@ -69,5 +71,5 @@ def future_frames(t0: np.ndarray, horizon: int, length: int) -> np.ndarray:
     return np.minimum(np.asarray(t0)[:, None] + np.arange(horizon + 1)[None], length - 1)
 
 
-class TrackerInputError(ValueError):
+class TrackerInputError(HinflowError, ValueError):
     pass

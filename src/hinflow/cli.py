@@ -1,0 +1,24 @@
+"""`hinflow` command line: one subcommand per stage of the paper; each is a thin wrapper over a library call."""
+from __future__ import annotations
+
+import sys
+
+import tyro
+
+from hinflow.errors import HinflowError
+
+from hinflow.commands.show_flows import ShowFlows
+
+
+def main() -> None:
+    commands = {"show-flows": ShowFlows}
+    cmd = tyro.extras.subcommand_cli_from_dict(commands, prog="hinflow", description=__doc__)
+    try:
+        cmd.run()
+    except HinflowError as e:
+        print(f"hinflow: error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,80 @@
+"""Ground-truth tracking inside ManiSkill: points follow the bodies they were sampled on."""
+import numpy as np
+import pytest
+
+from hinflow.tracking import Clip, GroundTruthTracker
+from hinflow.tracking.geometry import backproject, pixel_index, project
+from hinflow.tracking.label import default_samplers, label_episode
+
+pytestmark = pytest.mark.sim
+
+
+def _on_body_fraction(clip, flows, moving_only):
+    """Fraction of visible later positions whose pixel shows the body the point was sampled on."""
+    T = len(clip)
+    H, W = clip.size
+    r0, c0, _ = pixel_index(flows.points, H, W)
+    body = clip.seg[np.arange(T)[:, None], r0, c0]
+    frames = np.minimum(np.arange(T)[:, None] + np.arange(flows.tracks.shape[1])[None], T - 1)
+    r, c, _ = pixel_index(flows.tracks, H, W)
+    seg_at = clip.seg[frames[:, :, None], r, c]
+    sel = flows.visible.copy()
+    sel[:, 0] = False  # later frames only
+    if moving_only:
+        moved = np.linalg.norm(flows.tracks - flows.tracks[:, :1], axis=-1) > 1.0
+        sel &= moved
+    return (seg_at == body[:, None])[sel].mean(), sel.sum()
+
+
+def test_points_stay_on_their_bodies(place_sphere_env, expert_episode):
+    env, ep = place_sphere_env, expert_episode
+    assert ep.succeeded, "the scripted episode should succeed, or the bodies never move together"
+    samplers = default_samplers(env.spec_, env.body_names, env.image_size)
+    flows = label_episode(ep.observations, samplers, GroundTruthTracker(), np.random.default_rng(0))
+    for view in ("third", "wrist"):
+        clip = Clip.from_observations(ep.observations, view)
+        frac, n = _on_body_fraction(clip, flows[view], moving_only=True)
+        assert n > 500, f"{view}: too few moving visible points to judge ({n})"
+        assert frac >= 0.95, f"{view}: only {frac:.3f} of visible moving points stay on their body"
+
+
+def test_points_landing_on_other_bodies_are_flagged_occluded(place_sphere_env, expert_episode):
+    """When a tracked point's pixel later shows another body (fingers closing over the sphere, the arm passing
+    in front of the bin), something is in front of it: the tracker must mark it invisible."""
+    env, ep = place_sphere_env, expert_episode
+    samplers = default_samplers(env.spec_, env.body_names, env.image_size)
+    flows = label_episode(ep.observations, samplers, GroundTruthTracker(), np.random.default_rng(1))["third"]
+    clip = Clip.from_observations(ep.observations, "third")
+    T = len(clip)
+    r0, c0, _ = pixel_index(flows.points, 128, 128)
+    body = clip.seg[np.arange(T)[:, None], r0, c0]
+    frames = np.minimum(np.arange(T)[:, None] + np.arange(17)[None], T - 1)
+    r, c, inside = pixel_index(flows.tracks, 128, 128)
+    elsewhere = (clip.seg[frames[:, :, None], r, c] != body[:, None]) & inside
+    assert elsewhere.sum() > 100, "the episode should contain occlusions"
+    assert (~flows.visible[elsewhere]).mean() >= 0.95
+    assert flows.visible.mean() > 0.5  # and most points are seen most of the time
+
+
+def test_reprojection_round_trip_in_sim(expert_episode):
+    for view in ("third", "wrist"):
+        clip = Clip.from_observations(expert_episode.observations, view)
+        rng = np.random.default_rng(2)
+        for t in (0, len(clip) // 2, len(clip) - 1):
+            uv = (rng.integers(0, 128, (1, 64, 2)) + 0.5).astype(np.float64)
+            r, c, _ = pixel_index(uv, 128, 128)
+            z = clip.depth[t][r, c].astype(np.float64)
+            keep = z > 0
+            world = backproject(uv, z, clip.K[t][None], clip.E[t][None])
+            uv2, z2 = project(world, clip.K[t][None], clip.E[t][None])
+            assert np.abs(uv2 - uv)[keep].max() < 0.5
+
+
+def test_relabel_from_recording_needs_no_simulator(expert_episode):
+    """Tracking reads only the recorded arrays: the same clip gives the same tracks twice."""
+    clip = Clip.from_observations(expert_episode.observations, "third")
+    q = np.tile(np.array([[64.5, 64.5], [30.5, 90.5]]), (len(clip), 1, 1))
+    a = GroundTruthTracker().track(clip, np.arange(len(clip)), q, 16)
+    b = GroundTruthTracker().track(clip, np.arange(len(clip)), q, 16)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
