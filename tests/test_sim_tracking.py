@@ -30,7 +30,10 @@ def test_points_stay_on_their_bodies(place_sphere_env, expert_episode):
     env, ep = place_sphere_env, expert_episode
     assert ep.succeeded, "the scripted episode should succeed, or the bodies never move together"
     samplers = default_samplers(env.spec_, env.body_names, env.image_size)
-    flows = label_episode(ep.observations, samplers, GroundTruthTracker(), np.random.default_rng(0))
+    # Geometry alone (poses, projection, depth test) must keep points on their bodies: segmentation is not
+    # consulted here, so this checks the 3-D bookkeeping independently.
+    tracker = GroundTruthTracker(check_segmentation=False)
+    flows = label_episode(ep.observations, samplers, tracker, np.random.default_rng(0))
     for view in ("third", "wrist"):
         clip = Clip.from_observations(ep.observations, view)
         frac, n = _on_body_fraction(clip, flows[view], moving_only=True)
@@ -38,22 +41,29 @@ def test_points_stay_on_their_bodies(place_sphere_env, expert_episode):
         assert frac >= 0.95, f"{view}: only {frac:.3f} of visible moving points stay on their body"
 
 
-def test_points_landing_on_other_bodies_are_flagged_occluded(place_sphere_env, expert_episode):
-    """When a tracked point's pixel later shows another body (fingers closing over the sphere, the arm passing
-    in front of the bin), something is in front of it: the tracker must mark it invisible."""
-    env, ep = place_sphere_env, expert_episode
-    samplers = default_samplers(env.spec_, env.body_names, env.image_size)
-    flows = label_episode(ep.observations, samplers, GroundTruthTracker(), np.random.default_rng(1))["third"]
-    clip = Clip.from_observations(ep.observations, "third")
+def _landed_elsewhere(clip, flows):
     T = len(clip)
     r0, c0, _ = pixel_index(flows.points, 128, 128)
     body = clip.seg[np.arange(T)[:, None], r0, c0]
-    frames = np.minimum(np.arange(T)[:, None] + np.arange(17)[None], T - 1)
+    frames = np.minimum(np.arange(T)[:, None] + np.arange(flows.tracks.shape[1])[None], T - 1)
     r, c, inside = pixel_index(flows.tracks, 128, 128)
-    elsewhere = (clip.seg[frames[:, :, None], r, c] != body[:, None]) & inside
+    return (clip.seg[frames[:, :, None], r, c] != body[:, None]) & inside
+
+
+def test_points_covered_by_other_bodies_are_flagged_occluded(place_sphere_env, expert_episode):
+    """When a tracked point's pixel later shows another body (fingers closed over the sphere, the arm passing in
+    front of the bin), the point is hidden. Depth alone misses occluders in contact; the default tracker must not."""
+    env, ep = place_sphere_env, expert_episode
+    samplers = default_samplers(env.spec_, env.body_names, env.image_size)
+    clip = Clip.from_observations(ep.observations, "third")
+    depth_only = label_episode(ep.observations, samplers, GroundTruthTracker(check_segmentation=False),
+                               np.random.default_rng(1))["third"]
+    flows = label_episode(ep.observations, samplers, GroundTruthTracker(), np.random.default_rng(1))["third"]
+    elsewhere = _landed_elsewhere(clip, flows)
     assert elsewhere.sum() > 100, "the episode should contain occlusions"
-    assert (~flows.visible[elsewhere]).mean() >= 0.95
-    assert flows.visible.mean() > 0.5  # and most points are seen most of the time
+    assert depth_only.visible[_landed_elsewhere(clip, depth_only)].any(), "contact occlusions exist in this episode"
+    assert not flows.visible[elsewhere].any()
+    assert flows.visible.mean() > 0.5  # most points are still seen most of the time
 
 
 def test_reprojection_round_trip_in_sim(expert_episode):

@@ -67,22 +67,23 @@ def poke_cube(sim, rng, diverse):
 
 def pull_cube_tool(sim, rng, diverse):
     tool0 = _p(sim.l_shape_tool.pose)
-    # Grasp near the tool's centre of mass: held by one end, the hook's weight pitches it down onto the cube.
-    grasp_rel = np.array([0.09 + (rng.uniform(-0.01, 0.01) if diverse else 0.0), 0, 0])
+    # Grasp near the handle's end: far cubes are at the edge of the arm's reach. Held there, the hook's weight
+    # pitches the tool down, so it travels high and drops in beyond the cube.
+    grasp_rel = np.array([0.03 + (rng.uniform(-0.01, 0.01) if diverse else 0.0), 0, 0])
     grasp = tool0 + grasp_rel
     hook_in = float(sim.handle_length - sim.hook_length)  # handle x where the hook's inner face starts
     half = float(sim.cube_half_size)
     c0 = _p(sim.cube.pose)
     # Put the cube in the corner between handle and hook: hook beyond the cube, handle beside it.
-    tool_goal = np.r_[c0[0] - hook_in + half + 0.012, c0[1] - float(sim.width) - 0.012]
-    pull = rng.uniform(0.30, 0.36) if diverse else 0.33
+    tool_goal = np.r_[c0[0] - hook_in + half + 0.02, c0[1] - float(sim.width) - 0.012]
+    pull = rng.uniform(0.38, 0.42) if diverse else 0.4
 
     return [
         Waypoint(lambda: grasp + [0, 0, 0.08], OPEN, tol=0.01),
         Waypoint(lambda: grasp + [0, 0, 0.0], OPEN, speed=0.03),
         Waypoint(lambda: grasp + [0, 0, 0.0], CLOSED, tol=1.0, hold=6),
-        Waypoint(lambda: grasp + [0, 0, 0.1], CLOSED, tol=0.01),
-        Waypoint(lambda: np.r_[tool_goal + grasp_rel[:2], grasp[2] + 0.1], CLOSED, tol=0.008, max_steps=80),
+        Waypoint(lambda: grasp + [0, 0, 0.15], CLOSED, tol=0.01),
+        Waypoint(lambda: np.r_[tool_goal + grasp_rel[:2], grasp[2] + 0.15], CLOSED, tol=0.008, max_steps=80),
         Waypoint(lambda: np.r_[tool_goal + grasp_rel[:2], grasp[2] + 0.005], CLOSED, tol=0.006, speed=0.03),
         Waypoint(lambda: np.r_[tool_goal[0] + grasp_rel[0] - pull, tool_goal[1], grasp[2] + 0.005], CLOSED,
                  tol=0.008, speed=0.02, max_steps=100),

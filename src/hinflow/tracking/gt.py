@@ -3,8 +3,9 @@
 A query pixel at frame t0 is lifted to 3-D with the rendered depth, attached to the body its segmentation id
 names (stored in that body's frame), carried along by the body's recorded poses, and projected back into the
 same camera at each later frame (whose pose may change: the wrist camera). A point is visible where it lands
-inside the image in front of the camera and the rendered depth there agrees with its own depth, so the body's
-far side and anything occluding it are flagged. Everything is vectorised over queries and points, so a whole
+inside the image in front of the camera, the rendered depth there agrees with its own depth (so the body's far
+side and anything clearly in front of it are flagged), and the pixel's segmentation shows its own body: depth
+alone cannot see an occluder in contact, such as fingers closed around a 2 cm sphere. Everything is vectorised over queries and points, so a whole
 finished episode is relabelled from its recording without re-simulating.
 """
 from __future__ import annotations
@@ -18,11 +19,12 @@ from hinflow.tracking.geometry import backproject, invert, pixel_index, project,
 class GroundTruthTracker:
     name = "gt"
 
-    def __init__(self, depth_tol: float = 0.01, depth_tol_rel: float = 0.01):
+    def __init__(self, depth_tol: float = 0.01, depth_tol_rel: float = 0.01, check_segmentation: bool = True):
         # Visible if |rendered depth - point depth| < depth_tol + depth_tol_rel * depth (metres); 1 cm covers the
         # 1 mm depth quantisation and the slope of surfaces inside one pixel at table-top distances.
         self.depth_tol = depth_tol
         self.depth_tol_rel = depth_tol_rel
+        self.check_segmentation = check_segmentation
 
     def track(self, clip: Clip, t0: np.ndarray, queries: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray]:
         missing = [k for k in ("depth", "seg", "K", "E", "body_poses") if getattr(clip, k) is None]
@@ -54,6 +56,8 @@ class GroundTruthTracker:
         r, c, inside = pixel_index(uv, H, W)
         rendered = clip.depth[frames[:, :, None], r, c]
         visible = inside & (z > 0) & (rendered > 0) & (np.abs(rendered - z) < self.depth_tol + self.depth_tol_rel * z)
+        if self.check_segmentation:
+            visible &= clip.seg[frames[:, :, None], r, c] == body[:, None]
         visible &= valid[:, None]
         # Points with no depth at the query (nothing hit) cannot be lifted: they stay where they were asked.
         uv = np.where(valid[:, None, :, None], uv, queries[:, None])
