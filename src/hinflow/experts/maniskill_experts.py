@@ -66,28 +66,43 @@ def poke_cube(sim, rng, diverse):
 
 
 def pull_cube_tool(sim, rng, diverse):
+    """Hook the cube with the L-tool's hook and pull it towards the robot.
+
+    The tool is grasped near the handle's start: far cubes sit at the edge of the arm's reach with the gripper
+    pointing down (~0.78 m from the base). Held there the hook's weight pitches the tool down, so the tool
+    travels beside the cube (hook clear of it), is lowered to the table beyond the cube, slides sideways until
+    the cube sits in the corner of handle and hook, and pulls. Where the side position is out of reach, the tool
+    comes from behind, high, and drops in beyond the cube.
+    """
     tool0 = _p(sim.l_shape_tool.pose)
-    # Grasp near the handle's end: far cubes are at the edge of the arm's reach. Held there, the hook's weight
-    # pitches the tool down, so it travels high and drops in beyond the cube.
-    grasp_rel = np.array([0.03 + (rng.uniform(-0.01, 0.01) if diverse else 0.0), 0, 0])
+    grasp_rel = np.array([0.03, 0, 0])  # no jitter here: far cubes leave no slack in reach
     grasp = tool0 + grasp_rel
-    hook_in = float(sim.handle_length - sim.hook_length)  # handle x where the hook's inner face starts
-    half = float(sim.cube_half_size)
     c0 = _p(sim.cube.pose)
-    # Put the cube in the corner between handle and hook: hook beyond the cube, handle beside it.
-    tool_goal = np.r_[c0[0] - hook_in + half + 0.02, c0[1] - float(sim.width) - 0.012]
+    half_diag = float(sim.cube_half_size) * 1.41  # the cube may be turned by up to 30 degrees
+    hook_in = float(sim.handle_length - sim.hook_length)
+    handle_half = float(sim.width) / 2
+    margin = 0.015
+    x = c0[0] + half_diag + margin - hook_in + grasp_rel[0]  # TCP x that puts the hook's inner face beyond the cube
+    y_pull = c0[1] - half_diag - handle_half - 0.005  # TCP y with the handle just beside the cube
+    y_side = c0[1] - half_diag - 2 * float(sim.width) - 0.01  # hook entirely beside the cube
+    base = _p(sim.agent.robot.get_links()[0].pose)
+    side_reachable = np.hypot(x - base[0], y_side - base[1]) < 0.80
+    y_travel = min(y_side, grasp[1]) if side_reachable else y_pull
+    travel_z = grasp[2] + (0.1 if side_reachable else 0.15)
+    low = grasp[2] + 0.005
     pull = rng.uniform(0.38, 0.42) if diverse else 0.4
 
     return [
         Waypoint(lambda: grasp + [0, 0, 0.08], OPEN, tol=0.01),
-        Waypoint(lambda: grasp + [0, 0, 0.0], OPEN, speed=0.03),
-        Waypoint(lambda: grasp + [0, 0, 0.0], CLOSED, tol=1.0, hold=6),
-        Waypoint(lambda: grasp + [0, 0, 0.15], CLOSED, tol=0.01),
-        Waypoint(lambda: np.r_[tool_goal + grasp_rel[:2], grasp[2] + 0.15], CLOSED, tol=0.008, max_steps=80),
-        Waypoint(lambda: np.r_[tool_goal + grasp_rel[:2], grasp[2] + 0.005], CLOSED, tol=0.006, speed=0.03),
-        Waypoint(lambda: np.r_[tool_goal[0] + grasp_rel[0] - pull, tool_goal[1], grasp[2] + 0.005], CLOSED,
-                 tol=0.008, speed=0.02, max_steps=100),
-        Waypoint(lambda: np.r_[tool_goal[0] + grasp_rel[0] - pull, tool_goal[1], grasp[2] + 0.005], CLOSED, tol=1.0, hold=10),
+        Waypoint(lambda: grasp, OPEN, speed=0.03),
+        Waypoint(lambda: grasp, CLOSED, tol=1.0, hold=6),
+        Waypoint(lambda: np.r_[grasp[:2], travel_z], CLOSED, tol=0.01),
+        Waypoint(lambda: np.r_[grasp[0], y_travel, travel_z], CLOSED, tol=0.01),
+        Waypoint(lambda: np.r_[x, y_travel, travel_z], CLOSED, tol=0.01, max_steps=60),
+        Waypoint(lambda: np.r_[x, y_travel, low], CLOSED, tol=0.008, speed=0.03, max_steps=40),
+        Waypoint(lambda: np.r_[x, y_pull, low], CLOSED, tol=0.006, speed=0.02, max_steps=40),
+        Waypoint(lambda: np.r_[x - pull, y_pull, low], CLOSED, tol=0.008, speed=0.02, max_steps=100),
+        Waypoint(lambda: np.r_[x - pull, y_pull, low], CLOSED, tol=1.0, hold=10),
     ]
 
 
