@@ -7,11 +7,13 @@ import tyro
 
 from hinflow.errors import HinflowError
 
+from hinflow.commands.collect import Collect
+from hinflow.commands.dataset_info import DatasetInfo
 from hinflow.commands.show_flows import ShowFlows
 
 
 def main() -> None:
-    commands = {"show-flows": ShowFlows}
+    commands = {"collect": Collect, "dataset-info": DatasetInfo, "show-flows": ShowFlows}
     cmd = tyro.extras.subcommand_cli_from_dict(commands, prog="hinflow", description=__doc__)
     try:
         cmd.run()

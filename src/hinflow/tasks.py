@@ -112,3 +112,16 @@ def get_task(name: str) -> TaskSpec:
             return spec
     choices = ", ".join(sorted(TASKS))
     raise UnknownTaskError(f"unknown task {name!r}; valid tasks: {choices}")
+
+
+def task_index(name: str) -> int:
+    """Stable integer id of a task (its position in the sorted registry): the planner's task token."""
+    return sorted(TASKS).index(get_task(name).name)
+
+
+def task_embedding(name: str) -> "np.ndarray":
+    import numpy as np
+
+    emb = np.zeros(len(TASKS), np.float32)
+    emb[task_index(name)] = 1.0
+    return emb

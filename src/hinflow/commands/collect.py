@@ -1,0 +1,29 @@
+"""collect: scripted-expert episodes -> one HDF5 file each, labelled with ground-truth flows."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+
+@dataclass
+class Collect:
+    """Collect action-free videos (planner data) or action-labelled demos (policy data) with a scripted expert."""
+
+    task: str = "maniskill/place-sphere"
+    episodes: int = 10
+    kind: Literal["videos", "demos"] = "videos"
+    out: Path = Path("runs/data/place-sphere/videos")
+    seed: int | None = None  # base env seed; default 1000000 for videos, 2000000 for demos (eval uses 0, 1, ...)
+    resume: bool = False  # continue an interrupted collection in --out
+    image_size: int = 128
+    action_noise: float = 0.0  # Gaussian noise on the expert's translation actions (videos only, for diversity)
+    keep_failures: bool = False  # also store episodes where the expert failed
+
+    def run(self) -> None:
+        from hinflow.data.collect import collect
+
+        m = collect(self.task, self.episodes, self.kind, self.out, self.seed, self.resume, self.image_size,
+                    self.action_noise, self.keep_failures)
+        print(f"{self.out}: {m['written']} {self.kind} episodes of {m['task']}; expert success "
+              f"{m['successes']}/{m['attempts']} = {m['expert_success_rate']:.1%}")

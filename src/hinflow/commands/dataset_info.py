@@ -1,0 +1,54 @@
+"""dataset-info: what a dataset folder holds, and a flow-overlay PNG of one of its episodes."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import tyro
+
+
+@dataclass
+class DatasetInfo:
+    """Print episodes, steps and success rate of a dataset folder; draw the flows of a random episode."""
+
+    path: tyro.conf.Positional[Path]
+    out: Path | None = None  # PNG path; default <path>/flows_<episode>.png
+    seed: int = 0
+
+    def run(self) -> None:
+        import numpy as np
+
+        from hinflow.data.hdf5 import episode_files, open_episode, read_episode
+        from hinflow.viz import chunked_overlay_frames, group_colours, label, write_strip
+
+        files = episode_files(self.path)
+        if not files:
+            from hinflow.errors import HinflowError
+
+            raise HinflowError(f"{self.path}: no episode files (*.h5)")
+        steps, succ, kinds, tasks = 0, 0, set(), set()
+        size = 0
+        for p in files:
+            with open_episode(p) as f:
+                a = f["root"].attrs
+                steps += int(a["num_steps"])
+                succ += bool(a.get("success", False))
+                kinds.add(str(a["kind"]))
+                tasks.add(str(a["task"]))
+            size += p.stat().st_size
+        print(f"{self.path}: {len(files)} episodes, {steps} steps ({steps / len(files):.1f} per episode), "
+              f"kind {'/'.join(sorted(kinds))}, task {'/'.join(sorted(tasks))}")
+        print(f"success (recorded, evaluation only): {succ}/{len(files)} = {succ / len(files):.1%}; "
+              f"size on disk {size / 2**20:.1f} MiB")
+        pick = files[np.random.default_rng(self.seed).integers(len(files))]
+        ep = read_episode(pick)
+        views = []
+        for view, v in ep.views.items():
+            H = v.video.shape[1]
+            counts = [c for _, c in ep.point_groups] if view == "third" else [v.points.shape[1]]
+            frames = chunked_overlay_frames(v.video, v.tracks * H, v.vis, group_colours(counts), every=ep.flow_horizon)
+            views.append([label(fr, f"{view} t={t}") for t, fr in enumerate(frames)])
+        frames = [np.concatenate(fs, axis=1) for fs in zip(*views)]
+        out = self.out or Path(self.path) / f"flows_{pick.stem}.png"
+        write_strip(out, frames)
+        print(f"flows of {pick.name}: {out}")

@@ -1,0 +1,129 @@
+"""Collect action-free videos or action-labelled demos with the scripted experts, labelled with GT flows.
+
+Every finished episode is written atomically as its own file; a manifest (collection.json) records how many
+expert attempts were made, so `resume=True` continues with fresh seeds exactly where a killed run stopped.
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from hinflow.data.hdf5 import TMP_SUFFIX, EpisodeData, ViewData, episode_files, open_episode, write_episode
+from hinflow.errors import HinflowError
+
+# Environment seeds per dataset kind are disjoint from each other and from evaluation seeds (0, 1, 2, ...).
+DEFAULT_BASE_SEED = {"videos": 1_000_000, "demos": 2_000_000}
+SETTLE_STEPS = 10  # steps recorded after the expert finishes, so data also shows holding still
+MANIFEST = "collection.json"
+
+
+def episode_data(ep, spec, body_names, flows, kind: str, image_size: int) -> EpisodeData:
+    """Turn a recorded rollout and its flow labels into the on-disk record (pixels -> [0, 1])."""
+    from hinflow.tasks import task_embedding, task_index
+    from hinflow.tracking.label import FLOW_HORIZON
+
+    T = len(ep)
+    obs = ep.observations[:T]
+    views = {}
+    for view, fl in flows.items():
+        views[view] = ViewData(
+            video=np.stack([o["rgb"][view] for o in obs]),
+            points=fl.points[:T] / image_size,
+            tracks=fl.tracks[:T] / image_size,
+            vis=fl.visible[:T],
+            seg=np.stack([o["seg"][view] for o in obs]).astype(np.uint8) if view == "third" else None,
+        )
+    return EpisodeData(
+        task=spec.name, kind=kind, seed=int(ep.seed), proprio=np.stack([o["proprio"] for o in obs]),
+        success=np.asarray(ep.success, bool), views=views,
+        actions=np.stack(ep.actions) if kind == "demos" else None,
+        task_id=task_index(spec.name), task_emb=task_embedding(spec.name),
+        point_groups=[[b.name, b.count] for b in spec.bodies], body_names=list(body_names), flow_horizon=FLOW_HORIZON,
+    )
+
+
+def _write_manifest(out: Path, manifest: dict) -> None:
+    tmp = out / (MANIFEST + ".tmp")
+    tmp.write_text(json.dumps(manifest, indent=2) + "\n")
+    os.replace(tmp, out / MANIFEST)
+
+
+def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | None = None, resume: bool = False,
+            image_size: int = 128, action_noise: float = 0.0, keep_failures: bool = False,
+            progress: bool = True) -> dict:
+    from tqdm import tqdm
+
+    from hinflow.envs import make_env
+    from hinflow.envs.rollout import run_episode
+    from hinflow.experts import make_expert
+    from hinflow.tasks import get_task
+    from hinflow.tracking import GroundTruthTracker
+    from hinflow.tracking.label import default_samplers, label_episode
+
+    if kind not in DEFAULT_BASE_SEED:
+        raise HinflowError(f"unknown --kind {kind!r}; valid kinds: videos, demos")
+    spec = get_task(task)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in out.glob("*" + TMP_SUFFIX):  # an episode that was being written when a run was killed
+        stale.unlink()
+    existing = episode_files(out)
+    manifest_path = out / MANIFEST
+    if existing and not resume:
+        raise HinflowError(f"{out} already holds {len(existing)} episodes; pass --resume to continue it, or choose another --out")
+    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
+    if manifest and (manifest.get("task"), manifest.get("kind")) != (spec.name, kind):
+        raise HinflowError(f"{out} holds {manifest.get('kind')} of {manifest.get('task')}, not {kind} of {spec.name}")
+    for p in existing:  # a damaged final-named file cannot come from our atomic writer: stop and say so
+        open_episode(p).close()
+    base = DEFAULT_BASE_SEED[kind] if seed is None else seed
+    manifest = {"task": spec.name, "kind": kind, "base_seed": manifest.get("base_seed", base),
+                "attempts": manifest.get("attempts", len(existing)), "successes": manifest.get("successes", len(existing)),
+                "written": len(existing),
+                "image_size": image_size, "action_noise": action_noise, "keep_failures": keep_failures}
+
+    env = make_env(spec.name, image_size=image_size)
+    tracker = GroundTruthTracker()
+    samplers = None
+    written = len(existing)
+    bar = tqdm(total=episodes, initial=written, desc=f"collect {kind} {spec.name}", unit="ep", disable=not progress)
+    try:
+        while written < episodes:
+            ep_seed = manifest["base_seed"] + manifest["attempts"]
+            rng = np.random.default_rng(ep_seed)
+            holder = {"done_for": 0}
+
+            def on_reset(_obs):
+                holder["expert"] = make_expert(spec.name, env, rng, diverse=(kind == "videos"))
+
+            def act(_obs):
+                a = holder["expert"].act()
+                if action_noise > 0:
+                    a[:3] = np.clip(a[:3] + rng.normal(0, action_noise, 3), -1, 1)
+                return a
+
+            def stop(_ep):
+                holder["done_for"] += holder["expert"].done
+                return holder["done_for"] > SETTLE_STEPS
+
+            ep = run_episode(env, act, ep_seed, on_reset=on_reset, stop_when=stop)
+            manifest["attempts"] += 1
+            manifest["successes"] += ep.succeeded
+            if ep.succeeded or keep_failures:
+                if samplers is None:
+                    samplers = default_samplers(spec, env.body_names, image_size)
+                flows = label_episode(ep.observations, samplers, tracker, rng)
+                write_episode(out / f"episode_{written:05d}.h5", episode_data(ep, spec, env.body_names, flows, kind, image_size))
+                written += 1
+                bar.update(1)
+            manifest["written"] = written
+            manifest["expert_success_rate"] = manifest["successes"] / manifest["attempts"]
+            _write_manifest(out, manifest)
+    finally:
+        bar.close()
+        env.close()
+    return manifest
+

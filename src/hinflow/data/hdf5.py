@@ -1,0 +1,162 @@
+"""Write and read episode files (schema in hinflow.data.schema) safely.
+
+Writes go to a temporary file in the same folder and are renamed into place only when complete, so a killed
+collection never leaves a half-written episode under a final name. Reads check the schema and name the file and
+the missing or malformed key.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from hinflow.data.schema import REQUIRED_ROOT_ATTRS, SCHEMA_VERSION, VIEW_KEYS
+from hinflow.errors import HinflowError
+
+TMP_SUFFIX = ".tmp.h5"
+
+
+class DatasetError(HinflowError):
+    pass
+
+
+@dataclass
+class ViewData:
+    video: np.ndarray  # (T, H, W, 3) uint8 in memory (stored channels-first)
+    points: np.ndarray  # (T, N, 2) [0, 1]
+    tracks: np.ndarray  # (T, H_f + 1, N, 2) [0, 1]
+    vis: np.ndarray  # (T, H_f + 1, N) bool
+    seg: np.ndarray | None = None  # (T, H, W)
+
+
+@dataclass
+class EpisodeData:
+    task: str
+    kind: str
+    seed: int
+    proprio: np.ndarray
+    success: np.ndarray
+    views: dict[str, ViewData]
+    actions: np.ndarray | None = None
+    task_id: int = 0
+    task_emb: np.ndarray | None = None
+    point_groups: list = field(default_factory=list)
+    body_names: list = field(default_factory=list)
+    flow_horizon: int = 16
+
+    @property
+    def num_steps(self) -> int:
+        return len(self.proprio)
+
+    @property
+    def image_size(self) -> int:
+        return int(next(iter(self.views.values())).video.shape[1])
+
+
+def write_episode(path: str | Path, ep: EpisodeData) -> Path:
+    path = Path(path)
+    if ep.kind not in ("videos", "demos"):
+        raise ValueError(f"kind must be 'videos' or 'demos', got {ep.kind!r}")
+    if ep.kind == "demos" and ep.actions is None:
+        raise ValueError("a demo episode needs actions")
+    tmp = path.with_name(path.name.removesuffix(".h5") + TMP_SUFFIX)
+    comp = dict(compression="gzip", compression_opts=4)
+    with h5py.File(tmp, "w") as f:
+        root = f.create_group("root")
+        attrs = dict(schema_version=SCHEMA_VERSION, task=ep.task, task_id=ep.task_id, kind=ep.kind, seed=ep.seed,
+                     num_steps=ep.num_steps, image_size=ep.image_size, flow_horizon=ep.flow_horizon,
+                     success=bool(np.any(ep.success)), point_groups=json.dumps(ep.point_groups),
+                     body_names=json.dumps(ep.body_names))
+        root.attrs.update(attrs)
+        if ep.kind == "demos":
+            root.create_dataset("actions", data=np.asarray(ep.actions, np.float32))
+        root.create_dataset("proprio", data=np.asarray(ep.proprio, np.float32))
+        root.create_dataset("success", data=np.asarray(ep.success, bool))
+        if ep.task_emb is not None:
+            root.create_dataset("task_emb", data=np.asarray(ep.task_emb, np.float32))
+        for view, v in ep.views.items():
+            g = root.create_group(view)
+            g.create_dataset("video", data=np.ascontiguousarray(v.video.transpose(0, 3, 1, 2)), chunks=(1, 3) + v.video.shape[1:3], **comp)
+            g.create_dataset("points", data=np.asarray(v.points, np.float32), **comp)
+            g.create_dataset("tracks", data=np.asarray(v.tracks, np.float32), **comp)
+            g.create_dataset("vis", data=np.asarray(v.vis, bool), **comp)
+            if v.seg is not None:
+                g.create_dataset("seg", data=np.asarray(v.seg, np.uint8), **comp)
+    os.replace(tmp, path)
+    return path
+
+
+def _need(group, key, path):
+    if key not in group:
+        raise DatasetError(f"{path}: missing key '{group.name.rstrip('/')}/{key}' (not a hinflow episode, or truncated)")
+    return group[key]
+
+
+def open_episode(path: str | Path) -> h5py.File:
+    """Open and validate an episode file; the caller reads lazily (datasets) or fully (read_episode)."""
+    path = Path(path)
+    if not path.exists():
+        raise DatasetError(f"{path}: no such file")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        raise DatasetError(f"{path}: not a readable HDF5 file ({e}); it may be truncated or still being written") from None
+    try:
+        root = _need(f, "root", path)
+        for a in REQUIRED_ROOT_ATTRS:
+            if a not in root.attrs:
+                raise DatasetError(f"{path}: missing attribute 'root.{a}'")
+        if int(root.attrs["schema_version"]) > SCHEMA_VERSION:
+            raise DatasetError(f"{path}: schema version {root.attrs['schema_version']} is newer than this hinflow ({SCHEMA_VERSION})")
+        T = int(root.attrs["num_steps"])
+        if root.attrs["kind"] == "demos":
+            _need(root, "actions", path)
+        for key in ("proprio", "success"):
+            _need(root, key, path)
+        views = [k for k in ("third", "wrist") if k in root]
+        if not views:
+            raise DatasetError(f"{path}: missing key '/root/third' (no camera views)")
+        for view in views:
+            for key in VIEW_KEYS:
+                d = _need(root[view], key, path)
+                if d.shape[0] != T:
+                    raise DatasetError(f"{path}: '/root/{view}/{key}' has {d.shape[0]} steps, expected {T}")
+    except Exception:
+        f.close()
+        raise
+    return f
+
+
+def read_episode(path: str | Path) -> EpisodeData:
+    with open_episode(path) as f:
+        root = f["root"]
+        a = root.attrs
+        views = {}
+        for view in ("third", "wrist"):
+            if view not in root:
+                continue
+            g = root[view]
+            try:
+                views[view] = ViewData(video=g["video"][()].transpose(0, 2, 3, 1), points=g["points"][()],
+                                       tracks=g["tracks"][()], vis=g["vis"][()], seg=g["seg"][()] if "seg" in g else None)
+            except OSError as e:  # a chunk that cannot be decompressed: truncated or damaged file
+                raise DatasetError(f"{path}: cannot read '/root/{view}' ({e}); the file is damaged") from None
+        return EpisodeData(
+            task=str(a["task"]), kind=str(a["kind"]), seed=int(a.get("seed", -1)), proprio=root["proprio"][()],
+            success=root["success"][()], views=views, actions=root["actions"][()] if "actions" in root else None,
+            task_id=int(a.get("task_id", 0)), task_emb=root["task_emb"][()] if "task_emb" in root else None,
+            point_groups=json.loads(a.get("point_groups", "[]")), body_names=json.loads(a.get("body_names", "[]")),
+            flow_horizon=int(a["flow_horizon"]),
+        )
+
+
+def episode_files(folder: str | Path) -> list[Path]:
+    """Finished episode files of a dataset folder, in collection order (temporary files are not episodes)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DatasetError(f"{folder}: no such dataset folder")
+    return sorted(p for p in folder.glob("*.h5") if not p.name.endswith(TMP_SUFFIX))

@@ -1,0 +1,22 @@
+"""On-disk episode format: one HDF5 file per episode, in ATM's layout plus flow labels for every step.
+
+    /root                      attrs: schema_version, task, task_id, kind ("videos" | "demos"), seed,
+                               num_steps, image_size, flow_horizon, success (episode-level, evaluation only),
+                               point_groups (JSON [[name, count], ...] of the third-person query points),
+                               body_names (JSON, segmentation id -> body name)
+    /root/actions              (T, A) float32            demos only: videos carry no actions
+    /root/proprio              (T, P) float32            end-effector pose (7) + finger opening (1)
+    /root/success              (T,) bool                 per step, for evaluation only
+    /root/task_emb             (E,) float32              one-hot task id over the task registry
+    /root/<view>/video         (T, 3, H, W) uint8        view in {"third", "wrist"}
+    /root/<view>/points        (T, N, 2) float32         query points sampled at t, in [0, 1] (x / W, y / H)
+    /root/<view>/tracks        (T, H_f + 1, N, 2) float32  their positions at t, t+1, ..., t+H_f, in [0, 1]
+    /root/<view>/vis           (T, H_f + 1, N) bool      visibility of each position
+    /root/third/seg            (T, H, W) uint8           segmentation ids of the third-person view
+
+T counts steps (observation t is what the actor saw before action t); positions past the last frame repeat
+the last frame. H_f = 16.
+"""
+SCHEMA_VERSION = 1
+VIEW_KEYS = ("video", "points", "tracks", "vis")
+REQUIRED_ROOT_ATTRS = ("schema_version", "task", "kind", "num_steps", "image_size", "flow_horizon")
