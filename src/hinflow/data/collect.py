@@ -77,11 +77,15 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     if manifest and (manifest.get("task"), manifest.get("kind")) != (spec.name, kind):
         raise HinflowError(f"{out} holds {manifest.get('kind')} of {manifest.get('task')}, not {kind} of {spec.name}")
+    seeds = []
     for p in existing:  # a damaged final-named file cannot come from our atomic writer: stop and say so
-        open_episode(p).close()
-    base = DEFAULT_BASE_SEED[kind] if seed is None else seed
-    manifest = {"task": spec.name, "kind": kind, "base_seed": manifest.get("base_seed", base),
-                "attempts": manifest.get("attempts", len(existing)), "successes": manifest.get("successes", len(existing)),
+        with open_episode(p) as f:
+            seeds.append(int(f["root"].attrs["seed"]))
+    base = manifest.get("base_seed", DEFAULT_BASE_SEED[kind] if seed is None else seed)
+    # A kill between an episode's rename and the manifest update leaves the manifest one attempt behind.
+    attempts = max([manifest.get("attempts", 0)] + [s - base + 1 for s in seeds])
+    manifest = {"task": spec.name, "kind": kind, "base_seed": base,
+                "attempts": attempts, "successes": max(manifest.get("successes", 0), len(existing)),
                 "written": len(existing),
                 "image_size": image_size, "action_noise": action_noise, "keep_failures": keep_failures}
 

@@ -1,0 +1,71 @@
+"""The paper's augmentation, batched in torch: colour jitter and a random shift that moves the flows with the image.
+
+Applied per sample with probability p (paper: 0.9). A sample's frames (frame stack) share one shift and one
+jitter, and its flows move by exactly the shift, so "where the point is" stays true after augmenting.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+
+@dataclass
+class AugmentConfig:
+    p: float = 0.9
+    max_shift: int = 8  # pixels at the training resolution's scale of 128 px (scaled to the actual size)
+    jitter: float = 0.3  # brightness, contrast and saturation factors drawn from [1 - j, 1 + j]
+    enabled: bool = True
+
+
+def random_shift(images: torch.Tensor, tracks: list[torch.Tensor], shift_px: torch.Tensor):
+    """Shift each sample's images by integer pixels `shift_px` (B, 2) = (dx, dy), edges replicated.
+
+    images (B, ..., C, H, W); tracks: tensors (B, ..., 2) in [0, 1] (x / W, y / H), moved by (dx / W, dy / H).
+    Content at (x, y) moves to (x + dx, y + dy).
+    """
+    B = images.shape[0]
+    H, W = images.shape[-2:]
+    pad = int(shift_px.abs().max().item()) if B else 0
+    if pad == 0:
+        return images, tracks
+    flat = images.reshape(B, -1, H, W)
+    padded = F.pad(flat, (pad, pad, pad, pad), mode="replicate")
+    out = torch.empty_like(flat)
+    for b in range(B):
+        dx, dy = int(shift_px[b, 0]), int(shift_px[b, 1])
+        out[b] = padded[b, :, pad - dy : pad - dy + H, pad - dx : pad - dx + W]
+    scale = torch.tensor([W, H], dtype=torch.float32, device=images.device)
+    moved = []
+    for t in tracks:
+        s = (shift_px.to(t.dtype) / scale).reshape((B,) + (1,) * (t.dim() - 2) + (2,))
+        moved.append(t + s)
+    return out.reshape(images.shape), moved
+
+
+def colour_jitter(images: torch.Tensor, factors: torch.Tensor) -> torch.Tensor:
+    """images (B, ..., 3, H, W) in [0, 1]; factors (B, 3) = brightness, contrast, saturation multipliers."""
+    B = images.shape[0]
+    shape = (B,) + (1,) * (images.dim() - 1)
+    x = images * factors[:, 0].reshape(shape)
+    mean = x.mean(dim=(-1, -2, -3), keepdim=True)
+    x = (x - mean) * factors[:, 1].reshape(shape) + mean
+    grey = (0.299 * x[..., 0:1, :, :] + 0.587 * x[..., 1:2, :, :] + 0.114 * x[..., 2:3, :, :])
+    x = (x - grey) * factors[:, 2].reshape(shape) + grey
+    return x.clamp(0, 1)
+
+
+def augment(images: torch.Tensor, tracks: list[torch.Tensor], cfg: AugmentConfig, gen: torch.Generator | None = None):
+    """Augment one view of a batch: images (B, ..., 3, H, W) float in [0, 1]; tracks (B, ..., 2) in [0, 1]."""
+    if not cfg.enabled or images.shape[0] == 0:
+        return images, tracks
+    B = images.shape[0]
+    W = images.shape[-1]
+    on = torch.rand(B, generator=gen) < cfg.p
+    max_shift = max(1, round(cfg.max_shift * W / 128))
+    shift = torch.randint(-max_shift, max_shift + 1, (B, 2), generator=gen) * on[:, None]
+    factors = 1 + (torch.rand(B, 3, generator=gen) * 2 - 1) * cfg.jitter
+    factors = torch.where(on[:, None], factors, torch.ones_like(factors))
+    images, tracks = random_shift(images, tracks, shift)
+    return colour_jitter(images, factors.to(images.dtype)), tracks

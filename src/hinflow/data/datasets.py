@@ -1,0 +1,114 @@
+"""Torch datasets over episode files (or in-memory episodes): one for the planner, one for the policy.
+
+Episodes are held in memory as uint8 (resized once at load to the model's resolution); tracks are in [0, 1]
+and so do not depend on the resolution. Augmentation is applied per batch on the training side
+(hinflow.data.augment), where it is vectorised.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import cv2
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from hinflow.data.hdf5 import EpisodeData, episode_files, read_episode
+
+VIEW_ORDER = ("third", "wrist")
+
+
+def _resize_video(video: np.ndarray, size: int) -> np.ndarray:
+    if video.shape[1] == size:
+        return video
+    return np.stack([cv2.resize(f, (size, size), interpolation=cv2.INTER_AREA) for f in video])
+
+
+def load_episodes(sources: Sequence[str | Path | EpisodeData] | str | Path, image_size: int | None = None,
+                  max_episodes: int | None = None) -> list[EpisodeData]:
+    """Read a dataset folder, a list of files, or pass in-memory episodes through; resize videos to image_size."""
+    if isinstance(sources, (str, Path)):
+        sources = episode_files(sources)
+    eps = []
+    for s in list(sources)[:max_episodes]:
+        ep = s if isinstance(s, EpisodeData) else read_episode(s)
+        if image_size is not None:
+            for v in ep.views.values():
+                v.video = _resize_video(v.video, image_size)
+        eps.append(ep)
+    return eps
+
+
+class PlannerDataset(Dataset):
+    """Items: one view of one step.
+
+    image (3, H, W) uint8; points (N, 2) query points in [0, 1]; tracks (H_f, N, 2) their next H_f positions;
+    vis (H_f, N) bool; task_id () long; view_id () long (0 third, 1 wrist).
+    """
+
+    def __init__(self, episodes: list[EpisodeData], views: Sequence[str] = VIEW_ORDER):
+        self.episodes = episodes
+        self.views = list(views)
+        self.index = [(e, t, v) for e, ep in enumerate(episodes) for v in range(len(self.views))
+                      for t in range(ep.num_steps)]
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, i: int) -> dict:
+        e, t, v = self.index[i]
+        ep = self.episodes[e]
+        vd = ep.views[self.views[v]]
+        return {
+            "image": torch.from_numpy(vd.video[t].transpose(2, 0, 1).copy()),
+            "points": torch.from_numpy(vd.tracks[t, 0].astype(np.float32)),
+            "tracks": torch.from_numpy(vd.tracks[t, 1:].astype(np.float32)),
+            "vis": torch.from_numpy(vd.vis[t, 1:].copy()),
+            "task_id": torch.tensor(ep.task_id, dtype=torch.long),
+            "view_id": torch.tensor(VIEW_ORDER.index(self.views[v]), dtype=torch.long),
+        }
+
+
+class PolicyDataset(Dataset):
+    """Items: one step of an action-labelled episode.
+
+    images (V, F, 3, H, W) uint8 for frames t-F+1..t (repeating frame 0 before the start);
+    proprio (F, P); flows (V, L + 1, N, 2) in [0, 1]: the query points at t and their next L positions
+    (L = flow_len, paper: 8 of the 16); flow_vis (V, L + 1, N); actions (K, A) for t..t+K-1 (K = chunk,
+    paper: 5), padded past the end with the last action, which is where the robot stays; action_mask (K,).
+    """
+
+    def __init__(self, episodes: list[EpisodeData], frame_stack: int = 2, flow_len: int = 8, chunk: int = 5,
+                 views: Sequence[str] = VIEW_ORDER):
+        for ep in episodes:
+            if ep.actions is None:
+                raise ValueError(f"episode of {ep.task} (seed {ep.seed}) has no actions: the policy needs demos")
+            if flow_len > ep.flow_horizon:
+                raise ValueError(f"flow_len {flow_len} exceeds the stored flow horizon {ep.flow_horizon}")
+        self.episodes, self.frame_stack, self.flow_len, self.chunk = episodes, frame_stack, flow_len, chunk
+        self.views = list(views)
+        self.index = [(e, t) for e, ep in enumerate(episodes) for t in range(ep.num_steps)]
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, i: int) -> dict:
+        e, t = self.index[i]
+        ep = self.episodes[e]
+        T = ep.num_steps
+        frames = np.clip(np.arange(t - self.frame_stack + 1, t + 1), 0, None)
+        steps = np.arange(t, t + self.chunk)
+        mask = steps < T
+        steps = np.minimum(steps, T - 1)
+        L = self.flow_len + 1
+        vds = [ep.views[v] for v in self.views]
+        return {
+            "images": torch.from_numpy(np.stack([vd.video[frames].transpose(0, 3, 1, 2) for vd in vds])),
+            "proprio": torch.from_numpy(ep.proprio[frames].astype(np.float32)),
+            "flows": torch.from_numpy(np.stack([vd.tracks[t, :L] for vd in vds]).astype(np.float32)),
+            "flow_vis": torch.from_numpy(np.stack([vd.vis[t, :L] for vd in vds])),
+            "actions": torch.from_numpy(ep.actions[steps].astype(np.float32)),
+            "action_mask": torch.from_numpy(mask),
+            "task_id": torch.tensor(ep.task_id, dtype=torch.long),
+        }

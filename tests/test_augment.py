@@ -1,0 +1,57 @@
+import numpy as np
+import torch
+
+from hinflow.data.augment import AugmentConfig, augment, colour_jitter, random_shift
+
+
+def _dots(B=6, H=64):
+    """Black images with one white pixel each, and a track point at that pixel's centre."""
+    rng = np.random.default_rng(0)
+    img = torch.zeros(B, 2, 3, H, H)  # (B, frame stack, C, H, W)
+    pts = torch.zeros(B, 1, 2)
+    for b in range(B):
+        x, y = rng.integers(12, H - 12, 2)
+        img[b, :, :, y, x] = 1.0
+        pts[b, 0] = torch.tensor([(x + 0.5) / H, (y + 0.5) / H])
+    return img, pts
+
+
+def _where(img):
+    ys, xs = torch.nonzero(img[0] > 0.5, as_tuple=True)  # channel 0 of the first frame
+    return xs.float().mean() + 0.5, ys.float().mean() + 0.5
+
+
+def test_shift_moves_flows_with_image_both_signs():
+    img, pts = _dots()
+    H = img.shape[-1]
+    shift = torch.tensor([[3, -5], [-8, 2], [0, 7], [5, 5], [-1, -1], [8, -8]])
+    out, (moved,) = random_shift(img, [pts], shift)
+    for b in range(len(img)):
+        x, y = _where(out[b, 0])
+        assert abs(x - moved[b, 0, 0] * H) < 1e-4 and abs(y - moved[b, 0, 1] * H) < 1e-4
+        # and the dot really moved by the requested amount in the stated direction
+        x0, y0 = _where(img[b, 0])
+        assert (x - x0, y - y0) == (float(shift[b, 0]), float(shift[b, 1]))
+    torch.testing.assert_close(out[:, 0], out[:, 1])  # frames of a sample share the shift
+
+
+def test_full_augment_keeps_points_on_content():
+    img, pts = _dots(B=32)
+    H = img.shape[-1]
+    out, (moved,) = augment(img, [pts], AugmentConfig(p=1.0, max_shift=8, jitter=0.0), torch.Generator().manual_seed(0))
+    shifted = 0
+    for b in range(len(img)):
+        x, y = _where(out[b, 0])
+        assert abs(x - moved[b, 0, 0] * H) < 1e-4 and abs(y - moved[b, 0, 1] * H) < 1e-4
+        shifted += not torch.equal(moved[b], pts[b])
+    assert shifted > 20  # most samples actually moved
+
+
+def test_probability_zero_is_identity_and_jitter_bounded():
+    img, pts = _dots()
+    out, (moved,) = augment(img, [pts], AugmentConfig(p=0.0))
+    torch.testing.assert_close(out, img)
+    torch.testing.assert_close(moved, pts)
+    x = torch.rand(4, 3, 8, 8)
+    y = colour_jitter(x, torch.tensor([[1.3, 0.7, 1.2]] * 4))
+    assert y.min() >= 0 and y.max() <= 1 and not torch.allclose(x, y)

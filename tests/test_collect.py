@@ -1,0 +1,48 @@
+"""Collection survives being killed: finished episodes stay valid and --resume completes the set."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from hinflow.data.hdf5 import TMP_SUFFIX, episode_files, read_episode
+
+pytestmark = pytest.mark.sim
+
+
+def _collect(out, *extra):
+    return [sys.executable, "-m", "hinflow.cli", "collect", "--task", "maniskill/place-sphere", "--kind", "demos",
+            "--episodes", "4", "--image-size", "64", "--out", str(out), *extra]
+
+
+def test_killed_collection_resumes_to_requested_count(tmp_path):
+    out = tmp_path / "demos"
+    proc = subprocess.Popen(_collect(out), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 240
+    while time.time() < deadline and len(episode_files(out) if out.exists() else []) < 2:
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = episode_files(out)
+    assert 2 <= len(before) < 4, "the kill should land mid-collection"
+    for p in before:
+        read_episode(p)  # every file left behind is complete
+    (out / ("episode_00009" + TMP_SUFFIX)).write_bytes(b"half an episode")  # as if killed while writing
+
+    # Without --resume an existing dataset is never touched.
+    r = subprocess.run(_collect(out), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "pass --resume" in r.stderr
+
+    r = subprocess.run(_collect(out, "--resume"), capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    files = episode_files(out)
+    assert [p.name for p in files] == [f"episode_{i:05d}.h5" for i in range(4)]
+    assert not list(out.glob("*" + TMP_SUFFIX))
+    eps = [read_episode(p) for p in files]
+    assert len({e.seed for e in eps}) == 4  # resumed with fresh seeds, no duplicate episode
+    assert all(e.actions is not None and e.success.any() for e in eps)
+    m = json.loads((out / "collection.json").read_text())
+    assert m["written"] == 4 and m["attempts"] >= 4
