@@ -11,7 +11,8 @@ def _episode(kind="demos", T=7, N=5, H=32, seed=3):
                          points=rng.random((T, N, 2), dtype=np.float32),
                          tracks=rng.random((T, 17, N, 2), dtype=np.float32),
                          vis=rng.random((T, 17, N)) > 0.3,
-                         seg=rng.integers(0, 20, (T, H, H), dtype=np.uint8) if v == "third" else None)
+                         seg=rng.integers(0, 20, (T, H, H), dtype=np.uint8) if v == "third" else None,
+                         past=rng.random((T, N, 2), dtype=np.float32), past_vis=rng.random((T, N)) > 0.5)
              for v in ("third", "wrist")}
     return EpisodeData(task="maniskill/place-sphere", kind=kind, seed=seed, proprio=rng.random((T, 8), dtype=np.float32),
                        success=rng.random(T) > 0.5, views=views,
@@ -31,7 +32,7 @@ def test_round_trip_is_exact(tmp_path, kind):
     else:
         assert back.actions is None
     for view, v in ep.views.items():
-        for key in ("video", "points", "tracks", "vis", "seg"):
+        for key in ("video", "points", "tracks", "vis", "seg", "past", "past_vis"):
             a, b = getattr(v, key), getattr(back.views[view], key)
             if a is None:
                 assert b is None

@@ -34,6 +34,8 @@ def episode_data(ep, spec, body_names, flows, kind: str, image_size: int) -> Epi
             points=fl.points[:T] / image_size,
             tracks=fl.tracks[:T] / image_size,
             vis=fl.visible[:T],
+            past=fl.past[:T] / image_size,
+            past_vis=fl.past_visible[:T],
             seg=np.stack([o["seg"][view] for o in obs]).astype(np.uint8) if view == "third" else None,
         )
     return EpisodeData(

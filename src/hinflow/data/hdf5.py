@@ -31,6 +31,8 @@ class ViewData:
     tracks: np.ndarray  # (T, H_f + 1, N, 2) [0, 1]
     vis: np.ndarray  # (T, H_f + 1, N) bool
     seg: np.ndarray | None = None  # (T, H, W)
+    past: np.ndarray | None = None  # (T, N, 2) [0, 1]: positions at t - 1 of the points queried at t
+    past_vis: np.ndarray | None = None  # (T, N) bool
 
 
 @dataclass
@@ -86,6 +88,9 @@ def write_episode(path: str | Path, ep: EpisodeData) -> Path:
             g.create_dataset("vis", data=np.asarray(v.vis, bool), **comp)
             if v.seg is not None:
                 g.create_dataset("seg", data=np.asarray(v.seg, np.uint8), **comp)
+            if v.past is not None:
+                g.create_dataset("past", data=np.asarray(v.past, np.float32), **comp)
+                g.create_dataset("past_vis", data=np.asarray(v.past_vis, bool), **comp)
     os.replace(tmp, path)
     return path
 
@@ -131,6 +136,10 @@ def open_episode(path: str | Path) -> h5py.File:
     return f
 
 
+def _opt(group, key):
+    return group[key][()] if key in group else None
+
+
 def read_episode(path: str | Path) -> EpisodeData:
     with open_episode(path) as f:
         root = f["root"]
@@ -142,7 +151,8 @@ def read_episode(path: str | Path) -> EpisodeData:
             g = root[view]
             try:
                 views[view] = ViewData(video=g["video"][()].transpose(0, 2, 3, 1), points=g["points"][()],
-                                       tracks=g["tracks"][()], vis=g["vis"][()], seg=g["seg"][()] if "seg" in g else None)
+                                       tracks=g["tracks"][()], vis=g["vis"][()], seg=_opt(g, "seg"),
+                                       past=_opt(g, "past"), past_vis=_opt(g, "past_vis"))
             except OSError as e:  # a chunk that cannot be decompressed: truncated or damaged file
                 raise DatasetError(f"{path}: cannot read '/root/{view}' ({e}); the file is damaged") from None
         return EpisodeData(

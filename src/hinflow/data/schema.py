@@ -12,6 +12,8 @@
     /root/<view>/points        (T, N, 2) float32         query points sampled at t, in [0, 1] (x / W, y / H)
     /root/<view>/tracks        (T, H_f + 1, N, 2) float32  their positions at t, t+1, ..., t+H_f, in [0, 1]
     /root/<view>/vis           (T, H_f + 1, N) bool      visibility of each position
+    /root/<view>/past          (T, N, 2) float32         where the points queried at t were at t - 1 (optional)
+    /root/<view>/past_vis      (T, N) bool               (optional; velocity baselines use these)
     /root/third/seg            (T, H, W) uint8           segmentation ids of the third-person view
 
 T counts steps (observation t is what the actor saw before action t); positions past the last frame repeat

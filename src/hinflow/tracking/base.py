@@ -55,20 +55,22 @@ class Clip:
 class Tracker(Protocol):
     """Tracks query points forward through a clip.
 
-    track(clip, t0 (Q,) int, queries (Q, N, 2) pixels at frame t0[q], horizon H)
-      -> tracks (Q, H + 1, N, 2) pixels (index 0 = the query itself), visible (Q, H + 1, N) bool.
-    Frames past the end of the clip repeat the last frame (the scene holds still after the episode ends).
+    track(clip, t0 (Q,) int, queries (Q, N, 2) pixels at frame t0[q], horizon H, offsets=None)
+      -> tracks (Q, K, N, 2) pixels, visible (Q, K, N) bool, at frames t0 + offsets; offsets default to
+      0, 1, ..., H (so index 0 is the query itself). Negative offsets look back in time.
+    Frames past either end of the clip repeat the end frame (the scene holds still outside the episode).
     """
 
     name: str
 
-    def track(self, clip: Clip, t0: np.ndarray, queries: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    def track(self, clip: Clip, t0: np.ndarray, queries: np.ndarray, horizon: int,
+              offsets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         ...
 
 
-def future_frames(t0: np.ndarray, horizon: int, length: int) -> np.ndarray:
-    """(Q, H + 1) frame index of each step, clamped to the last frame."""
-    return np.minimum(np.asarray(t0)[:, None] + np.arange(horizon + 1)[None], length - 1)
+def frames_at(t0: np.ndarray, offsets: np.ndarray, length: int) -> np.ndarray:
+    """(Q, K) frame index t0 + offset, clamped to the clip (the scene holds still outside it)."""
+    return np.clip(np.asarray(t0)[:, None] + np.asarray(offsets)[None], 0, length - 1)
 
 
 class TrackerInputError(HinflowError, ValueError):

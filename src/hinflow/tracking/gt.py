@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hinflow.tracking.base import Clip, TrackerInputError, future_frames
+from hinflow.tracking.base import Clip, TrackerInputError, frames_at
 from hinflow.tracking.geometry import backproject, invert, pixel_index, project, transform
 
 
@@ -26,7 +26,8 @@ class GroundTruthTracker:
         self.depth_tol_rel = depth_tol_rel
         self.check_segmentation = check_segmentation
 
-    def track(self, clip: Clip, t0: np.ndarray, queries: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    def track(self, clip: Clip, t0: np.ndarray, queries: np.ndarray, horizon: int,
+              offsets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         missing = [k for k in ("depth", "seg", "K", "E", "body_poses") if getattr(clip, k) is None]
         if missing:
             raise TrackerInputError(
@@ -48,7 +49,8 @@ class GroundTruthTracker:
         local = transform(to_body, world0)
         valid = inside0 & (z0 > 0)
 
-        frames = future_frames(t0, horizon, T)  # (Q, H+1)
+        offsets = np.arange(horizon + 1) if offsets is None else np.asarray(offsets)
+        frames = frames_at(t0, offsets, T)  # (Q, K)
         poses = clip.body_poses[frames[:, :, None], body[:, None, :]].astype(np.float64)  # (Q, H+1, N, 4, 4)
         world = transform(poses, local[:, None])  # (Q, H+1, N, 3)
         uv, z = project(world, clip.K[frames], clip.E[frames])  # (Q, H+1, N, 2), (Q, H+1, N)
@@ -61,5 +63,5 @@ class GroundTruthTracker:
         visible &= valid[:, None]
         # Points with no depth at the query (nothing hit) cannot be lifted: they stay where they were asked.
         uv = np.where(valid[:, None, :, None], uv, queries[:, None])
-        uv[:, 0] = queries  # step 0 is the query itself, exactly
+        uv[:, offsets == 0] = queries[:, None]  # the query frame gives back the query exactly
         return uv.astype(np.float32), visible

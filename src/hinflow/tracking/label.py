@@ -16,6 +16,8 @@ class ViewFlows:
     points: np.ndarray  # (T, N, 2) query pixels at each step
     tracks: np.ndarray  # (T, H + 1, N, 2) pixels; tracks[t, 0] == points[t]
     visible: np.ndarray  # (T, H + 1, N) bool
+    past: np.ndarray  # (T, N, 2) pixels: where the points queried at t were at t - 1 (for velocity baselines)
+    past_visible: np.ndarray  # (T, N) bool
 
 
 def default_samplers(spec, body_names, image_size: int) -> dict[str, PointSampler]:
@@ -28,7 +30,8 @@ def label_clip(clip: Clip, sampler: PointSampler, tracker: Tracker, rng: np.rand
     T = len(clip)
     points = sample_frames(sampler, clip.seg, T, rng)
     tracks, visible = tracker.track(clip, np.arange(T), points, horizon)
-    return ViewFlows(points, tracks, visible)
+    past, past_visible = tracker.track(clip, np.arange(T), points, 1, offsets=np.array([-1]))
+    return ViewFlows(points, tracks, visible, past[:, 0], past_visible[:, 0])
 
 
 def label_episode(observations, samplers: dict[str, PointSampler], tracker: Tracker, rng: np.random.Generator,

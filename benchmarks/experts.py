@@ -1,0 +1,51 @@
+"""Scripted-expert success over fixed seeds, with both cameras rendered (the cost collection pays).
+
+Success = the task's success flag at any step of the episode (the expert then holds still).
+Usage: python benchmarks/experts.py [--episodes 50] [--tasks ...]   -> benchmarks/results/experts.json
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from _common import write
+
+
+def bench(task: str, episodes: int, diverse: bool) -> dict:
+    from hinflow.data.collect import SETTLE_STEPS
+    from hinflow.envs import make_env
+    from hinflow.envs.rollout import run_episode
+    from hinflow.experts import make_expert
+
+    env = make_env(task)
+    ok, steps, lengths, t0 = [], 0, [], time.perf_counter()
+    for seed in range(episodes):
+        rng = np.random.default_rng(seed)
+        h = {"n": 0}
+        ep = run_episode(env, lambda o: h["e"].act(), seed,
+                         on_reset=lambda o: h.update(e=make_expert(task, env, rng, diverse=diverse)),
+                         stop_when=lambda ep: (h.__setitem__("n", h["n"] + h["e"].done) or h["n"] > SETTLE_STEPS))
+        ok.append(ep.succeeded)
+        steps += len(ep)
+        if ep.succeeded:
+            lengths.append(int(np.argmax(ep.success)) + 1)
+    wall = time.perf_counter() - t0
+    env.close()
+    return {"success_rate": float(np.mean(ok)), "episodes": episodes, "seeds": f"0..{episodes - 1}",
+            "failed_seeds": [i for i, s in enumerate(ok) if not s], "steps_per_s": steps / wall,
+            "mean_steps_to_success": float(np.mean(lengths)) if lengths else None, "diverse": diverse}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--episodes", type=int, default=50)
+    p.add_argument("--tasks", nargs="*", default=["maniskill/place-sphere", "maniskill/pull-cube-tool", "maniskill/poke-cube"])
+    p.add_argument("--diverse", action="store_true", help="the randomised expert used for video collection")
+    args = p.parse_args()
+    write("experts" + ("_diverse" if args.diverse else ""), {t: bench(t, args.episodes, args.diverse) for t in args.tasks})
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,56 @@
+"""Planner accuracy on held-out videos against two reference predictors.
+
+Errors are in pixels at 128 px (the paper's resolution), over visible positions, at future steps 4, 8, 16:
+mean error and the fraction within 4 px. References: zero motion (every point stays put) and constant velocity
+(each point keeps its last one-step displacement, from where it was at t - 1).
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader
+
+STEPS = (4, 8, 16)
+EVAL_PX = 128
+
+
+def _metrics(pred: np.ndarray, gt: np.ndarray, vis: np.ndarray) -> dict:
+    """pred, gt (M, H, N, 2) in [0, 1]; vis (M, H, N)."""
+    err = np.linalg.norm(pred - gt, axis=-1) * EVAL_PX
+    out = {}
+    for s in STEPS:
+        e = err[:, s - 1][vis[:, s - 1]]
+        out[f"px_err_at_{s}"] = float(e.mean())
+        out[f"within_4px_at_{s}"] = float((e < 4).mean())
+    return out
+
+
+@torch.no_grad()
+def evaluate_planner(model, dataset, batch_size: int = 256) -> dict:
+    """dataset: PlannerDataset (held-out episodes). Returns {"planner": {...}, "zero_motion": ..., "constant_velocity": ...}."""
+    model.eval()
+    preds, gts, vis, queries = [], [], [], []
+    for b in DataLoader(dataset, batch_size=batch_size, shuffle=False):
+        preds.append(model.predict(b["image"], b["points"], b["task_id"], b["view_id"]).numpy())
+        gts.append(b["tracks"].numpy())
+        vis.append(b["vis"].numpy())
+        queries.append(b["points"].numpy())
+    pred, gt, vis, q = map(np.concatenate, (preds, gts, vis, queries))
+    H = gt.shape[1]
+    past, past_ok = _past_positions(dataset)
+    velocity = np.where(past_ok[..., None], q - past, 0.0)
+    const_vel = q[:, None] + np.arange(1, H + 1)[None, :, None, None] * velocity[:, None]
+    zero = np.repeat(q[:, None], H, 1)
+    return {"planner": _metrics(pred, gt, vis), "zero_motion": _metrics(zero, gt, vis),
+            "constant_velocity": _metrics(const_vel, gt, vis), "items": int(len(gt)), "visible_fraction": float(vis.mean())}
+
+
+def _past_positions(dataset) -> tuple[np.ndarray, np.ndarray]:
+    past, ok = [], []
+    for e, t, v in dataset.index:
+        vd = dataset.episodes[e].views[dataset.views[v]]
+        if vd.past is None:
+            raise ValueError("the constant-velocity reference needs '/root/<view>/past' in the episodes")
+        past.append(vd.past[t])
+        ok.append(vd.past_vis[t] & vd.vis[t, 0])
+    return np.stack(past), np.stack(ok)

@@ -1,0 +1,108 @@
+"""Train the flow planner on action-free videos (CleanRL-style: one loop, top to bottom)."""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hinflow.data.augment import AugmentConfig, augment
+from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
+
+
+@dataclass
+class TrainPlannerConfig:
+    data: tuple[Path, ...] = (Path("runs/data/place-sphere/videos"),)  # folders of video episodes
+    out: Path = Path("runs/planner")
+    steps: int = 4000
+    batch_size: int = 32
+    lr: float = 5e-4
+    weight_decay: float = 1e-4
+    warmup: int = 100
+    grad_clip: float = 10.0
+    val_fraction: float = 0.1  # episodes held out for the accuracy table
+    max_episodes: int | None = None
+    log_every: int = 50
+    seed: int = 0
+    threads: int = 2
+    model: PlannerConfig = field(default_factory=PlannerConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    progress: bool = True
+
+
+def split_episodes(files: list, val_fraction: float, seed: int):
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(len(files))
+    n_val = max(1, int(round(val_fraction * len(files)))) if len(files) > 1 else 0
+    return [files[i] for i in sorted(order[n_val:])], [files[i] for i in sorted(order[:n_val])]
+
+
+def load_planner(path) -> TrackTransformer:
+    from hinflow.runlog import load_checkpoint
+
+    ckpt = load_checkpoint(path, "planner")
+    model = TrackTransformer(PlannerConfig(**ckpt["config"]))
+    model.load_state_dict(ckpt["state_dict"])
+    return model.eval()
+
+
+def train_planner(cfg: TrainPlannerConfig) -> dict:
+    from torch.utils.data import DataLoader, RandomSampler
+    from tqdm import tqdm
+
+    from hinflow.data.datasets import PlannerDataset, load_episodes
+    from hinflow.data.hdf5 import episode_files
+    from hinflow.planner.evaluate import evaluate_planner
+    from hinflow.runlog import RunLogger, save_checkpoint
+    from hinflow.tasks import TASKS
+
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    files = [p for folder in cfg.data for p in episode_files(folder)][: cfg.max_episodes]
+    train_files, val_files = split_episodes(files, cfg.val_fraction, cfg.seed)
+    train_eps = load_episodes(train_files, cfg.model.image_size)
+    val_eps = load_episodes(val_files, cfg.model.image_size)
+    cfg.model.num_tasks = max(cfg.model.num_tasks, len(TASKS))
+    model = TrackTransformer(cfg.model)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: min(1.0, (s + 1) / cfg.warmup) * 0.5 * (1 + np.cos(np.pi * min(s, cfg.steps) / cfg.steps)))
+    train_ds = PlannerDataset(train_eps)
+    loader = DataLoader(train_ds, batch_size=cfg.batch_size, drop_last=True,
+                        sampler=RandomSampler(train_ds, replacement=True, num_samples=cfg.steps * cfg.batch_size,
+                                              generator=torch.Generator().manual_seed(cfg.seed)))
+    log = RunLogger(cfg.out)
+    gen = torch.Generator().manual_seed(cfg.seed + 1)
+    t0 = time.perf_counter()
+    model.train()
+    bar = tqdm(loader, total=cfg.steps, desc="train planner", unit="step", disable=not cfg.progress)
+    for step, batch in enumerate(bar, start=1):
+        img = batch["image"].float() / 255.0
+        img, (pts, trk) = augment(img, [batch["points"], batch["tracks"]], cfg.augment, gen)
+        batch.update(image=img, points=pts, tracks=trk)
+        loss, info = model.loss(batch)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+        opt.step()
+        sched.step()
+        if step % cfg.log_every == 0 or step == cfg.steps:
+            log.scalars({"total": loss.item(), "track": info["track"], "image": info["image"]}, step, "losses/")
+            log.scalars({"lr": sched.get_last_lr()[0], "updates_per_s": step / (time.perf_counter() - t0)}, step, "charts/")
+            bar.set_postfix(track_px=f"{np.sqrt(info['track']) * 128:.2f}")
+    train_s = time.perf_counter() - t0
+    ckpt = save_checkpoint(cfg.out / "planner.pt", {"kind": "planner", "config": asdict(cfg.model),
+                                                    "state_dict": model.state_dict(), "step": cfg.steps})
+    result = {"train_s": train_s, "s_per_update": train_s / cfg.steps, "steps": cfg.steps,
+              "train_episodes": len(train_files), "val_episodes": len(val_files), "checkpoint": str(ckpt)}
+    if val_eps:
+        result["eval"] = evaluate_planner(model, PlannerDataset(val_eps))
+        for name, m in result["eval"].items():
+            if isinstance(m, dict):
+                log.scalars(m, cfg.steps, f"eval/{name}/")
+    log.close()
+    (cfg.out / "planner_eval.json").write_text(json.dumps(result, indent=2) + "\n")
+    return result

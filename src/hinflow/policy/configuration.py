@@ -1,0 +1,37 @@
+"""Flow-conditioned policy configuration. Defaults are the CPU size; `paper()` is the paper's."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class PolicyConfig:
+    image_size: int = 64
+    views: int = 2
+    frame_stack: int = 2
+    proprio_dim: int = 8
+    action_dim: int = 4
+    chunk: int = 5  # action chunk (paper: 5)
+    flow_len: int = 8  # future flow steps the head reads (paper: 8 of the planner's 16)
+    points_per_view: int = 32
+    use_flows: bool = True  # False = plain BC (flows zeroed in training and acting)
+    encoder: str = "conv"  # "conv": strided-conv stem (CPU); "patch": ViT patch embedding (paper)
+    patch_size: int = 16  # for encoder="patch"
+    conv_channels: int = 32
+    dim: int = 64
+    spatial_depth: int = 2
+    temporal_depth: int = 1
+    heads: int = 4
+    head_hidden: int = 256
+    dropout: float = 0.0
+    ensemble_m: float = 0.01  # temporal ensemble weights exp(-m * i), i = 0 for the oldest prediction
+
+    @classmethod
+    def paper(cls) -> "PolicyConfig":
+        """ViLT-style policy of the paper/ATM: 128 px, patch 16, dim 128, 7 spatial + 4 temporal layers."""
+        return cls(image_size=128, encoder="patch", patch_size=16, dim=128, spatial_depth=7, temporal_depth=4,
+                   heads=8, head_hidden=1024)
+
+    @property
+    def flow_positions(self) -> int:
+        return self.flow_len + 1  # the query position plus flow_len future positions

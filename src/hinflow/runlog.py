@@ -1,0 +1,68 @@
+"""Run logging: TensorBoard scalars (grouped `charts/`, `losses/`, `eval/`) mirrored to a long-format CSV,
+and atomic torch checkpoints."""
+from __future__ import annotations
+
+import csv
+import os
+from pathlib import Path
+
+import torch
+
+
+class RunLogger:
+    def __init__(self, out_dir: str | Path, tensorboard: bool = True):
+        self.dir = Path(out_dir)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self._csv_path = self.dir / "metrics.csv"
+        new = not self._csv_path.exists()
+        self._csv = open(self._csv_path, "a", newline="")
+        self._w = csv.writer(self._csv)
+        if new:
+            self._w.writerow(["step", "tag", "value"])
+        self.tb = None
+        if tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.tb = SummaryWriter(str(self.dir / "tb"))
+
+    def scalar(self, tag: str, value: float, step: int) -> None:
+        value = float(value)
+        self._w.writerow([step, tag, value])
+        if self.tb is not None:
+            self.tb.add_scalar(tag, value, step)
+
+    def scalars(self, values: dict, step: int, prefix: str = "") -> None:
+        for k, v in values.items():
+            self.scalar(prefix + k, v, step)
+        self._csv.flush()
+
+    def close(self) -> None:
+        self._csv.close()
+        if self.tb is not None:
+            self.tb.close()
+
+
+def save_checkpoint(path: str | Path, payload: dict) -> Path:
+    """Write atomically: a crash mid-save never leaves a truncated checkpoint under the final name."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(payload, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def load_checkpoint(path: str | Path, kind: str) -> dict:
+    from hinflow.errors import HinflowError
+
+    path = Path(path)
+    if not path.exists():
+        raise HinflowError(f"{path}: no such checkpoint")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:  # noqa: BLE001 - any unpickling failure means the same thing to the user
+        raise HinflowError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from None
+    if not isinstance(ckpt, dict) or ckpt.get("kind") != kind:
+        found = ckpt.get("kind") if isinstance(ckpt, dict) else type(ckpt).__name__
+        raise HinflowError(f"{path}: expected a {kind} checkpoint, found {found!r}")
+    return ckpt

@@ -1,0 +1,66 @@
+import numpy as np
+import torch
+
+from hinflow.data.datasets import PlannerDataset
+from hinflow.data.hdf5 import EpisodeData, ViewData
+from hinflow.planner.evaluate import evaluate_planner
+from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
+
+
+def _tiny(**kw):
+    return PlannerConfig(image_size=32, patch_size=8, dim=64, depth=2, heads=4, num_points=6, num_tasks=3, **kw)
+
+
+def _moving_square_episode(T=8, N=6, S=32, seed=0):
+    """A white square moving at constant velocity; query points on it; tracks follow it exactly."""
+    rng = np.random.default_rng(seed)
+    v = np.array([1.0, 0.5]) / S  # per frame, in [0, 1] units
+    video = np.zeros((T, S, S, 3), np.uint8)
+    pts = np.zeros((T, N, 2), np.float32)
+    for t in range(T):
+        x0, y0 = 4 + t * 1.0, 6 + t * 0.5
+        video[t, int(y0) : int(y0) + 6, int(x0) : int(x0) + 6] = 255
+        pts[t] = (np.array([x0, y0]) + rng.uniform(0, 6, (N, 2))) / S
+    tracks = pts[:, None] + np.arange(17)[None, :, None, None] * v
+    vis = np.ones((T, 17, N), bool)
+    vd = ViewData(video, pts, tracks.astype(np.float32), vis, past=pts - v, past_vis=np.ones((T, N), bool))
+    return EpisodeData("maniskill/place-sphere", "videos", 0, np.zeros((T, 8), np.float32), np.zeros(T, bool),
+                       {"third": vd}, task_id=1)
+
+
+def test_shapes_and_masking():
+    m = TrackTransformer(_tiny())
+    B = 3
+    img = torch.randint(0, 255, (B, 3, 32, 32), dtype=torch.uint8)
+    pts = torch.rand(B, 6, 2)
+    tracks, rec, mask = m(img, pts, torch.zeros(B, dtype=torch.long), torch.ones(B, dtype=torch.long), mask_ratio=0.5)
+    assert tracks.shape == (B, 16, 6, 2) and rec.shape == (B, 16, 3 * 64) and mask.shape == (B, 16)
+    assert 0 < mask.float().mean() < 1
+    # untrained: predicts no motion exactly (zero-initialised head)
+    torch.testing.assert_close(tracks, pts[:, None].expand(-1, 16, -1, -1))
+    # masking changes the input: with everything masked the image cannot matter
+    _, _, full = m(img, pts, torch.zeros(B, dtype=torch.long), torch.zeros(B, dtype=torch.long), mask_ratio=1.0)
+    assert full.all()
+
+
+def test_paper_config_is_the_papers():
+    c = PlannerConfig.paper()
+    assert (c.image_size, c.patch_size, c.track_patch, c.dim, c.depth, c.heads) == (128, 16, 4, 384, 8, 8)
+
+
+def test_tiny_planner_overfits_one_episode_below_1px():
+    torch.manual_seed(0)
+    ds = PlannerDataset([_moving_square_episode()], views=["third"])
+    m = TrackTransformer(_tiny(mask_ratio=0.0, lambda_image=0.0))
+    opt = torch.optim.Adam(m.parameters(), 1e-3)
+    batch = {k: torch.stack([ds[i][k] for i in range(len(ds))]) for k in ds[0]}
+    for _ in range(400):
+        loss, _ = m.loss(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    res = evaluate_planner(m, ds)
+    assert res["planner"]["px_err_at_16"] < 1.0, res
+    # the references are evaluated on the same data: constant velocity is exact here, zero motion is not
+    assert res["constant_velocity"]["px_err_at_16"] < 1e-3
+    assert res["zero_motion"]["px_err_at_16"] > 10
