@@ -38,7 +38,7 @@ def test_shift_moves_flows_with_image_both_signs():
 def test_full_augment_keeps_points_on_content():
     img, pts = _dots(B=32)
     H = img.shape[-1]
-    out, (moved,) = augment(img, [pts], AugmentConfig(p=1.0, max_shift=8, jitter=0.0), torch.Generator().manual_seed(0))
+    out, (moved,) = augment(img, [pts], AugmentConfig(aug_prob=1.0, aug_shift=8, aug_jitter=0.0), torch.Generator().manual_seed(0))
     shifted = 0
     for b in range(len(img)):
         x, y = _where(out[b, 0])
@@ -49,7 +49,7 @@ def test_full_augment_keeps_points_on_content():
 
 def test_probability_zero_is_identity_and_jitter_bounded():
     img, pts = _dots()
-    out, (moved,) = augment(img, [pts], AugmentConfig(p=0.0))
+    out, (moved,) = augment(img, [pts], AugmentConfig(aug_prob=0.0))
     torch.testing.assert_close(out, img)
     torch.testing.assert_close(moved, pts)
     x = torch.rand(4, 3, 8, 8)

@@ -10,10 +10,14 @@ from hinflow.errors import HinflowError
 from hinflow.commands.collect import Collect
 from hinflow.commands.dataset_info import DatasetInfo
 from hinflow.commands.show_flows import ShowFlows
+from hinflow.commands.train import Eval, Pretrain, TrainPlanner
 
 
 def main() -> None:
-    commands = {"collect": Collect, "dataset-info": DatasetInfo, "show-flows": ShowFlows}
+    commands = {
+        "collect": Collect, "dataset-info": DatasetInfo, "show-flows": ShowFlows,
+        "train-planner": TrainPlanner, "pretrain": Pretrain, "eval": Eval,
+    }
     cmd = tyro.extras.subcommand_cli_from_dict(commands, prog="hinflow", description=__doc__)
     try:
         cmd.run()

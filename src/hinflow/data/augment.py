@@ -13,10 +13,10 @@ import torch.nn.functional as F
 
 @dataclass
 class AugmentConfig:
-    p: float = 0.9
-    max_shift: int = 8  # pixels at the training resolution's scale of 128 px (scaled to the actual size)
-    jitter: float = 0.3  # brightness, contrast and saturation factors drawn from [1 - j, 1 + j]
-    enabled: bool = True
+    aug_prob: float = 0.9  # chance that a sample is augmented (paper: 0.9)
+    aug_shift: int = 8  # max random shift in pixels of a 128 px image (scaled to the actual size)
+    aug_jitter: float = 0.3  # brightness, contrast and saturation factors drawn from [1 - j, 1 + j]
+    augment: bool = True
 
 
 def random_shift(images: torch.Tensor, tracks: list[torch.Tensor], shift_px: torch.Tensor):
@@ -58,14 +58,14 @@ def colour_jitter(images: torch.Tensor, factors: torch.Tensor) -> torch.Tensor:
 
 def augment(images: torch.Tensor, tracks: list[torch.Tensor], cfg: AugmentConfig, gen: torch.Generator | None = None):
     """Augment one view of a batch: images (B, ..., 3, H, W) float in [0, 1]; tracks (B, ..., 2) in [0, 1]."""
-    if not cfg.enabled or images.shape[0] == 0:
+    if not cfg.augment or images.shape[0] == 0:
         return images, tracks
     B = images.shape[0]
     W = images.shape[-1]
-    on = torch.rand(B, generator=gen) < cfg.p
-    max_shift = max(1, round(cfg.max_shift * W / 128))
+    on = torch.rand(B, generator=gen) < cfg.aug_prob
+    max_shift = max(1, round(cfg.aug_shift * W / 128))
     shift = torch.randint(-max_shift, max_shift + 1, (B, 2), generator=gen) * on[:, None]
-    factors = 1 + (torch.rand(B, 3, generator=gen) * 2 - 1) * cfg.jitter
+    factors = 1 + (torch.rand(B, 3, generator=gen) * 2 - 1) * cfg.aug_jitter
     factors = torch.where(on[:, None], factors, torch.ones_like(factors))
     images, tracks = random_shift(images, tracks, shift)
     return colour_jitter(images, factors.to(images.dtype)), tracks

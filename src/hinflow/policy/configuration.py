@@ -3,18 +3,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import tyro
+
 
 @dataclass
 class PolicyConfig:
     image_size: int = 64
     views: int = 2
-    frame_stack: int = 2
+    frame_stack: tyro.conf.Suppress[int] = 2  # set by the method (see hinflow.algos.methods)
     proprio_dim: int = 8
     action_dim: int = 4
     chunk: int = 5  # action chunk (paper: 5)
-    flow_len: int = 8  # future flow steps the head reads (paper: 8 of the planner's 16)
-    points_per_view: int = 32
-    use_flows: bool = True  # False = plain BC (flows zeroed in training and acting)
+    flow_len: tyro.conf.Suppress[int] = 8  # future flow steps the head reads (paper: 8 of the planner's 16)
+    points_per_view: tyro.conf.Suppress[int] = 32  # read from the data
+    use_flows: tyro.conf.Suppress[bool] = True  # False = plain BC (flows zeroed in training and acting)
     encoder: str = "conv"  # "conv": strided-conv stem (CPU); "patch": ViT patch embedding (paper)
     patch_size: int = 16  # for encoder="patch"
     conv_channels: int = 32

@@ -1,0 +1,83 @@
+"""FlowActor: env observation -> action, the way the method acts at test time.
+
+Keeps the frame stack, samples query points (task-centric on the third-person view, grid on the wrist, or grid
+on both for ATM (grid)), asks the frozen planner for their next 16 positions, hands the first `flow_len` of
+them to the policy, and returns its temporally ensembled action. Optional Gaussian exploration noise is added
+for online rollouts.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import cv2
+import numpy as np
+import torch
+
+from hinflow.envs.base import VIEWS
+from hinflow.tracking.samplers import GridSampler, TaskCentricSampler
+
+
+def resize(img: np.ndarray, size: int) -> np.ndarray:
+    return img if img.shape[0] == size else cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA)
+
+
+def make_query_samplers(method, spec, body_names, image_size: int) -> dict:
+    third = GridSampler(image_size) if method.third_query == "grid" else TaskCentricSampler.from_task(spec, body_names)
+    return {"third": third, "wrist": GridSampler(image_size)}
+
+
+class FlowActor:
+    def __init__(self, policy, planner, samplers: dict, task_id: int, rng: np.random.Generator,
+                 noise_std: float = 0.0, env_image_size: int = 128):
+        self.policy, self.planner, self.samplers = policy.eval(), planner, samplers
+        self.cfg = policy.cfg
+        self.task_id = task_id
+        self.rng = rng
+        self.noise_std = noise_std
+        self.env_size = env_image_size
+        self.last_flows = None  # (V, L+1, N, 2) in [0, 1], for drawing
+        self.reset()
+
+    def reset(self) -> None:
+        self.frames = {v: deque(maxlen=self.cfg.frame_stack) for v in VIEWS}
+        self.proprio = deque(maxlen=self.cfg.frame_stack)
+        for s in self.samplers.values():
+            s.reset()
+        self.policy.reset()
+
+    def _push(self, obs) -> None:
+        for v in VIEWS:
+            img = resize(obs["rgb"][v], self.cfg.image_size)
+            while len(self.frames[v]) < self.cfg.frame_stack - 1:  # start of an episode: repeat the first frame
+                self.frames[v].append(img)
+            self.frames[v].append(img)
+        while len(self.proprio) < self.cfg.frame_stack - 1:
+            self.proprio.append(obs["proprio"])
+        self.proprio.append(obs["proprio"])
+
+    @torch.no_grad()
+    def plan(self, obs) -> np.ndarray:
+        """(V, L+1, N, 2) in [0, 1]: query points and the planner's first flow_len predicted positions."""
+        L = self.cfg.flow_len
+        pts = np.stack([self.samplers[v].sample(obs["seg"].get(v), self.rng) for v in VIEWS]) / self.env_size
+        if not self.cfg.use_flows or self.planner is None:
+            return np.zeros((len(VIEWS), L + 1, pts.shape[1], 2), np.float32)  # plain BC sees no flows
+        size = self.planner.cfg.image_size
+        img = torch.from_numpy(np.stack([resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS]))
+        pred = self.planner.predict(img, torch.from_numpy(pts).float(), torch.full((len(VIEWS),), self.task_id),
+                                    torch.arange(len(VIEWS))).numpy()
+        return np.concatenate([pts[:, None], pred[:, :L]], 1).astype(np.float32)
+
+    def __call__(self, obs) -> np.ndarray:
+        self._push(obs)
+        flows = self.plan(obs)
+        self.last_flows = flows
+        model_obs = {
+            "images": np.stack([np.stack(self.frames[v]).transpose(0, 3, 1, 2) for v in VIEWS]),
+            "proprio": np.stack(self.proprio).astype(np.float32),
+            "flows": flows,
+        }
+        a = self.policy.select_action(model_obs)
+        if self.noise_std > 0:
+            a = a + self.rng.normal(0, self.noise_std, a.shape).astype(np.float32)
+        return np.clip(a, -1, 1)

@@ -1,0 +1,132 @@
+"""Pretrain a (flow-conditioned) policy by behaviour cloning on the action-labelled demos.
+
+One loop, top to bottom: load demos -> (ATM (grid): replace flows with planner predictions) -> augment each
+view with its flows -> MSE on the action chunk -> AdamW + cosine schedule -> checkpoint.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import torch
+
+from hinflow.algos.methods import get_method
+from hinflow.data.augment import AugmentConfig, augment
+from hinflow.policy.configuration import PolicyConfig
+from hinflow.policy.modeling import FlowPolicy
+
+
+@dataclass
+class PretrainConfig:
+    demos: Path = Path("runs/data/place-sphere/demos")
+    method: str = "hinflow"  # hinflow | atm-seg | atm-grid | bc
+    planner: Path | None = None  # needed by atm-grid (it trains on predicted flows)
+    out: Path = Path("runs/pretrain")
+    steps: int = 3000  # paper: 10k
+    batch_size: int = 32  # paper: 64
+    lr: float = 5e-4
+    weight_decay: float = 1e-4
+    grad_clip: float = 100.0
+    max_demos: int | None = None
+    frame_stack: int | None = None  # default: the method's
+    flow_len: int | None = None  # default: the method's (hinflow 8, ATM 16)
+    log_every: int = 50
+    seed: int = 0
+    threads: int = 2
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    progress: bool = True
+
+
+def policy_config_for(method_name: str, base: PolicyConfig, frame_stack: int | None = None,
+                      flow_len: int | None = None) -> PolicyConfig:
+    m = get_method(method_name)
+    return replace(base, use_flows=m.use_flows, flow_len=flow_len or m.flow_len, frame_stack=frame_stack or m.frame_stack)
+
+
+def load_policy(path) -> tuple[FlowPolicy, dict]:
+    from hinflow.runlog import load_checkpoint
+
+    ckpt = load_checkpoint(path, "policy")
+    policy = FlowPolicy(PolicyConfig(**ckpt["config"]))
+    policy.load_state_dict(ckpt["state_dict"])
+    return policy.eval(), ckpt
+
+
+def augment_policy_batch(batch: dict, cfg: AugmentConfig, gen: torch.Generator) -> dict:
+    """Augment each view's frame stack together with that view's flows."""
+    images = batch["images"].float() / 255.0
+    views, flows = [], []
+    for v in range(images.shape[1]):
+        img, (fl,) = augment(images[:, v], [batch["flows"][:, v]], cfg, gen)
+        views.append(img)
+        flows.append(fl)
+    return dict(batch, images=torch.stack(views, 1), flows=torch.stack(flows, 1))
+
+
+def train_steps(policy, opt, sched, batches, cfg_aug, gen, grad_clip, log=None, log_every=50, step0=0, bar=None):
+    """The update loop shared by pretraining and the online phase. Returns the last loss."""
+    loss = None
+    for i, batch in enumerate(batches, start=1):
+        batch = augment_policy_batch(batch, cfg_aug, gen)
+        loss, info = policy(batch)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(policy.parameters(), grad_clip)
+        opt.step()
+        if sched is not None:
+            sched.step()
+        step = step0 + i
+        if log is not None and step % log_every == 0:
+            log.scalars({"action_mse": info["action_mse"]}, step, "losses/")
+            if sched is not None:
+                log.scalars({"lr": sched.get_last_lr()[0]}, step, "charts/")
+        if bar is not None:
+            bar.update(1)
+    return loss
+
+
+def pretrain(cfg: PretrainConfig) -> dict:
+    from torch.utils.data import DataLoader, RandomSampler
+    from tqdm import tqdm
+
+    from hinflow.algos.planner_flows import with_planner_flows
+    from hinflow.data.datasets import PolicyDataset, load_episodes
+    from hinflow.errors import HinflowError
+    from hinflow.planner.train import load_planner
+    from hinflow.runlog import RunLogger, save_checkpoint
+
+    method = get_method(cfg.method)
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    pcfg = policy_config_for(cfg.method, cfg.policy, cfg.frame_stack, cfg.flow_len)
+    demos = load_episodes(cfg.demos, pcfg.image_size, cfg.max_demos)
+    if not demos:
+        raise HinflowError(f"{cfg.demos}: no demo episodes")
+    if method.train_flows == "planner":
+        if cfg.planner is None:
+            raise HinflowError(f"method {method.name} trains on planner flows: pass --planner PATH")
+        demos = with_planner_flows(demos, load_planner(cfg.planner))
+    pcfg = replace(pcfg, points_per_view=demos[0].views["third"].tracks.shape[2])
+    ds = PolicyDataset(demos, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk)
+    loader = DataLoader(ds, batch_size=cfg.batch_size, drop_last=True,
+                        sampler=RandomSampler(ds, replacement=True, num_samples=cfg.steps * cfg.batch_size,
+                                              generator=torch.Generator().manual_seed(cfg.seed)))
+    policy = FlowPolicy(pcfg)
+    opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.steps)
+    log = RunLogger(cfg.out)
+    gen = torch.Generator().manual_seed(cfg.seed + 1)
+    policy.train()
+    t0 = time.perf_counter()
+    with tqdm(total=cfg.steps, desc=f"pretrain {method.name}", unit="step", disable=not cfg.progress) as bar:
+        loss = train_steps(policy, opt, sched, loader, cfg.augment, gen, cfg.grad_clip, log, cfg.log_every, bar=bar)
+    wall = time.perf_counter() - t0
+    ckpt = save_checkpoint(cfg.out / "policy.pt", {
+        "kind": "policy", "method": method.name, "config": asdict(pcfg), "state_dict": policy.state_dict(),
+        "task": demos[0].task, "task_id": demos[0].task_id, "env_image_size": demos[0].image_size,
+        "planner": str(cfg.planner) if cfg.planner else None, "demos": len(demos), "steps": cfg.steps})
+    log.close()
+    return {"checkpoint": str(ckpt), "train_s": wall, "s_per_update": wall / cfg.steps, "final_loss": float(loss),
+            "demos": len(demos)}

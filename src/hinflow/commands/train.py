@@ -1,0 +1,53 @@
+"""train-planner, pretrain and eval subcommands (thin wrappers over the library)."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated
+
+import tyro
+
+from hinflow.algos.bc import PretrainConfig
+from hinflow.planner.train import TrainPlannerConfig
+
+
+@dataclass
+class TrainPlanner:
+    """Train the flow planner on action-free videos; prints the held-out accuracy table."""
+
+    cfg: Annotated[TrainPlannerConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=TrainPlannerConfig)
+
+    def run(self) -> None:
+        from hinflow.planner.train import train_planner
+
+        print(json.dumps(train_planner(self.cfg), indent=2))
+
+
+@dataclass
+class Pretrain:
+    """Behaviour-clone a policy (hinflow / atm-seg / atm-grid / bc) on the action-labelled demos."""
+
+    cfg: Annotated[PretrainConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=PretrainConfig)
+
+    def run(self) -> None:
+        from hinflow.algos.bc import pretrain
+
+        print(json.dumps(pretrain(self.cfg), indent=2))
+
+
+@dataclass
+class Eval:
+    """Roll a policy out over fixed seeds; writes episodes.csv, summary.json and MP4s with its flows."""
+
+    policy: Path
+    planner: Path | None = None  # default: the planner recorded in the policy checkpoint
+    episodes: int = 50
+    seed: int = 0
+    out: Path = Path("runs/eval")
+    videos: int = 2
+
+    def run(self) -> None:
+        from hinflow.eval.rollouts import evaluate
+
+        print(json.dumps(evaluate(self.policy, self.planner, self.episodes, self.seed, self.out, self.videos), indent=2))

@@ -1,0 +1,97 @@
+"""Evaluate a policy checkpoint: N episodes over fixed seeds -> success rate, episode lengths, CSV, MP4s.
+
+Success is read from the simulator (`info["success"]` at any step; the episode stops there) and used for
+nothing but this report. MP4s show both cameras with the flows the actor was given drawn from each query point.
+"""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from hinflow.algos.actor import FlowActor, make_query_samplers
+from hinflow.algos.bc import load_policy
+from hinflow.algos.methods import get_method
+
+
+def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, policy=None, ckpt=None) -> FlowActor:
+    from hinflow.planner.train import load_planner
+
+    if policy is None:
+        policy, ckpt = load_policy(policy_path)
+    method = get_method(ckpt["method"])
+    planner = None
+    if method.use_flows:
+        planner_path = planner_path or ckpt.get("planner")
+        if planner_path is None:
+            from hinflow.errors import HinflowError
+
+            raise HinflowError(f"method {method.name} acts on planner flows: pass --planner PATH")
+        planner = load_planner(planner_path)
+    samplers = make_query_samplers(method, env.spec_, env.body_names, env.image_size)
+    return FlowActor(policy, planner, samplers, ckpt["task_id"], rng, noise_std, env.image_size)
+
+
+def flow_frames(observations, flows, scale: int = 4) -> list[np.ndarray]:
+    from hinflow.viz import PALETTE, draw_flows, label
+
+    frames = []
+    for t, (obs, fl) in enumerate(zip(observations, flows)):
+        views = []
+        for v, view in enumerate(("third", "wrist")):
+            img = obs["rgb"][view]
+            H = img.shape[0]
+            cols = np.repeat(PALETTE[v][None], fl.shape[2], 0)
+            # draw the plan: from each query point along its predicted future positions
+            views.append(label(draw_flows(img, fl[v][::-1] * H, np.ones(fl[v].shape[:2], bool), cols, scale), f"{view} t={t}"))
+        frames.append(np.concatenate(views, 1))
+    return frames
+
+
+def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, episodes: int = 50, seed: int = 0,
+             out: str | Path | None = None, videos: int = 2, progress: bool = True, env=None, actor=None) -> dict:
+    from tqdm import tqdm
+
+    from hinflow.envs import make_env
+    from hinflow.envs.rollout import run_episode
+    from hinflow.viz import write_video
+
+    own_env = env is None
+    if actor is None:
+        policy, ckpt = load_policy(policy_path)
+        if env is None:
+            env = make_env(ckpt["task"], image_size=ckpt["env_image_size"])
+        actor = build_actor(policy_path, planner_path, env, np.random.default_rng(seed), policy=policy, ckpt=ckpt)
+    out = Path(out) if out else None
+    rows = []
+    for i in tqdm(range(episodes), desc="eval", unit="ep", disable=not progress):
+        s = seed + i
+        actor.reset()
+        actor.rng = np.random.default_rng(s)
+        flows = []
+
+        def act(obs):
+            a = actor(obs)
+            flows.append(actor.last_flows)
+            return a
+
+        ep = run_episode(env, act, s, stop_when=lambda e: e.success[-1])
+        first = int(np.argmax(ep.success)) + 1 if ep.succeeded else None
+        rows.append({"seed": s, "success": int(ep.succeeded), "steps": len(ep), "first_success_step": first})
+        if out is not None and i < videos:
+            write_video(out / f"rollout_seed{s}.mp4", flow_frames(ep.observations[: len(flows)], flows))
+    if own_env:
+        env.close()
+    summary = {"episodes": episodes, "seeds": f"{seed}..{seed + episodes - 1}",
+               "success_rate": float(np.mean([r["success"] for r in rows])),
+               "mean_steps": float(np.mean([r["steps"] for r in rows]))}
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        with open(out / "episodes.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
