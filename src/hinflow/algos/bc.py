@@ -125,8 +125,8 @@ def pretrain(cfg: PretrainConfig) -> dict:
     wall = time.perf_counter() - t0
     ckpt = save_checkpoint(cfg.out / "policy.pt", {
         "kind": "policy", "method": method.name, "config": asdict(pcfg), "state_dict": policy.state_dict(),
-        "task": demos[0].task, "task_id": demos[0].task_id, "env_image_size": demos[0].image_size,
+        "task": demos[0].task, "task_id": demos[0].task_id, "env_image_size": demos[0].recorded_image_size,
         "planner": str(cfg.planner) if cfg.planner else None, "demos": len(demos), "steps": cfg.steps})
     log.close()
-    return {"checkpoint": str(ckpt), "train_s": wall, "s_per_update": wall / cfg.steps, "final_loss": float(loss),
+    return {"checkpoint": str(ckpt), "train_s": wall, "s_per_update": wall / cfg.steps, "final_loss": loss.item(),
             "demos": len(demos)}

@@ -9,6 +9,7 @@ from typing import Annotated
 import tyro
 
 from hinflow.algos.bc import PretrainConfig
+from hinflow.algos.hinflow import OnlineConfig
 from hinflow.planner.train import TrainPlannerConfig
 
 
@@ -51,3 +52,16 @@ class Eval:
         from hinflow.eval.rollouts import evaluate
 
         print(json.dumps(evaluate(self.policy, self.planner, self.episodes, self.seed, self.out, self.videos), indent=2))
+
+
+@dataclass
+class Online:
+    """HinFlow's online phase: act on planner flows, relabel each episode in hindsight, imitate it."""
+
+    cfg: Annotated[OnlineConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=OnlineConfig)
+
+    def run(self) -> None:
+        from hinflow.algos.hinflow import online
+
+        s = online(self.cfg)
+        print(json.dumps({k: v for k, v in s.items() if k != "history"}, indent=2))

@@ -41,7 +41,7 @@ def episode_data(ep, spec, body_names, flows, kind: str, image_size: int) -> Epi
     return EpisodeData(
         task=spec.name, kind=kind, seed=int(ep.seed), proprio=np.stack([o["proprio"] for o in obs]),
         success=np.asarray(ep.success, bool), views=views,
-        actions=np.stack(ep.actions) if kind == "demos" else None,
+        actions=np.stack(ep.actions) if kind != "videos" else None,
         task_id=task_index(spec.name), task_emb=task_embedding(spec.name),
         point_groups=[[b.name, b.count] for b in spec.bodies], body_names=list(body_names), flow_horizon=FLOW_HORIZON,
     )

@@ -14,7 +14,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from hinflow.data.schema import REQUIRED_ROOT_ATTRS, SCHEMA_VERSION, VIEW_KEYS
+from hinflow.data.schema import KINDS, REQUIRED_ROOT_ATTRS, SCHEMA_VERSION, VIEW_KEYS
 from hinflow.errors import HinflowError
 
 TMP_SUFFIX = ".tmp.h5"
@@ -49,6 +49,11 @@ class EpisodeData:
     point_groups: list = field(default_factory=list)
     body_names: list = field(default_factory=list)
     flow_horizon: int = 16
+    recorded_image_size: int | None = None  # the camera resolution at collection (videos may be resized since)
+
+    def __post_init__(self):
+        if self.recorded_image_size is None:
+            self.recorded_image_size = self.image_size
 
     @property
     def num_steps(self) -> int:
@@ -61,20 +66,20 @@ class EpisodeData:
 
 def write_episode(path: str | Path, ep: EpisodeData) -> Path:
     path = Path(path)
-    if ep.kind not in ("videos", "demos"):
-        raise ValueError(f"kind must be 'videos' or 'demos', got {ep.kind!r}")
-    if ep.kind == "demos" and ep.actions is None:
-        raise ValueError("a demo episode needs actions")
+    if ep.kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, got {ep.kind!r}")
+    if ep.kind != "videos" and ep.actions is None:
+        raise ValueError(f"a {ep.kind} episode needs actions")
     tmp = path.with_name(path.name.removesuffix(".h5") + TMP_SUFFIX)
     comp = dict(compression="gzip", compression_opts=4)
     with h5py.File(tmp, "w") as f:
         root = f.create_group("root")
         attrs = dict(schema_version=SCHEMA_VERSION, task=ep.task, task_id=ep.task_id, kind=ep.kind, seed=ep.seed,
-                     num_steps=ep.num_steps, image_size=ep.image_size, flow_horizon=ep.flow_horizon,
+                     num_steps=ep.num_steps, image_size=ep.recorded_image_size, flow_horizon=ep.flow_horizon,
                      success=bool(np.any(ep.success)), point_groups=json.dumps(ep.point_groups),
                      body_names=json.dumps(ep.body_names))
         root.attrs.update(attrs)
-        if ep.kind == "demos":
+        if ep.kind != "videos":
             root.create_dataset("actions", data=np.asarray(ep.actions, np.float32))
         root.create_dataset("proprio", data=np.asarray(ep.proprio, np.float32))
         root.create_dataset("success", data=np.asarray(ep.success, bool))
@@ -118,7 +123,7 @@ def open_episode(path: str | Path) -> h5py.File:
         if int(root.attrs["schema_version"]) > SCHEMA_VERSION:
             raise DatasetError(f"{path}: schema version {root.attrs['schema_version']} is newer than this hinflow ({SCHEMA_VERSION})")
         T = int(root.attrs["num_steps"])
-        if root.attrs["kind"] == "demos":
+        if root.attrs["kind"] != "videos":
             _need(root, "actions", path)
         for key in ("proprio", "success"):
             _need(root, key, path)
@@ -160,7 +165,7 @@ def read_episode(path: str | Path) -> EpisodeData:
             success=root["success"][()], views=views, actions=root["actions"][()] if "actions" in root else None,
             task_id=int(a.get("task_id", 0)), task_emb=root["task_emb"][()] if "task_emb" in root else None,
             point_groups=json.loads(a.get("point_groups", "[]")), body_names=json.loads(a.get("body_names", "[]")),
-            flow_horizon=int(a["flow_horizon"]),
+            flow_horizon=int(a["flow_horizon"]), recorded_image_size=int(a["image_size"]),
         )
 
 

@@ -1,10 +1,10 @@
 """On-disk episode format: one HDF5 file per episode, in ATM's layout plus flow labels for every step.
 
-    /root                      attrs: schema_version, task, task_id, kind ("videos" | "demos"), seed,
+    /root                      attrs: schema_version, task, task_id, kind ("videos" | "demos" | "rollouts"), seed,
                                num_steps, image_size, flow_horizon, success (episode-level, evaluation only),
                                point_groups (JSON [[name, count], ...] of the third-person query points),
                                body_names (JSON, segmentation id -> body name)
-    /root/actions              (T, A) float32            demos only: videos carry no actions
+    /root/actions              (T, A) float32            demos and rollouts: videos carry no actions
     /root/proprio              (T, P) float32            end-effector pose (7) + finger opening (1)
     /root/success              (T,) bool                 per step, for evaluation only
     /root/task_emb             (E,) float32              one-hot task id over the task registry
@@ -21,4 +21,6 @@ the last frame. H_f = 16.
 """
 SCHEMA_VERSION = 1
 VIEW_KEYS = ("video", "points", "tracks", "vis")
+# videos: action-free; demos: expert, with actions; rollouts: the policy's own online episodes, relabelled in hindsight
+KINDS = ("videos", "demos", "rollouts")
 REQUIRED_ROOT_ATTRS = ("schema_version", "task", "kind", "num_steps", "image_size", "flow_horizon")

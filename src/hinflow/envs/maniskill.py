@@ -64,8 +64,8 @@ class ManiSkillEnv(gym.Env):
         self._cams = {"third": spec.third_camera, "wrist": spec.wrist_camera}
         low, high = self._env.action_space.low, self._env.action_space.high
         self.action_space = gym.spaces.Box(np.asarray(low).reshape(-1), np.asarray(high).reshape(-1), dtype=np.float32)
-        self.body_names: list[str] | None = None  # filled at the first reset, when the scene exists
         self._t = 0
+        self._index_bodies()
 
     # -- segmentation ids -> bodies --------------------------------------------------------------
     def _index_bodies(self):
@@ -119,8 +119,6 @@ class ManiSkillEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options=None):
         super().reset(seed=seed)
         raw, info = self._env.reset(seed=seed, options=options)
-        if self.body_names is None:
-            self._index_bodies()
         if self.spec_.init_gripper_yaw:
             self._apply_init_yaw()
             raw = self.u.get_obs()

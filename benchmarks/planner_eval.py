@@ -1,0 +1,39 @@
+"""Train the CPU-default planner per task on its collected videos and write the held-out accuracy table.
+
+Expects runs/data/<task short name>/videos (from `hinflow collect --kind videos`).
+Usage: python benchmarks/planner_eval.py [--tasks maniskill/place-sphere ...] [--steps 4000]
+       -> benchmarks/results/planner_eval.json (merged with earlier tasks' entries)
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from _common import RESULTS, write
+
+
+def main() -> None:
+    from hinflow.planner.train import TrainPlannerConfig, train_planner
+
+    p = argparse.ArgumentParser()
+    p.add_argument("--tasks", nargs="*", default=["maniskill/place-sphere"])
+    p.add_argument("--steps", type=int, default=4000)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--runs", type=Path, default=Path("runs"))
+    args = p.parse_args()
+    path = RESULTS / "planner_eval.json"
+    table = {k: v for k, v in json.loads(path.read_text()).items() if k.startswith(("maniskill/", "libero/"))} if path.exists() else {}
+    for task in args.tasks:
+        short = task.split("/")[-1]
+        cfg = TrainPlannerConfig(data=(args.runs / "data" / short / "videos",), out=args.runs / "planner" / short,
+                                 steps=args.steps, threads=args.threads)
+        res = train_planner(cfg)
+        table[task] = {**res["eval"], "train_s": res["train_s"], "s_per_update": res["s_per_update"],
+                       "steps": res["steps"], "train_episodes": res["train_episodes"], "val_episodes": res["val_episodes"],
+                       "checkpoint": res["checkpoint"]}
+    write("planner_eval", {"note": "pixel errors at 128 px over visible positions of held-out episodes", **table})
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,218 @@
+"""HinFlow online phase (Algorithm 1), CleanRL-style: one loop, top to bottom.
+
+    act on planner flows (+ exploration noise) for a whole episode
+    -> relabel every step in hindsight with the flows the episode actually achieved (tracker)
+    -> add it to the replay buffer, which also holds the demos for good
+    -> `utd` policy updates per env step of that episode (uniform batches from the buffer)
+No reward and no success value reaches the learner: episodes run to the task horizon, the rollout files carry
+no success, and success is read only by the evaluation every `eval_every` env steps.
+
+Resumable: every finished episode is written to <out>/buffer/ as an episode file, and a checkpoint (policy,
+optimizer, counters, RNG states, the list of buffer files) is written atomically every `checkpoint_every`
+episodes. `resume=True` restores the checkpoint and drops episodes written after it.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hinflow.data.augment import AugmentConfig
+
+
+@dataclass
+class OnlineConfig:
+    policy: Path = Path("runs/pretrain/policy.pt")  # pretrained (BC on demos) flow-conditioned policy
+    planner: Path | None = None  # default: the planner recorded in the policy checkpoint
+    demos: Path = Path("runs/data/place-sphere/demos")
+    out: Path = Path("runs/online")
+    env_steps: int = 10_000  # paper: 80k
+    utd: float = 0.5  # policy updates per env step (paper: 1)
+    batch_size: int = 32  # paper: 64
+    lr: float = 2e-4
+    weight_decay: float = 1e-4
+    grad_clip: float = 100.0
+    noise_std: float = 0.1  # Gaussian exploration noise on every action dimension (paper: 0.1)
+    seed_steps: int = 0  # env steps collected before the first update
+    capacity: int = 80_000  # online steps kept (demos are extra and permanent)
+    eval_every: int = 2500
+    eval_episodes: int = 10
+    checkpoint_every: int = 1  # episodes
+    seed: int = 0
+    threads: int = 2
+    resume: bool = False
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    progress: bool = True
+
+
+EVAL_SEED0 = 0  # evaluation seeds 0 .. eval_episodes-1, the same at every evaluation
+ONLINE_SEED0 = 3_000_000  # online episodes use their own seeds, disjoint from videos, demos and evaluation
+
+
+def _rng_state(rng: np.random.Generator, gen: torch.Generator) -> dict:
+    return {"numpy": rng.bit_generator.state, "torch": torch.get_rng_state(), "aug": gen.get_state()}
+
+
+def _set_rng_state(state: dict, rng: np.random.Generator, gen: torch.Generator) -> None:
+    rng.bit_generator.state = state["numpy"]
+    torch.set_rng_state(state["torch"])
+    gen.set_state(state["aug"])
+
+
+def plot_curve(history: list[dict], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
+    ax.plot([h["env_steps"] for h in history], [h["success_rate"] for h in history], "o-")
+    ax.set(xlabel="env steps", ylabel="success rate", ylim=(-0.02, 1.02), title=title)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def online(cfg: OnlineConfig) -> dict:
+    from tqdm import tqdm
+
+    from hinflow.algos.bc import load_policy, train_steps
+    from hinflow.data.collect import episode_data
+    from hinflow.data.datasets import load_episodes
+    from hinflow.data.hdf5 import read_episode, write_episode
+    from hinflow.data.replay import ReplayBuffer
+    from hinflow.envs import make_env
+    from hinflow.envs.rollout import run_episode
+    from hinflow.errors import HinflowError
+    from hinflow.eval.rollouts import build_actor, evaluate
+    from hinflow.runlog import RunLogger, load_checkpoint, save_checkpoint
+    from hinflow.tasks import get_task
+    from hinflow.tracking import GroundTruthTracker
+    from hinflow.tracking.label import default_samplers, label_episode
+
+    torch.set_num_threads(cfg.threads)
+    out, buf_dir = Path(cfg.out), Path(cfg.out) / "buffer"
+    ckpt_path = out / "checkpoint.pt"
+    if ckpt_path.exists() and not cfg.resume:
+        raise HinflowError(f"{out} already holds an online run; pass --resume to continue it, or choose another --out")
+    buf_dir.mkdir(parents=True, exist_ok=True)
+
+    # -- setup: pretrained policy, frozen planner, env, relabelling, buffer with the demos -----------
+    policy, pre = load_policy(cfg.policy)
+    pcfg = policy.cfg
+    spec = get_task(pre["task"])
+    env = make_env(spec.name, image_size=pre["env_image_size"])
+    rng = np.random.default_rng(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed + 1)
+    torch.manual_seed(cfg.seed)
+    actor = build_actor(cfg.policy, cfg.planner, env, rng, cfg.noise_std, policy=policy, ckpt=pre)
+    eval_actor = build_actor(cfg.policy, cfg.planner, env, np.random.default_rng(0), 0.0, policy=policy, ckpt=pre)
+    relabel_samplers = default_samplers(spec, env.body_names, env.image_size)
+    tracker = GroundTruthTracker()
+    buffer = ReplayBuffer(cfg.capacity, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk, seed=cfg.seed)
+    for demo in load_episodes(cfg.demos, pcfg.image_size):
+        buffer.add_demo(demo)
+    opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    state = {"env_steps": 0, "episodes": 0, "updates": 0, "history": [], "buffer_files": [], "next_eval": 0}
+
+    if cfg.resume and ckpt_path.exists():
+        ck = load_checkpoint(ckpt_path, "online")
+        policy.load_state_dict(ck["policy"])
+        opt.load_state_dict(ck["optimizer"])
+        state = ck["state"]
+        _set_rng_state(ck["rng"], rng, gen)
+        buffer.rng.bit_generator.state = ck["buffer_rng"]
+        keep = set(state["buffer_files"])
+        for p in sorted(buf_dir.glob("*.h5")):  # episodes finished after the checkpoint are redone
+            if p.name not in keep:
+                p.unlink()
+        for name in state["buffer_files"]:
+            buffer.online.append(read_episode(buf_dir / name))
+
+    def save():
+        save_checkpoint(ckpt_path, {"kind": "online", "policy": policy.state_dict(), "optimizer": opt.state_dict(),
+                                    "state": state, "rng": _rng_state(rng, gen), "buffer_rng": buffer.rng.bit_generator.state,
+                                    "policy_config": asdict(pcfg), "method": pre["method"], "task": spec.name,
+                                    "task_id": pre["task_id"], "env_image_size": pre["env_image_size"],
+                                    "planner": str(cfg.planner or pre.get("planner")), "config": json.loads(json.dumps(asdict(cfg), default=str))})
+
+    def run_eval():
+        policy.eval()
+        res = evaluate(None, None, cfg.eval_episodes, EVAL_SEED0, None, 0, progress=False, env=env, actor=eval_actor)
+        policy.train()
+        state["history"].append({"env_steps": state["env_steps"], "updates": state["updates"], **res})
+        log.scalars({"success_rate": res["success_rate"], "episode_steps": res["mean_steps"]}, state["env_steps"], "eval/")
+        with open(out / "eval.csv", "w") as f:
+            f.write("env_steps,updates,success_rate,episodes\n")
+            for h in state["history"]:
+                f.write(f"{h['env_steps']},{h['updates']},{h['success_rate']},{h['episodes']}\n")
+        plot_curve(state["history"], out / "success_curve.png", f"HinFlow online, {spec.name}")
+        state["next_eval"] = state["env_steps"] + cfg.eval_every
+
+    # -- the loop ---------------------------------------------------------------------------------
+    log = RunLogger(out)
+    timing = {"act_env_s": 0.0, "relabel_s": 0.0, "update_s": 0.0, "eval_s": 0.0}
+    policy.train()
+    bar = tqdm(total=cfg.env_steps, initial=state["env_steps"], desc="online", unit="step", disable=not cfg.progress)
+    while state["env_steps"] < cfg.env_steps:
+        if state["env_steps"] >= state["next_eval"]:
+            t = time.perf_counter()
+            run_eval()
+            timing["eval_s"] += time.perf_counter() - t
+            bar.set_postfix(success=state["history"][-1]["success_rate"])
+
+        # 1. roll out the hierarchical policy with exploration noise, to the horizon
+        t = time.perf_counter()
+        policy.eval()
+        actor.reset()
+        ep = run_episode(env, actor, ONLINE_SEED0 + cfg.seed * 100_000 + state["episodes"])
+        policy.train()
+        timing["act_env_s"] += time.perf_counter() - t
+
+        # 2. hindsight relabelling: the flows this episode actually achieved
+        t = time.perf_counter()
+        flows = label_episode(ep.observations, relabel_samplers, tracker, rng)
+        data = episode_data(ep, spec, env.body_names, flows, "rollouts", env.image_size)
+        data.success = np.zeros_like(data.success)  # the learner's data carries no success signal
+        data = load_episodes([data], pcfg.image_size)[0]  # store at the policy's resolution
+        name = f"rollout_{state['episodes']:05d}.h5"
+        write_episode(buf_dir / name, data)
+        state["buffer_files"].append(name)
+        for _ in buffer.add(data):  # buffer_files runs parallel to buffer.online, oldest first
+            (buf_dir / state["buffer_files"].pop(0)).unlink(missing_ok=True)
+        timing["relabel_s"] += time.perf_counter() - t
+        state["env_steps"] += len(ep)
+        state["episodes"] += 1
+        bar.update(len(ep))
+
+        # 3. imitate the relabelled experience
+        t = time.perf_counter()
+        if state["env_steps"] >= cfg.seed_steps:
+            n = int(round(cfg.utd * len(ep)))
+            loss = train_steps(policy, opt, None, buffer.batches(n, cfg.batch_size), cfg.augment, gen, cfg.grad_clip)
+            state["updates"] += n
+            if loss is not None:
+                log.scalars({"action_mse": loss.item()}, state["env_steps"], "losses/")
+        timing["update_s"] += time.perf_counter() - t
+        log.scalars({"buffer_steps": len(buffer), "updates": state["updates"], "episodes": state["episodes"]},
+                    state["env_steps"], "charts/")
+        if state["episodes"] % cfg.checkpoint_every == 0:
+            save()
+    bar.close()
+    t = time.perf_counter()
+    run_eval()
+    timing["eval_s"] += time.perf_counter() - t
+    save()
+    log.close()
+    env.close()
+    hist = state["history"]
+    summary = {"success_start": hist[0]["success_rate"], "success_end": hist[-1]["success_rate"],
+               "env_steps": state["env_steps"], "updates": state["updates"], "episodes": state["episodes"],
+               "history": [{k: h[k] for k in ("env_steps", "updates", "success_rate")} for h in hist], "timing": timing}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
