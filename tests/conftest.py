@@ -29,3 +29,26 @@ def expert_episode(place_sphere_env):
                      on_reset=lambda o: holder.update(e=make_expert(env.spec_.name, env, rng)),
                      stop_when=lambda ep: holder["e"].done)
     return ep
+
+
+@pytest.fixture(scope="session")
+def tiny_pipeline(tmp_path_factory):
+    """Two 64 px PlaceSphere demos, a tiny planner and a tiny pretrained HinFlow policy (seconds, not minutes)."""
+    from hinflow.algos.bc import PretrainConfig, pretrain
+    from hinflow.data.collect import collect
+    from hinflow.planner.track_transformer import PlannerConfig
+    from hinflow.planner.train import TrainPlannerConfig, train_planner
+    from hinflow.policy.configuration import PolicyConfig
+
+    root = tmp_path_factory.mktemp("tiny")
+    demos = root / "demos"
+    collect("maniskill/place-sphere", 2, "demos", demos, image_size=64, progress=False)
+    planner_cfg = TrainPlannerConfig(data=(demos,), out=root / "planner", steps=5, batch_size=8, val_fraction=0.0,
+                                     model=PlannerConfig(image_size=32, patch_size=16, dim=32, depth=1, heads=2),
+                                     progress=False, threads=1)
+    train_planner(planner_cfg)
+    policy_cfg = PolicyConfig(image_size=32, dim=32, spatial_depth=1, temporal_depth=1, heads=2, head_hidden=64,
+                              conv_channels=8)
+    pretrain(PretrainConfig(demos=demos, out=root / "policy", steps=5, batch_size=8, policy=policy_cfg,
+                            planner=root / "planner" / "planner.pt", progress=False, threads=1))
+    return {"root": root, "demos": demos, "planner": root / "planner" / "planner.pt", "policy": root / "policy" / "policy.pt"}

@@ -39,6 +39,7 @@ class OnlineConfig:
     noise_std: float = 0.1  # Gaussian exploration noise on every action dimension (paper: 0.1)
     seed_steps: int = 0  # env steps collected before the first update
     capacity: int = 80_000  # online steps kept (demos are extra and permanent)
+    episode_steps: int | None = None  # default: the task's horizon (shorter only for tests and demos)
     eval_every: int = 2500
     eval_episodes: int = 10
     checkpoint_every: int = 1  # episodes
@@ -78,11 +79,23 @@ def plot_curve(history: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+def relabel_in_hindsight(ep, spec, body_names, samplers, tracker, rng, env_image_size: int, image_size: int):
+    """A finished rollout -> an episode record whose flows are the ones it achieved (tracker), at the policy's
+    resolution, with its success flags erased so nothing downstream can learn from them."""
+    from hinflow.data.collect import episode_data
+    from hinflow.data.datasets import load_episodes
+    from hinflow.tracking.label import label_episode
+
+    flows = label_episode(ep.observations, samplers, tracker, rng)
+    data = episode_data(ep, spec, body_names, flows, "rollouts", env_image_size)
+    data.success = np.zeros_like(data.success)
+    return load_episodes([data], image_size)[0]
+
+
 def online(cfg: OnlineConfig) -> dict:
     from tqdm import tqdm
 
     from hinflow.algos.bc import load_policy, train_steps
-    from hinflow.data.collect import episode_data
     from hinflow.data.datasets import load_episodes
     from hinflow.data.hdf5 import read_episode, write_episode
     from hinflow.data.replay import ReplayBuffer
@@ -93,7 +106,7 @@ def online(cfg: OnlineConfig) -> dict:
     from hinflow.runlog import RunLogger, load_checkpoint, save_checkpoint
     from hinflow.tasks import get_task
     from hinflow.tracking import GroundTruthTracker
-    from hinflow.tracking.label import default_samplers, label_episode
+    from hinflow.tracking.label import default_samplers
 
     torch.set_num_threads(cfg.threads)
     out, buf_dir = Path(cfg.out), Path(cfg.out) / "buffer"
@@ -170,16 +183,14 @@ def online(cfg: OnlineConfig) -> dict:
         t = time.perf_counter()
         policy.eval()
         actor.reset()
-        ep = run_episode(env, actor, ONLINE_SEED0 + cfg.seed * 100_000 + state["episodes"])
+        ep = run_episode(env, actor, ONLINE_SEED0 + cfg.seed * 100_000 + state["episodes"], cfg.episode_steps)
         policy.train()
         timing["act_env_s"] += time.perf_counter() - t
 
         # 2. hindsight relabelling: the flows this episode actually achieved
         t = time.perf_counter()
-        flows = label_episode(ep.observations, relabel_samplers, tracker, rng)
-        data = episode_data(ep, spec, env.body_names, flows, "rollouts", env.image_size)
-        data.success = np.zeros_like(data.success)  # the learner's data carries no success signal
-        data = load_episodes([data], pcfg.image_size)[0]  # store at the policy's resolution
+        data = relabel_in_hindsight(ep, spec, env.body_names, relabel_samplers, tracker, rng, env.image_size,
+                                    pcfg.image_size)
         name = f"rollout_{state['episodes']:05d}.h5"
         write_episode(buf_dir / name, data)
         state["buffer_files"].append(name)

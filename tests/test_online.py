@@ -1,0 +1,122 @@
+"""The online phase: hindsight relabelling, the buffer, no success signal, and kill/resume."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from hinflow.data.replay import ReplayBuffer
+from test_data_format import _episode
+
+
+def test_demos_are_never_evicted():
+    buf = ReplayBuffer(capacity=20, frame_stack=2, flow_len=8, chunk=5)
+    for s in range(2):
+        buf.add_demo(_episode(T=7, seed=100 + s))
+    for s in range(10):
+        buf.add(_episode(kind="demos", T=7, seed=s))
+    kept = buf.fingerprint()
+    assert [k[2] for k in kept[:2]] == [100, 101]  # both demos, still first
+    assert buf.online_steps <= 20 and [e.seed for e in buf.online] == [7, 8, 9][-len(buf.online):]
+    batch = buf.sample(16)
+    assert batch["actions"].shape == (16, 5, 4) and "success" not in batch
+
+
+@pytest.mark.sim
+def test_relabelled_flows_equal_tracker_ground_truth(place_sphere_env, expert_episode):
+    from hinflow.algos.hinflow import relabel_in_hindsight
+    from hinflow.tracking import Clip, GroundTruthTracker
+    from hinflow.tracking.label import default_samplers
+
+    env, ep = place_sphere_env, expert_episode
+    samplers = default_samplers(env.spec_, env.body_names, env.image_size)
+    data = relabel_in_hindsight(ep, env.spec_, env.body_names, samplers, GroundTruthTracker(), np.random.default_rng(4),
+                                env.image_size, env.image_size)
+    assert not data.success.any() and data.kind == "rollouts"
+    np.testing.assert_array_equal(data.actions, np.stack(ep.actions))
+    for view in ("third", "wrist"):
+        clip = Clip.from_observations(ep.observations, view)
+        vd = data.views[view]
+        T = len(ep)
+        q = vd.points * env.image_size
+        tracks, vis = GroundTruthTracker().track(clip, np.arange(T), q, 16)
+        np.testing.assert_allclose(vd.tracks * env.image_size, tracks, atol=1e-3)
+        np.testing.assert_array_equal(vd.vis, vis)
+        assert np.abs(tracks[:, 16] - tracks[:, 0]).max() > 5  # something really moved
+
+
+def _online_cfg(p, out, **kw):
+    from hinflow.algos.hinflow import OnlineConfig
+
+    return OnlineConfig(policy=p["policy"], planner=p["planner"], demos=p["demos"], out=out, env_steps=40,
+                        episode_steps=20, utd=0.5, batch_size=4, eval_every=10_000, eval_episodes=1, threads=1,
+                        progress=False, **kw)
+
+
+@pytest.mark.sim
+def test_no_success_signal_reaches_the_learner(tiny_pipeline, tmp_path, monkeypatch):
+    """Flip every success flag the simulator reports: the learned policy must come out bit-identical."""
+    from hinflow.algos.hinflow import online
+    from hinflow.envs.maniskill import ManiSkillEnv
+
+    real_step = ManiSkillEnv.step
+    params = {}
+    for forced in (False, True):
+        def step(self, action, _forced=forced):
+            obs, r, term, trunc, info = real_step(self, action)
+            return obs, r, term, trunc, {**info, "success": _forced}
+
+        monkeypatch.setattr(ManiSkillEnv, "step", step)
+        out = tmp_path / f"forced_{forced}"
+        online(_online_cfg(tiny_pipeline, out))
+        params[forced] = torch.load(out / "checkpoint.pt", weights_only=False)["policy"]
+    for k in params[False]:
+        torch.testing.assert_close(params[False][k], params[True][k], rtol=0, atol=0)
+    # and the evaluation did see the difference (it is the only reader of success)
+    hist_false = json.loads((tmp_path / "forced_False" / "summary.json").read_text())["history"]
+    hist_true = json.loads((tmp_path / "forced_True" / "summary.json").read_text())["history"]
+    assert hist_false[-1]["success_rate"] == 0.0 and hist_true[-1]["success_rate"] == 1.0
+
+
+@pytest.mark.sim
+def test_sigkill_then_resume_restores_checkpoint_state(tiny_pipeline, tmp_path):
+    p = tiny_pipeline
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "hinflow.cli", "online", "--policy", str(p["policy"]), "--planner", str(p["planner"]),
+           "--demos", str(p["demos"]), "--out", str(out), "--env-steps", "400", "--episode-steps", "20",
+           "--utd", "0.5", "--batch-size", "4", "--eval-every", "100000", "--eval-episodes", "1", "--threads", "1",
+           "--checkpoint-every", "2", "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    # kill right after an odd-numbered episode: its file exists but no checkpoint covers it
+    while time.time() < deadline:
+        files = sorted((out / "buffer").glob("*.h5")) if (out / "buffer").exists() else []
+        if len(files) >= 3 and len(files) % 2 == 1 and (out / "checkpoint.pt").exists():
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    ck = torch.load(out / "checkpoint.pt", weights_only=False)
+    at_ckpt = ck["state"]
+    assert at_ckpt["env_steps"] == 20 * len(at_ckpt["buffer_files"])
+    on_disk = sorted(f.name for f in (out / "buffer").glob("*.h5"))
+    assert len(on_disk) > len(at_ckpt["buffer_files"]), "the kill should land between checkpoints"
+
+    # resume to exactly the checkpoint's step count: nothing new runs, so the state must be the checkpoint's
+    from hinflow.algos.hinflow import online
+
+    cfg = _online_cfg(p, out, resume=True, checkpoint_every=2)
+    cfg.env_steps = at_ckpt["env_steps"]
+    summary = online(cfg)
+    assert summary["env_steps"] == at_ckpt["env_steps"] and summary["episodes"] == at_ckpt["episodes"]
+    assert sorted(f.name for f in (out / "buffer").glob("*.h5")) == sorted(at_ckpt["buffer_files"])
+    after = torch.load(out / "checkpoint.pt", weights_only=False)
+    assert after["state"]["buffer_files"] == at_ckpt["buffer_files"]
+    assert after["state"]["updates"] == at_ckpt["updates"]
+    for k, v in ck["policy"].items():
+        torch.testing.assert_close(after["policy"][k], v, rtol=0, atol=0)
