@@ -10,6 +10,7 @@ import tyro
 
 from hinflow.algos.bc import PretrainConfig
 from hinflow.algos.hinflow import OnlineConfig
+from hinflow.algos.run import RunConfig
 from hinflow.planner.train import TrainPlannerConfig
 
 
@@ -65,3 +66,16 @@ class Online:
 
         s = online(self.cfg)
         print(json.dumps({k: v for k, v in s.items() if k != "history"}, indent=2))
+
+
+@dataclass
+class Run:
+    """Everything for one (task, method, seed): collect -> planner -> pretrain -> online -> eval -> summary."""
+
+    cfg: Annotated[RunConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=RunConfig)
+
+    def run(self) -> None:
+        from hinflow.algos.run import run
+
+        s = run(self.cfg)
+        print(json.dumps({k: v for k, v in s.items() if k != "online"}, indent=2))

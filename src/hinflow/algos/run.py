@@ -1,0 +1,123 @@
+"""`hinflow run`: every stage of one experiment, skipping stages whose outputs exist.
+
+    collect videos + demos (shared per task) -> train planner (shared per task) -> pretrain (per run)
+    -> online (HinFlow only) -> final evaluation -> summary.json
+Layout: <root>/data/<task>/{videos,demos}, <root>/planner/<task>/, <root>/runs/<task>/<method>_seed<seed>/.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from hinflow.policy.configuration import PolicyConfig
+
+
+@dataclass
+class RunConfig:
+    task: str = "maniskill/place-sphere"
+    method: str = "hinflow"  # hinflow | atm-seg | atm-grid | bc
+    seed: int = 0
+    root: Path = Path("runs")
+    preset: Literal["default", "demo"] = "default"  # "demo": a few-minute version of everything
+    videos: int | None = None  # overrides of the preset's budget
+    demos: int | None = None
+    planner_steps: int | None = None
+    pretrain_steps: int | None = None
+    online_steps: int | None = None
+    utd: float | None = None
+    eval_episodes: int | None = None
+    online_eval_every: int | None = None
+    threads: int = 2
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+
+
+PRESETS = {
+    # CPU default, sized by measurement for this 2-core machine (see README "Budgets").
+    "default": dict(videos=300, demos=5, planner_steps=4000, pretrain_steps=3000, online_steps=10_000, utd=0.5,
+                    eval_episodes=50, online_eval_every=2500),
+    "demo": dict(videos=20, demos=5, planner_steps=300, pretrain_steps=600, online_steps=1500, utd=0.5,
+                 eval_episodes=10, online_eval_every=750),
+}
+
+
+def budget(cfg: RunConfig) -> dict:
+    b = dict(PRESETS[cfg.preset])
+    for k in b:
+        if getattr(cfg, k) is not None:
+            b[k] = getattr(cfg, k)
+    return b
+
+
+def run(cfg: RunConfig) -> dict:
+    from hinflow.algos.bc import PretrainConfig, pretrain
+    from hinflow.algos.hinflow import OnlineConfig, online
+    from hinflow.algos.methods import get_method
+    from hinflow.data.collect import collect
+    from hinflow.data.hdf5 import episode_files
+    from hinflow.eval.rollouts import evaluate
+    from hinflow.planner.train import TrainPlannerConfig, train_planner
+    from hinflow.tasks import get_task
+
+    spec = get_task(cfg.task)
+    method = get_method(cfg.method)
+    b = budget(cfg)
+    short = spec.name.split("/")[-1]
+    data = cfg.root / "data" / short
+    planner_dir = cfg.root / "planner" / short
+    out = cfg.root / "runs" / short / f"{method.name}_seed{cfg.seed}"
+    out.mkdir(parents=True, exist_ok=True)
+    times: dict[str, float] = {}
+
+    def stage(name, fn):
+        t = time.perf_counter()
+        print(f"[hinflow run] {name} ...", flush=True)
+        res = fn()
+        times[name] = time.perf_counter() - t
+        return res
+
+    for kind, n in (("videos", b["videos"]), ("demos", b["demos"])):
+        have = len(episode_files(data / kind)) if (data / kind).is_dir() else 0
+        if have < n:
+            stage(f"collect {kind}", lambda kind=kind, n=n: collect(spec.name, n, kind, data / kind, resume=have > 0))
+    planner = planner_dir / "planner.pt"
+    if method.use_flows and not planner.exists():
+        stage("train planner", lambda: train_planner(TrainPlannerConfig(
+            data=(data / "videos",), out=planner_dir, steps=b["planner_steps"], threads=cfg.threads)))
+    policy = out / "pretrain" / "policy.pt"
+    if not policy.exists():
+        stage("pretrain", lambda: pretrain(PretrainConfig(
+            demos=data / "demos", method=method.name, planner=planner if method.use_flows else None,
+            out=out / "pretrain", steps=b["pretrain_steps"], seed=cfg.seed, threads=cfg.threads, policy=cfg.policy)))
+    final_policy = policy
+    summary: dict = {"task": spec.name, "method": method.name, "seed": cfg.seed, "budget": b}
+    if method.online:
+        ocfg = OnlineConfig(policy=policy, planner=planner, demos=data / "demos", out=out / "online",
+                            env_steps=b["online_steps"], utd=b["utd"], eval_every=b["online_eval_every"],
+                            seed=cfg.seed, threads=cfg.threads, resume=(out / "online" / "checkpoint.pt").exists())
+        res = stage("online", lambda: online(ocfg))
+        summary["online"] = {k: res[k] for k in ("success_start", "success_end", "env_steps", "updates", "history")}
+        final_policy = out / "online" / "policy.pt"
+        _export_online_policy(out / "online" / "checkpoint.pt", final_policy)
+    ev = stage("evaluate", lambda: evaluate(final_policy, planner if method.use_flows else None,
+                                            b["eval_episodes"], 0, out / "eval", videos=2))
+    summary["eval"] = ev
+    summary["stage_s"] = times
+    summary["wall_s"] = sum(times.values())
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def _export_online_policy(online_ckpt: Path, dest: Path) -> None:
+    """Write the online-trained weights as an ordinary policy checkpoint (for `hinflow eval`)."""
+    from hinflow.runlog import load_checkpoint, save_checkpoint
+
+    ck = load_checkpoint(online_ckpt, "online")
+    save_checkpoint(dest, {"kind": "policy", "method": ck["method"], "config": ck["policy_config"],
+                           "state_dict": ck["policy"], "task": ck["task"], "task_id": ck["task_id"],
+                           "env_image_size": ck["env_image_size"], "planner": ck["planner"]})
+
+
+

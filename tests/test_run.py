@@ -1,0 +1,30 @@
+"""`hinflow run` end to end on a tiny budget: every stage runs, a second call reuses what exists."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = pytest.mark.sim
+
+TINY = ["--videos", "3", "--demos", "2", "--planner-steps", "5", "--pretrain-steps", "5", "--online-steps", "150",
+        "--online-eval-every", "1000", "--eval-episodes", "1", "--threads", "1"]
+
+
+def test_run_hinflow_end_to_end_then_reuse(tmp_path):
+    cmd = [sys.executable, "-m", "hinflow.cli", "run", "--task", "maniskill/place-sphere", "--method", "hinflow",
+           "--root", str(tmp_path), *TINY]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    run_dir = tmp_path / "runs" / "place-sphere" / "hinflow_seed0"
+    s = json.loads((run_dir / "summary.json").read_text())
+    assert set(s["stage_s"]) == {"collect videos", "collect demos", "train planner", "pretrain", "online", "evaluate"}
+    assert s["online"]["env_steps"] == 150 and s["eval"]["episodes"] == 1
+    for f in ("online/success_curve.png", "online/eval.csv", "online/metrics.csv", "eval/episodes.csv",
+              "eval/rollout_seed0.mp4", "pretrain/policy.pt", "online/policy.pt"):
+        assert (run_dir / f).exists(), f
+    # BC reuses the collected data and needs no planner; nothing is collected twice
+    r = subprocess.run(cmd[:7] + ["bc"] + cmd[8:], capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    s = json.loads((tmp_path / "runs" / "place-sphere" / "bc_seed0" / "summary.json").read_text())
+    assert set(s["stage_s"]) == {"pretrain", "evaluate"}
