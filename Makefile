@@ -17,6 +17,7 @@ $(STAMP): requirements.lock pyproject.toml scripts/setup_system.sh
 	touch $@
 
 demo: setup
+	$(VENV)/bin/hinflow run --preset demo --task maniskill/place-sphere --method hinflow --root runs/demo
 	$(VENV)/bin/hinflow show-flows --task maniskill/place-sphere --out runs/demo/place-sphere-flows.mp4
 
 test: setup
