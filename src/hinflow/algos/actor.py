@@ -28,13 +28,18 @@ def make_query_samplers(method, spec, body_names, image_size: int) -> dict:
 
 class FlowActor:
     def __init__(self, policy, planner, samplers: dict, task_id: int, rng: np.random.Generator,
-                 noise_std: float = 0.0, env_image_size: int = 128):
+                 noise_std: float = 0.0, env_image_size: int = 128, gripper_flip_prob: float = 0.0,
+                 gripper_hold: int = 10):
         self.policy, self.planner, self.samplers = policy.eval(), planner, samplers
         self.cfg = policy.cfg
         self.task_id = task_id
         self.rng = rng
         self.noise_std = noise_std
         self.env_size = env_image_size
+        # Gripper exploration (paper, Appendix "Exploration Noise"): Gaussian noise barely moves a +-1 gripper
+        # command, so with this probability per step the command is flipped and held for `gripper_hold` steps.
+        self.gripper_flip_prob, self.gripper_hold = gripper_flip_prob, gripper_hold
+        self._held_gripper, self._hold_left = 0.0, 0
         self.last_flows = None  # (V, L+1, N, 2) in [0, 1], for drawing
         self.reset()
 
@@ -44,6 +49,7 @@ class FlowActor:
         for s in self.samplers.values():
             s.reset()
         self.policy.reset()
+        self._hold_left = 0
 
     def _push(self, obs) -> None:
         for v in VIEWS:
@@ -80,4 +86,10 @@ class FlowActor:
         a = self.policy.select_action(model_obs)
         if self.noise_std > 0:
             a = a + self.rng.normal(0, self.noise_std, a.shape).astype(np.float32)
+        if self.gripper_flip_prob > 0:
+            if self._hold_left == 0 and self.rng.random() < self.gripper_flip_prob:
+                self._held_gripper, self._hold_left = (-1.0 if a[-1] > 0 else 1.0), self.gripper_hold
+            if self._hold_left > 0:
+                a[-1] = self._held_gripper
+                self._hold_left -= 1
         return np.clip(a, -1, 1)

@@ -37,6 +37,8 @@ class OnlineConfig:
     weight_decay: float = 1e-4
     grad_clip: float = 100.0
     noise_std: float = 0.1  # Gaussian exploration noise on every action dimension (paper: 0.1)
+    gripper_flip_prob: float = 0.0  # per step, flip the gripper command and hold it (paper's gripper exploration)
+    gripper_hold: int = 10  # steps a flipped gripper command is held
     seed_steps: int = 0  # env steps collected before the first update
     capacity: int = 80_000  # online steps kept (demos are extra and permanent)
     episode_steps: int | None = None  # default: the task's horizon (shorter only for tests and demos)
@@ -123,7 +125,8 @@ def online(cfg: OnlineConfig) -> dict:
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     torch.manual_seed(cfg.seed)
-    actor = build_actor(cfg.policy, cfg.planner, env, rng, cfg.noise_std, policy=policy, ckpt=pre)
+    actor = build_actor(cfg.policy, cfg.planner, env, rng, cfg.noise_std, policy=policy, ckpt=pre,
+                        gripper_flip_prob=cfg.gripper_flip_prob, gripper_hold=cfg.gripper_hold)
     eval_actor = build_actor(cfg.policy, cfg.planner, env, np.random.default_rng(0), 0.0, policy=policy, ckpt=pre)
     relabel_samplers = default_samplers(spec, env.body_names, env.image_size)
     tracker = GroundTruthTracker()

@@ -16,7 +16,8 @@ from hinflow.algos.bc import load_policy
 from hinflow.algos.methods import get_method
 
 
-def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, policy=None, ckpt=None) -> FlowActor:
+def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, policy=None, ckpt=None,
+                gripper_flip_prob: float = 0.0, gripper_hold: int = 10) -> FlowActor:
     from hinflow.planner.train import load_planner
 
     if policy is None:
@@ -31,7 +32,8 @@ def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, pol
             raise HinflowError(f"method {method.name} acts on planner flows: pass --planner PATH")
         planner = load_planner(planner_path)
     samplers = make_query_samplers(method, env.spec_, env.body_names, env.image_size)
-    return FlowActor(policy, planner, samplers, ckpt["task_id"], rng, noise_std, env.image_size)
+    return FlowActor(policy, planner, samplers, ckpt["task_id"], rng, noise_std, env.image_size,
+                     gripper_flip_prob, gripper_hold)
 
 
 def flow_frames(observations, flows, scale: int = 4) -> list[np.ndarray]:
