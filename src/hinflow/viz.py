@@ -64,6 +64,18 @@ def chunked_overlay_frames(rgb: np.ndarray, tracks: np.ndarray, visible: np.ndar
     return frames
 
 
+def side_by_side_overlays(views: dict, every: int) -> list[np.ndarray]:
+    """Frames with every view's flows drawn, views side by side.
+
+    views: {name: (rgb (T, H, W, 3), tracks (T, H_f + 1, N, 2) pixels, visible (T, H_f + 1, N), group counts)}.
+    """
+    per_view = []
+    for name, (rgb, tracks, visible, counts) in views.items():
+        frames = chunked_overlay_frames(rgb, tracks, visible, group_colours(counts), every)
+        per_view.append([label(f, f"{name}  t={t}") for t, f in enumerate(frames)])
+    return [np.concatenate(fs, axis=1) for fs in zip(*per_view)]
+
+
 def write_video(path: str | Path, frames: Sequence[np.ndarray], fps: int = 10) -> Path:
     import imageio.v2 as imageio
 

@@ -19,7 +19,7 @@ class DatasetInfo:
         import numpy as np
 
         from hinflow.data.hdf5 import episode_files, open_episode, read_episode
-        from hinflow.viz import chunked_overlay_frames, group_colours, label, write_strip
+        from hinflow.viz import side_by_side_overlays, write_strip
 
         files = episode_files(self.path)
         if not files:
@@ -42,13 +42,10 @@ class DatasetInfo:
               f"size on disk {size / 2**20:.1f} MiB")
         pick = files[np.random.default_rng(self.seed).integers(len(files))]
         ep = read_episode(pick)
-        views = []
-        for view, v in ep.views.items():
-            H = v.video.shape[1]
-            counts = [c for _, c in ep.point_groups] if view == "third" else [v.points.shape[1]]
-            frames = chunked_overlay_frames(v.video, v.tracks * H, v.vis, group_colours(counts), every=ep.flow_horizon)
-            views.append([label(fr, f"{view} t={t}") for t, fr in enumerate(frames)])
-        frames = [np.concatenate(fs, axis=1) for fs in zip(*views)]
+        views = {view: (v.video, v.tracks * v.video.shape[1], v.vis,
+                        [c for _, c in ep.point_groups] if view == "third" else [v.points.shape[1]])
+                 for view, v in ep.views.items()}
+        frames = side_by_side_overlays(views, every=ep.flow_horizon)
         out = self.out or Path(self.path) / f"flows_{pick.stem}.png"
         write_strip(out, frames)
         print(f"flows of {pick.name}: {out}")

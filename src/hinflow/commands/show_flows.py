@@ -28,9 +28,8 @@ class ShowFlows:
         from hinflow.experts import make_expert
         from hinflow.tasks import get_task
         from hinflow.tracking import Clip, GroundTruthTracker
-        from hinflow.tracking.label import default_samplers
-        from hinflow.tracking.samplers import sample_frames
-        from hinflow.viz import chunked_overlay_frames, group_colours, label, write_strip, write_video
+        from hinflow.tracking.label import default_samplers, label_clip
+        from hinflow.viz import side_by_side_overlays, write_strip, write_video
 
         spec = get_task(self.task)
         env = make_env(spec.name, image_size=self.image_size)
@@ -56,18 +55,13 @@ class ShowFlows:
         ep = run_episode(env, act, self.seed, self.max_steps, on_reset=on_reset, stop_when=stop)
         bar.close()
         samplers = default_samplers(spec, env.body_names, self.image_size)
-        tracker = GroundTruthTracker()
-        views = []
+        views = {}
         for view, sampler in samplers.items():
             clip = Clip.from_observations(ep.observations, view)
-            T = len(clip)
-            t0 = np.arange(T)
-            queries = sample_frames(sampler, clip.seg, T, rng)
-            tracks, vis = tracker.track(clip, t0, queries, self.every)
+            fl = label_clip(clip, sampler, GroundTruthTracker(), rng, horizon=self.every)
             counts = [b.count for b in spec.bodies] if view == "third" else [sampler.num_points]
-            frames = chunked_overlay_frames(clip.rgb, tracks, vis, group_colours(counts), self.every)
-            views.append([label(f, f"{view}  t={t}") for t, f in enumerate(frames)])
-        frames = [np.concatenate(fs, axis=1) for fs in zip(*views)]
+            views[view] = (clip.rgb, fl.tracks, fl.visible, counts)
+        frames = side_by_side_overlays(views, self.every)
         video = write_video(self.out, frames)
         strip = write_strip(Path(self.out).with_suffix(".png"), frames)
         env.close()
