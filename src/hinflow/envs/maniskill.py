@@ -123,7 +123,7 @@ class ManiSkillEnv(gym.Env):
             self._apply_init_yaw()
             raw = self.u.get_obs()
         self._t = 0
-        return self._convert(raw), {"success": bool(_np(info.get("success", [False]))) if "success" in info else False}
+        return self._convert(raw), {"success": bool(_np(info["success"])) if "success" in info else False}
 
     def step(self, action):
         action = np.asarray(action, np.float32).reshape(1, -1)

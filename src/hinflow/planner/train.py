@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -65,8 +65,8 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
     train_files, val_files = split_episodes(files, cfg.val_fraction, cfg.seed)
     train_eps = load_episodes(train_files, cfg.model.image_size)
     val_eps = load_episodes(val_files, cfg.model.image_size)
-    cfg.model.num_tasks = max(cfg.model.num_tasks, len(TASKS))
-    model = TrackTransformer(cfg.model)
+    model_cfg = replace(cfg.model, num_tasks=max(cfg.model.num_tasks, len(TASKS)))
+    model = TrackTransformer(model_cfg)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: min(1.0, (s + 1) / cfg.warmup) * 0.5 * (1 + np.cos(np.pi * min(s, cfg.steps) / cfg.steps)))
@@ -94,7 +94,7 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
             log.scalars({"lr": sched.get_last_lr()[0], "updates_per_s": step / (time.perf_counter() - t0)}, step, "charts/")
             bar.set_postfix(track_px=f"{np.sqrt(info['track']) * 128:.2f}")
     train_s = time.perf_counter() - t0
-    ckpt = save_checkpoint(cfg.out / "planner.pt", {"kind": "planner", "config": asdict(cfg.model),
+    ckpt = save_checkpoint(cfg.out / "planner.pt", {"kind": "planner", "config": asdict(model_cfg),
                                                     "state_dict": model.state_dict(), "step": cfg.steps})
     result = {"train_s": train_s, "s_per_update": train_s / cfg.steps, "steps": cfg.steps,
               "train_episodes": len(train_files), "val_episodes": len(val_files), "checkpoint": str(ckpt)}
