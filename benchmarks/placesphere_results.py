@@ -33,6 +33,16 @@ def main() -> None:
                      "command": "hinflow online --policy runs/offline/place-sphere/hinflow_seed0/policy.pt "
                                 "--planner runs/planner/place-sphere/planner.pt --demos runs/data/place-sphere/demos "
                                 "--env-steps 10000 --utd 0.5 --threads 1 --seed 0"})
+    grip = RUNS / "online" / "place-sphere" / "hinflow_seed0_gripflip" / "summary.json"
+    if grip.exists():
+        s = json.loads(grip.read_text())
+        runs.append({"method": "hinflow + gripper exploration (flip p=0.03, hold 15)", "seed": 0,
+                     "success_start": s["success_start"], "success_end": s["success_end"], "eval_episodes": 10,
+                     "env_steps": s["env_steps"], "updates": s["updates"], "wall_s": sum(s["timing"].values()),
+                     "history": s["history"],
+                     "command": "hinflow online --policy runs/offline/place-sphere/hinflow_seed0/policy.pt "
+                                "--planner runs/planner/place-sphere/planner.pt --demos runs/data/place-sphere/demos "
+                                "--env-steps 10000 --utd 0.5 --threads 1 --seed 0 --gripper-flip-prob 0.03 --gripper-hold 15"})
     for seed in (1, 2):
         f = RUNS / "runs" / "place-sphere" / f"hinflow_seed{seed}" / "summary.json"
         if f.exists():
