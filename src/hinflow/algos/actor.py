@@ -14,7 +14,8 @@ import numpy as np
 import torch
 
 from hinflow.envs.base import VIEWS
-from hinflow.tracking.samplers import GridSampler, TaskCentricSampler
+from hinflow.tracking.label import default_samplers
+from hinflow.tracking.samplers import GridSampler
 
 
 def resize(img: np.ndarray, size: int) -> np.ndarray:
@@ -22,8 +23,11 @@ def resize(img: np.ndarray, size: int) -> np.ndarray:
 
 
 def make_query_samplers(method, spec, body_names, image_size: int) -> dict:
-    third = GridSampler(image_size) if method.third_query == "grid" else TaskCentricSampler.from_task(spec, body_names)
-    return {"third": third, "wrist": GridSampler(image_size)}
+    """The paper's samplers (task-centric third view, grid wrist); ATM (grid) puts the grid on the third view too."""
+    samplers = default_samplers(spec, body_names, image_size)
+    if method.third_query == "grid":
+        samplers["third"] = GridSampler(image_size)
+    return samplers
 
 
 class FlowActor:

@@ -31,15 +31,14 @@ def _stock_panda_dir() -> Path:
     return Path(PACKAGE_ASSET_DIR) / "robots" / "panda"
 
 
-def _decimate_glb(src: Path, dst: Path, keep: float) -> int:
-    """Decimate every geometry of a glTF scene, keeping each part's base colour. Returns triangles written."""
+def _decimate_glb(src: Path, dst: Path, keep: float) -> None:
+    """Decimate every geometry of a glTF scene, keeping each part's material (count them with triangle_count)."""
     import fast_simplification
     import numpy as np
     import trimesh
 
     scene = trimesh.load(src, force="scene")
     out = trimesh.Scene()
-    n_tri = 0
     for name, geom in scene.geometry.items():
         material = getattr(geom.visual, "material", None)
         geom = geom.copy()
@@ -55,12 +54,10 @@ def _decimate_glb(src: Path, dst: Path, keep: float) -> int:
         if material is None:
             material = trimesh.visual.material.PBRMaterial(baseColorFactor=[200, 200, 200, 255])
         geom.visual = trimesh.visual.TextureVisuals(material=material)
-        n_tri += len(geom.faces)
         for node in scene.graph.geometry_nodes.get(name, [name]):
             transform = scene.graph.get(node)[0] if node in scene.graph.nodes else None
             out.add_geometry(geom, node_name=node, geom_name=name, transform=transform)
     out.export(dst)
-    return n_tri
 
 
 def build(out_dir: Path | None = None, keep: float = KEEP_FRACTION) -> Path:
