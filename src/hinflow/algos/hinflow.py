@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from hinflow.data.augment import AugmentConfig
+from hinflow.tracking.factory import TrackerName
 
 
 @dataclass
@@ -39,6 +40,8 @@ class OnlineConfig:
     noise_std: float = 0.1  # Gaussian exploration noise on every action dimension (paper: 0.1)
     gripper_flip_prob: float = 0.0  # per step, flip the gripper command and hold it (paper's gripper exploration)
     gripper_hold: int = 10  # steps a flipped gripper command is held
+    tracker: TrackerName = "gt"  # relabels rollouts: simulator ground truth, or a video tracker (lk, cotracker)
+    tracker_checkpoint: Path | None = None  # CoTracker3 checkpoint file for tracker="cotracker"
     seed_steps: int = 0  # env steps collected before the first update
     capacity: int = 80_000  # online steps kept (demos are extra and permanent)
     episode_steps: int | None = None  # default: the task's horizon (shorter only for tests and demos)
@@ -107,7 +110,7 @@ def online(cfg: OnlineConfig) -> dict:
     from hinflow.eval.rollouts import build_actor, evaluate
     from hinflow.runlog import RunLogger, load_checkpoint, save_checkpoint
     from hinflow.tasks import get_task
-    from hinflow.tracking import GroundTruthTracker
+    from hinflow.tracking import make_tracker
     from hinflow.tracking.label import default_samplers
 
     torch.set_num_threads(cfg.threads)
@@ -129,7 +132,7 @@ def online(cfg: OnlineConfig) -> dict:
                         gripper_flip_prob=cfg.gripper_flip_prob, gripper_hold=cfg.gripper_hold)
     eval_actor = build_actor(cfg.policy, cfg.planner, env, np.random.default_rng(0), 0.0, policy=policy, ckpt=pre)
     relabel_samplers = default_samplers(spec, env.body_names, env.image_size)
-    tracker = GroundTruthTracker()
+    tracker = make_tracker(cfg.tracker, cfg.tracker_checkpoint)
     buffer = ReplayBuffer(cfg.capacity, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk, seed=cfg.seed)
     for demo in load_episodes(cfg.demos, pcfg.image_size):
         buffer.add_demo(demo)

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Literal
 
 from hinflow.policy.configuration import PolicyConfig
+from hinflow.tracking.factory import TrackerName
 
 
 @dataclass
@@ -30,6 +31,8 @@ class RunConfig:
     utd: float | None = None
     eval_episodes: int | None = None
     online_eval_every: int | None = None
+    tracker: TrackerName = "gt"  # relabels online rollouts (the planner's videos are labelled in simulation)
+    tracker_checkpoint: Path | None = None
     threads: int = 2
     policy: PolicyConfig = field(default_factory=PolicyConfig)
 
@@ -96,7 +99,8 @@ def run(cfg: RunConfig) -> dict:
     if method.online:
         ocfg = OnlineConfig(policy=policy, planner=planner, demos=data / "demos", out=out / "online",
                             env_steps=b["online_steps"], utd=b["utd"], eval_every=b["online_eval_every"],
-                            seed=cfg.seed, threads=cfg.threads, resume=(out / "online" / "checkpoint.pt").exists())
+                            seed=cfg.seed, threads=cfg.threads, tracker=cfg.tracker,
+                            tracker_checkpoint=cfg.tracker_checkpoint, resume=(out / "online" / "checkpoint.pt").exists())
         res = stage("online", lambda: online(ocfg))
         summary["online"] = {k: res[k] for k in ("success_start", "success_end", "env_steps", "updates", "history")}
         final_policy = out / "online" / "policy.pt"

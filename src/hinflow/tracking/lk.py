@@ -1,0 +1,97 @@
+"""Pyramidal Lucas-Kanade point tracking (OpenCV) for videos without simulator state.
+
+Each query set is tracked frame to frame from its query frame. A step is kept only if tracking the new position
+back to the previous frame lands within `fb_threshold` pixels of where it started (forward-backward consistency)
+and it stays inside the image; once a point fails it is lost for good: it holds its last position and is marked
+invisible. All chains that sit on the same frame are tracked in one OpenCV call, so an episode labelled at
+every step costs two calls per frame and direction, not two per frame, step and query.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from hinflow.tracking.base import Clip, TrackerInputError
+
+
+class LucasKanadeTracker:
+    name = "lk"
+
+    def __init__(self, win_size: int = 15, levels: int = 3, fb_threshold: float = 2.0, max_iter: int = 30,
+                 eps: float = 0.01):
+        # Chosen on recorded PlaceSphere episodes against ground truth (benchmarks/trackers.py): 15 px windows
+        # over 3 levels follow the fast wrist camera best; a 2 px forward-backward tolerance keeps more true
+        # points than 0.5-1 px and still drops those that slide off their object.
+        self.win_size = win_size
+        self.levels = levels
+        self.fb_threshold = fb_threshold
+        self.criteria = (3, max_iter, eps)  # cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS
+
+    def _flow(self, a: np.ndarray, b: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        import cv2
+
+        p = np.ascontiguousarray(pts, np.float32).reshape(-1, 1, 2)
+        new, status, _ = cv2.calcOpticalFlowPyrLK(a, b, p, None, winSize=(self.win_size, self.win_size),
+                                                  maxLevel=self.levels, criteria=self.criteria)
+        return new.reshape(-1, 2), status.reshape(-1).astype(bool)
+
+    def _chains(self, gray: np.ndarray, t0: np.ndarray, queries: np.ndarray, steps: int):
+        """Track forward `steps` frames from each t0: positions (Q, steps+1, N, 2), alive (Q, steps+1, N)."""
+        T, H, W = gray.shape
+        Q, N, _ = queries.shape
+        pos = np.zeros((Q, steps + 1, N, 2), np.float64)
+        alive = np.zeros((Q, steps + 1, N), bool)
+        pos[:, 0] = queries
+        alive[:, 0] = _inside(queries, H, W)
+        for f in range(T - 1):
+            s = f - t0
+            q = np.nonzero((s >= 0) & (s < steps))[0]
+            if len(q) == 0:
+                continue
+            s = s[q]
+            # OpenCV's pixel centres are integers; ours are at +0.5.
+            start = pos[q, s].reshape(-1, 2) - 0.5
+            fwd, ok_f = self._flow(gray[f], gray[f + 1], start)
+            back, ok_b = self._flow(gray[f + 1], gray[f], fwd)
+            fwd = fwd.astype(np.float64) + 0.5
+            ok = ok_f & ok_b & (np.linalg.norm(back - start, axis=-1) < self.fb_threshold)
+            ok = ok.reshape(len(q), N) & _inside(fwd.reshape(len(q), N, 2), H, W) & alive[q, s]
+            prev = pos[q, s]
+            pos[q, s + 1] = np.where(ok[..., None], fwd.reshape(len(q), N, 2), prev)
+            alive[q, s + 1] = ok
+        for s in range(steps):  # past the clip's end the scene holds still
+            held = t0 + s >= T - 1
+            pos[held, s + 1] = pos[held, s]
+            alive[held, s + 1] = alive[held, s]
+        return pos, alive
+
+    def track(self, clip: Clip, t0: np.ndarray, queries: np.ndarray, horizon: int,
+              offsets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        import cv2
+
+        rgb = np.asarray(clip.rgb)
+        if rgb.ndim != 4 or rgb.shape[-1] != 3 or rgb.dtype != np.uint8:
+            raise TrackerInputError(f"the Lucas-Kanade tracker needs (T, H, W, 3) uint8 video, got {rgb.shape} {rgb.dtype}")
+        gray = np.stack([cv2.cvtColor(f, cv2.COLOR_RGB2GRAY) for f in rgb])
+        t0 = np.asarray(t0, np.int64)
+        queries = np.asarray(queries, np.float64)
+        offsets = np.arange(horizon + 1) if offsets is None else np.asarray(offsets, np.int64)
+        T = len(gray)
+        Q, N, _ = queries.shape
+        out = np.zeros((Q, len(offsets), N, 2))
+        vis = np.zeros((Q, len(offsets), N), bool)
+        fwd_steps, back_steps = max(int(offsets.max()), 0), max(int(-offsets.min()), 0)
+        if fwd_steps or (offsets == 0).any():
+            pos, alive = self._chains(gray, t0, queries, fwd_steps)
+            for k, o in enumerate(offsets):
+                if o >= 0:
+                    out[:, k], vis[:, k] = pos[:, o], alive[:, o]
+        if back_steps:  # looking back = tracking forward through the reversed clip
+            pos, alive = self._chains(gray[::-1].copy(), T - 1 - t0, queries, back_steps)
+            for k, o in enumerate(offsets):
+                if o < 0:
+                    out[:, k], vis[:, k] = pos[:, -o], alive[:, -o]
+        return out, vis
+
+
+def _inside(p: np.ndarray, H: int, W: int) -> np.ndarray:
+    return (p[..., 0] >= 0) & (p[..., 0] < W) & (p[..., 1] >= 0) & (p[..., 1] < H)
