@@ -11,13 +11,13 @@ from hinflow.commands.collect import Collect
 from hinflow.commands.dataset_info import DatasetInfo
 from hinflow.commands.import_videos import ImportVideos
 from hinflow.commands.show_flows import ShowFlows
-from hinflow.commands.train import Eval, Online, Pretrain, Run, TrainPlanner
+from hinflow.commands.train import Eval, Online, OnlineVPT, Pretrain, Run, TrainPlanner
 
 
 def main() -> None:
     commands = {
         "collect": Collect, "import-videos": ImportVideos, "dataset-info": DatasetInfo, "show-flows": ShowFlows,
-        "train-planner": TrainPlanner, "pretrain": Pretrain, "online": Online, "eval": Eval, "run": Run,
+        "train-planner": TrainPlanner, "pretrain": Pretrain, "online": Online, "online-vpt": OnlineVPT, "eval": Eval, "run": Run,
     }
     cmd = tyro.extras.subcommand_cli_from_dict(commands, prog="hinflow", description=__doc__)
     try:

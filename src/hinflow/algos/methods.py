@@ -14,17 +14,18 @@ class Method:
     train_flows: str  # "gt": flows from the dataset (tracker); "planner": the planner's predictions; "none"
     flow_len: int
     frame_stack: int
-    online: bool = False  # HinFlow continues online with hindsight relabelling
+    pipeline: str = "offline"  # "offline": BC on demos; "hinflow": + online hindsight; "online-vpt": IDM + videos
     paper_frame_stack: int = 2  # what the paper used (the CPU default keeps 2 for every method: cost)
 
 
 METHODS = {
     m.name: m
     for m in [
-        Method("hinflow", True, "seg", "gt", flow_len=8, frame_stack=2, online=True),
+        Method("hinflow", True, "seg", "gt", flow_len=8, frame_stack=2, pipeline="hinflow"),
         Method("atm-seg", True, "seg", "gt", flow_len=16, frame_stack=2, paper_frame_stack=10),
         Method("atm-grid", True, "grid", "planner", flow_len=16, frame_stack=2, paper_frame_stack=10),
         Method("bc", False, "seg", "none", flow_len=16, frame_stack=2, paper_frame_stack=10),
+        Method("online-vpt", False, "seg", "none", flow_len=16, frame_stack=2, pipeline="online-vpt"),
     ]
 }
 

@@ -19,7 +19,7 @@ from hinflow.tracking.factory import TrackerName
 @dataclass
 class RunConfig:
     task: str = "maniskill/place-sphere"
-    method: str = "hinflow"  # hinflow | atm-seg | atm-grid | bc
+    method: str = "hinflow"  # hinflow | atm-seg | atm-grid | bc | online-vpt
     seed: int = 0
     root: Path = Path("runs")
     preset: Literal["default", "demo"] = "default"  # "demo": a few-minute version of everything
@@ -58,6 +58,7 @@ def run(cfg: RunConfig) -> dict:
     from hinflow.algos.bc import PretrainConfig, pretrain
     from hinflow.algos.hinflow import OnlineConfig, online
     from hinflow.algos.methods import get_method
+    from hinflow.algos.vpt import OnlineVPTConfig, online_vpt
     from hinflow.data.collect import collect
     from hinflow.data.hdf5 import episode_files
     from hinflow.eval.rollouts import evaluate
@@ -89,14 +90,24 @@ def run(cfg: RunConfig) -> dict:
     if method.use_flows and not planner.exists():
         stage("train planner", lambda: train_planner(TrainPlannerConfig(
             data=(data / "videos",), out=planner_dir, steps=b["planner_steps"], threads=cfg.threads)))
-    policy = out / "pretrain" / "policy.pt"
-    if not policy.exists():
-        stage("pretrain", lambda: pretrain(PretrainConfig(
-            demos=data / "demos", method=method.name, planner=planner if method.use_flows else None,
-            out=out / "pretrain", steps=b["pretrain_steps"], seed=cfg.seed, threads=cfg.threads, policy=cfg.policy)))
-    final_policy = policy
     summary: dict = {"task": spec.name, "method": method.name, "seed": cfg.seed, "budget": b}
-    if method.online:
+    if method.pipeline == "online-vpt":  # its own pretraining: IDM on demos, BC on pseudo-labelled videos
+        vpt_summary = out / "online" / "summary.json"  # a finished Online VPT stage is not redone
+        res = json.loads(vpt_summary.read_text()) if vpt_summary.exists() else stage("online-vpt", lambda: online_vpt(OnlineVPTConfig(
+            demos=data / "demos", videos=data / "videos", out=out / "online", max_videos=b["videos"],
+            env_steps=b["online_steps"], iteration_steps=b["online_eval_every"], idm_steps=b["pretrain_steps"],
+            idm_finetune_steps=b["pretrain_steps"] // 6, policy_steps=b["pretrain_steps"],
+            policy_finetune_steps=b["pretrain_steps"] // 3, seed=cfg.seed, threads=cfg.threads, policy=cfg.policy)))
+        summary["online"] = {k: res[k] for k in ("success_start", "success_end", "env_steps", "history")}
+        final_policy = out / "online" / "policy.pt"
+    else:
+        policy = out / "pretrain" / "policy.pt"
+        if not policy.exists():
+            stage("pretrain", lambda: pretrain(PretrainConfig(
+                demos=data / "demos", method=method.name, planner=planner if method.use_flows else None,
+                out=out / "pretrain", steps=b["pretrain_steps"], seed=cfg.seed, threads=cfg.threads, policy=cfg.policy)))
+        final_policy = policy
+    if method.pipeline == "hinflow":
         ocfg = OnlineConfig(policy=policy, planner=planner, demos=data / "demos", out=out / "online",
                             env_steps=b["online_steps"], utd=b["utd"], eval_every=b["online_eval_every"],
                             seed=cfg.seed, threads=cfg.threads, tracker=cfg.tracker,

@@ -11,6 +11,7 @@ import tyro
 from hinflow.algos.bc import PretrainConfig
 from hinflow.algos.hinflow import OnlineConfig
 from hinflow.algos.run import RunConfig
+from hinflow.algos.vpt import OnlineVPTConfig
 from hinflow.planner.train import TrainPlannerConfig
 
 
@@ -66,6 +67,19 @@ class Online:
 
         s = online(self.cfg)
         print(json.dumps({k: v for k, v in s.items() if k != "history"}, indent=2))
+
+
+@dataclass
+class OnlineVPT:
+    """The Online VPT baseline: IDM on demos pseudo-labels the videos, BC on them; rollouts refine the IDM."""
+
+    cfg: Annotated[OnlineVPTConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=OnlineVPTConfig)
+
+    def run(self) -> None:
+        from hinflow.algos.vpt import online_vpt
+
+        s = online_vpt(self.cfg)
+        print(json.dumps({k: v for k, v in s.items() if k not in ("history", "config")}, indent=2))
 
 
 @dataclass

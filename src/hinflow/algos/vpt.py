@@ -1,0 +1,240 @@
+"""Online VPT (the paper's baseline, §5.1), CleanRL-style: one loop, top to bottom.
+
+    IDM (o_t, o_t+1 -> a_t) trained on the demos -> pseudo-labels the action-free videos
+    -> a BC policy learns from demos + pseudo-labelled videos                          (= offline VPT)
+    then every `iteration_steps` env steps:
+    roll out the policy (+ noise) -> its own (o, a, o') join the IDM's data -> fine-tune the IDM
+    -> relabel the videos -> fine-tune the policy on demos + relabelled videos -> evaluate
+The IDM is the same network as the policy (two views, proprio, causal transformer over 2 frames), reading the
+frame pair (t, t+1) and predicting one action; neither network reads flows. No reward or success is learnt
+from; success is read only by the evaluation.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset, default_collate
+
+from hinflow.data.augment import AugmentConfig
+from hinflow.policy.configuration import PolicyConfig
+
+
+@dataclass
+class OnlineVPTConfig:
+    demos: Path = Path("runs/data/place-sphere/demos")
+    videos: Path = Path("runs/data/place-sphere/videos")
+    out: Path = Path("runs/online-vpt")
+    max_videos: int | None = None
+    env_steps: int = 10_000  # online budget, as HinFlow's
+    iteration_steps: int = 2500  # env steps between IDM/policy refits (and evaluations)
+    idm_steps: int = 2000  # IDM training on the demos
+    idm_finetune_steps: int = 500  # per iteration
+    policy_steps: int = 3000  # BC on demos + pseudo-labelled videos
+    policy_finetune_steps: int = 1000  # per iteration
+    batch_size: int = 32
+    lr: float = 5e-4
+    finetune_lr: float = 2e-4
+    weight_decay: float = 1e-4
+    grad_clip: float = 100.0
+    noise_std: float = 0.1  # exploration noise on the rollouts, as HinFlow's
+    episode_steps: int | None = None  # default: the task's horizon
+    eval_episodes: int = 10
+    seed: int = 0
+    threads: int = 2
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    progress: bool = True
+
+
+class TransitionDataset(Dataset):
+    """IDM items: frames (t, t+1) of both views and proprio -> a_t. The last step pairs the last frame with
+    itself (episodes end holding still)."""
+
+    def __init__(self, episodes, views=("third", "wrist")):
+        self.episodes, self.views = episodes, list(views)
+        self.index = [(e, t) for e, ep in enumerate(episodes) for t in range(ep.num_steps)]
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, i: int) -> dict:
+        e, t = self.index[i]
+        ep = self.episodes[e]
+        frames = np.array([t, min(t + 1, ep.num_steps - 1)])
+        item = {
+            "images": torch.from_numpy(np.stack([ep.views[v].video[frames].transpose(0, 3, 1, 2) for v in self.views])),
+            "proprio": torch.from_numpy(ep.proprio[frames].astype(np.float32)),
+            "flows": torch.zeros(len(self.views), 1, 1, 2),  # the IDM reads no flows
+        }
+        if ep.actions is not None:
+            item["actions"] = torch.from_numpy(ep.actions[t : t + 1].astype(np.float32))
+        return item
+
+
+def idm_config(policy_cfg: PolicyConfig) -> PolicyConfig:
+    return replace(policy_cfg, frame_stack=2, chunk=1, flow_len=0, points_per_view=1, use_flows=False)
+
+
+def fit(model, opt, dataset, steps: int, batch_size: int, cfg_aug, gen, grad_clip, rng) -> float:
+    from hinflow.algos.bc import train_steps
+
+    def batches():
+        for _ in range(steps):
+            yield default_collate([dataset[int(i)] for i in rng.integers(0, len(dataset), batch_size)])
+
+    model.train()
+    loss = train_steps(model, opt, None, batches(), cfg_aug, gen, grad_clip)
+    model.eval()
+    return float("nan") if loss is None else loss.item()
+
+
+@torch.no_grad()
+def pseudo_label(idm, videos, batch_size: int = 256) -> list:
+    """Each video episode with the IDM's actions filled in (clipped to the action range)."""
+    from dataclasses import replace as dc_replace
+
+    idm.eval()
+    out = []
+    for ep in videos:
+        ds = TransitionDataset([ep])
+        acts = [idm.predict_chunk(default_collate([ds[i] for i in range(s, min(s + batch_size, len(ds)))]))[:, 0]
+                for s in range(0, len(ds), batch_size)]
+        out.append(dc_replace(ep, actions=torch.cat(acts).numpy().clip(-1, 1)))
+    return out
+
+
+def online_vpt(cfg: OnlineVPTConfig) -> dict:
+    from tqdm import tqdm
+
+    from hinflow.algos.bc import policy_config_for
+    from hinflow.algos.hinflow import EVAL_SEED0, ONLINE_SEED0, plot_curve
+    from hinflow.algos.actor import FlowActor, make_query_samplers
+    from hinflow.algos.methods import get_method
+    from hinflow.data.datasets import PolicyDataset, load_episodes
+    from hinflow.envs import make_env
+    from hinflow.envs.rollout import run_episode
+    from hinflow.errors import HinflowError
+    from hinflow.eval.rollouts import evaluate
+    from hinflow.policy.modeling import FlowPolicy
+    from hinflow.runlog import RunLogger, save_checkpoint
+    from hinflow.tasks import get_task
+
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed + 1)
+    out = Path(cfg.out)
+    if (out / "summary.json").exists():
+        raise HinflowError(f"{out} already holds an Online VPT run; choose another --out")
+    log = RunLogger(out)
+
+    # -- setup: data, IDM on the demos, pseudo-labels, BC policy (= offline VPT) -------------------
+    pcfg = policy_config_for("bc", cfg.policy)
+    demos = load_episodes(cfg.demos, pcfg.image_size)
+    if not demos or demos[0].actions is None:
+        raise HinflowError(f"{cfg.demos}: no action-labelled demos")
+    videos = load_episodes(cfg.videos, pcfg.image_size, cfg.max_videos)
+    for ep in videos:  # segmentation is not needed here, and is most of a video file's memory
+        for v in ep.views.values():
+            v.seg = None
+    pcfg = replace(pcfg, points_per_view=demos[0].views["third"].tracks.shape[2])
+    spec = get_task(demos[0].task)
+    idm, policy = FlowPolicy(idm_config(pcfg)), FlowPolicy(pcfg)
+    idm_opt = torch.optim.AdamW(idm.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    pol_opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    rollouts: list = []
+    state = {"env_steps": 0, "episodes": 0, "history": [], "idm_loss": [], "policy_loss": []}
+    timing = {"idm_s": 0.0, "label_s": 0.0, "policy_s": 0.0, "act_env_s": 0.0, "eval_s": 0.0}
+
+    def refit(idm_steps: int, policy_steps: int) -> None:
+        t = time.perf_counter()
+        state["idm_loss"].append(fit(idm, idm_opt, TransitionDataset(demos + rollouts), idm_steps, cfg.batch_size,
+                                     cfg.augment, gen, cfg.grad_clip, rng))
+        timing["idm_s"] += time.perf_counter() - t
+        t = time.perf_counter()
+        labelled = pseudo_label(idm, videos)
+        timing["label_s"] += time.perf_counter() - t
+        t = time.perf_counter()
+        ds = PolicyDataset(demos + labelled, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk)
+        state["policy_loss"].append(fit(policy, pol_opt, ds, policy_steps, cfg.batch_size, cfg.augment, gen,
+                                        cfg.grad_clip, rng))
+        timing["policy_s"] += time.perf_counter() - t
+        log.scalars({"idm_mse": state["idm_loss"][-1], "policy_mse": state["policy_loss"][-1]}, state["env_steps"], "losses/")
+
+    env = make_env(spec.name, image_size=demos[0].recorded_image_size or 128)
+    samplers = make_query_samplers(get_method("bc"), spec, env.body_names, env.image_size)
+
+    def actor(noise: float, seed: int) -> FlowActor:
+        return FlowActor(policy, None, samplers, demos[0].task_id, np.random.default_rng(seed), noise, env.image_size)
+
+    def run_eval() -> None:
+        t = time.perf_counter()
+        res = evaluate(None, None, cfg.eval_episodes, EVAL_SEED0, None, 0, progress=False, env=env, actor=actor(0.0, 0))
+        timing["eval_s"] += time.perf_counter() - t
+        state["history"].append({"env_steps": state["env_steps"], **res})
+        log.scalars({"success_rate": res["success_rate"], "episode_steps": res["mean_steps"]}, state["env_steps"], "eval/")
+        with open(out / "eval.csv", "w") as f:
+            f.write("env_steps,success_rate,episodes\n")
+            for h in state["history"]:
+                f.write(f"{h['env_steps']},{h['success_rate']},{h['episodes']}\n")
+        plot_curve(state["history"], out / "success_curve.png", f"Online VPT, {spec.name}")
+
+    print(f"[online-vpt] IDM on {len(demos)} demos, pseudo-labels for {len(videos)} videos, BC policy", flush=True)
+    refit(cfg.idm_steps, cfg.policy_steps)
+    for opt in (idm_opt, pol_opt):  # later refits fine-tune
+        for g in opt.param_groups:
+            g["lr"] = cfg.finetune_lr
+    run_eval()
+
+    # -- the loop ---------------------------------------------------------------------------------
+    bar = tqdm(total=cfg.env_steps, desc="online-vpt", unit="step", disable=not cfg.progress)
+    explore = actor(cfg.noise_std, cfg.seed)
+    while state["env_steps"] < cfg.env_steps:
+        target = min(state["env_steps"] + cfg.iteration_steps, cfg.env_steps)
+        t = time.perf_counter()
+        while state["env_steps"] < target:  # 1. the policy's own experience, with its true actions
+            explore.reset()
+            ep = run_episode(env, explore, ONLINE_SEED0 + cfg.seed * 100_000 + state["episodes"], cfg.episode_steps)
+            rollouts.extend(_as_transitions(ep, pcfg.image_size))
+            state["env_steps"] += len(ep)
+            state["episodes"] += 1
+            bar.update(len(ep))
+        timing["act_env_s"] += time.perf_counter() - t
+        refit(cfg.idm_finetune_steps, cfg.policy_finetune_steps)  # 2.-4. IDM, relabel, policy
+        run_eval()
+        bar.set_postfix(success=state["history"][-1]["success_rate"])
+    bar.close()
+    env.close()
+    save_checkpoint(out / "policy.pt", {
+        "kind": "policy", "method": "online-vpt", "config": asdict(pcfg), "state_dict": policy.state_dict(),
+        "task": spec.name, "task_id": demos[0].task_id, "env_image_size": env.image_size, "planner": None})
+    save_checkpoint(out / "idm.pt", {"kind": "idm", "config": asdict(idm.cfg), "state_dict": idm.state_dict()})
+    log.close()
+    hist = state["history"]
+    summary = {"success_start": hist[0]["success_rate"], "success_end": hist[-1]["success_rate"],
+               "env_steps": state["env_steps"], "episodes": state["episodes"], "videos": len(videos),
+               "history": [{k: h[k] for k in ("env_steps", "success_rate")} for h in hist],
+               "idm_loss": state["idm_loss"], "policy_loss": state["policy_loss"], "timing": timing,
+               "config": json.loads(json.dumps(asdict(cfg), default=str))}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def _as_transitions(ep, image_size: int) -> list:
+    """A rollout as an action-labelled episode for the IDM (no flows needed, no success kept)."""
+    from hinflow.data.datasets import load_episodes
+    from hinflow.data.hdf5 import EpisodeData, ViewData
+
+    T = len(ep)
+    obs = ep.observations[:T]
+    views = {v: ViewData(video=np.stack([o["rgb"][v] for o in obs]), points=np.zeros((T, 1, 2)),
+                         tracks=np.zeros((T, 1, 1, 2)), vis=np.zeros((T, 1, 1), bool)) for v in ("third", "wrist")}
+    data = EpisodeData(task="", kind="rollouts", seed=int(ep.seed), proprio=np.stack([o["proprio"] for o in obs]),
+                       success=np.zeros(T, bool), views=views, actions=np.stack(ep.actions),
+                       recorded_image_size=obs[0]["rgb"]["third"].shape[0])
+    return load_episodes([data], image_size)

@@ -1,0 +1,67 @@
+"""Online VPT: the IDM sees (t, t+1) pairs, pseudo-labels fill every video step, rollouts carry no success,
+and a tiny run goes through every stage."""
+import json
+
+import numpy as np
+import pytest
+
+from hinflow.algos.vpt import OnlineVPTConfig, TransitionDataset, _as_transitions, idm_config, online_vpt, pseudo_label
+from hinflow.data.hdf5 import EpisodeData, ViewData
+from hinflow.policy.configuration import PolicyConfig
+from hinflow.policy.modeling import FlowPolicy
+
+TINY = PolicyConfig(image_size=32, dim=32, spatial_depth=1, temporal_depth=1, heads=2, head_hidden=64, conv_channels=8)
+
+
+def episode(T=5, actions=True):
+    video = np.stack([np.full((32, 32, 3), 10 * t, np.uint8) for t in range(T)])  # frame t has value 10 t
+    views = {v: ViewData(video=video, points=np.zeros((T, 1, 2)), tracks=np.zeros((T, 17, 1, 2)),
+                         vis=np.ones((T, 17, 1), bool)) for v in ("third", "wrist")}
+    return EpisodeData(task="maniskill/place-sphere", kind="demos", seed=0, proprio=np.arange(T * 8, dtype=np.float32).reshape(T, 8),
+                       success=np.zeros(T, bool), views=views,
+                       actions=np.arange(T * 4, dtype=np.float32).reshape(T, 4) / 100 if actions else None)
+
+
+def test_transitions_pair_each_frame_with_the_next():
+    ds = TransitionDataset([episode()])
+    assert len(ds) == 5
+    item = ds[2]
+    assert item["images"].shape == (2, 2, 3, 32, 32)
+    assert item["images"][0, :, 0, 0, 0].tolist() == [20, 30]
+    assert item["proprio"][:, 0].tolist() == [16, 24]
+    assert np.allclose(item["actions"].numpy(), [[0.08, 0.09, 0.10, 0.11]])
+    assert ds[4]["images"][1, :, 0, 0, 0].tolist() == [40, 40]  # the last frame pairs with itself
+
+
+def test_pseudo_labels_cover_every_step_and_leave_the_video_alone():
+    cfg = idm_config(TINY)
+    idm = FlowPolicy(cfg)
+    vid = episode(T=7, actions=False)
+    (lab,) = pseudo_label(idm, [vid])
+    assert vid.actions is None and lab.actions.shape == (7, 4)
+    assert np.abs(lab.actions).max() <= 1 and lab.views["third"].video is vid.views["third"].video
+
+
+def test_rollouts_given_to_the_idm_carry_no_success(expert_episode):
+    (ep,) = _as_transitions(expert_episode, 32)
+    assert expert_episode.succeeded and not ep.success.any()
+    assert np.array_equal(ep.actions, np.stack(expert_episode.actions))
+    assert ep.views["wrist"].video.shape == (len(expert_episode), 32, 32, 3)
+
+
+@pytest.mark.sim
+def test_tiny_online_vpt_run(tiny_pipeline, tmp_path):
+    out = tmp_path / "vpt"
+    cfg = OnlineVPTConfig(demos=tiny_pipeline["demos"], videos=tiny_pipeline["demos"], out=out, env_steps=12,
+                          iteration_steps=6, idm_steps=3, idm_finetune_steps=2, policy_steps=3, policy_finetune_steps=2,
+                          batch_size=4, episode_steps=6, eval_episodes=1, threads=1, policy=TINY, progress=False)
+    s = online_vpt(cfg)
+    assert s["env_steps"] == 12 and s["episodes"] == 2
+    assert [h["env_steps"] for h in s["history"]] == [0, 6, 12]
+    assert len(s["idm_loss"]) == 3 and len(s["policy_loss"]) == 3
+    assert (out / "policy.pt").exists() and (out / "success_curve.png").exists()
+    assert json.loads((out / "summary.json").read_text())["videos"] == 2
+    from hinflow.algos.bc import load_policy
+
+    policy, ck = load_policy(out / "policy.pt")
+    assert ck["method"] == "online-vpt" and not policy.cfg.use_flows
