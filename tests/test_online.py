@@ -50,6 +50,26 @@ def test_relabelled_flows_equal_tracker_ground_truth(place_sphere_env, expert_ep
         assert np.abs(tracks[:, 16] - tracks[:, 0]).max() > 5  # something really moved
 
 
+@pytest.mark.sim
+def test_relabelling_with_a_video_tracker_follows_ground_truth(place_sphere_env, expert_episode):
+    """--tracker lk: the same rollout relabelled from its video alone lands near the simulator's tracks."""
+    from hinflow.algos.hinflow import relabel_in_hindsight
+    from hinflow.tracking import Clip, GroundTruthTracker, make_tracker
+    from hinflow.tracking.label import default_samplers
+
+    env, ep = place_sphere_env, expert_episode
+    samplers = default_samplers(env.spec_, env.body_names, env.image_size)
+    data = relabel_in_hindsight(ep, env.spec_, env.body_names, samplers, make_tracker("lk"), np.random.default_rng(4),
+                                env.image_size, env.image_size)
+    vd = data.views["third"]
+    gt, gt_vis = GroundTruthTracker().track(Clip.from_observations(ep.observations, "third"), np.arange(len(ep)),
+                                            vd.points * env.image_size, 16)
+    err = np.linalg.norm(vd.tracks[:, 4] * env.image_size - gt[:, 4], axis=-1)[gt_vis[:, 4]]
+    moved = np.linalg.norm(gt[:, 4] - gt[:, 0], axis=-1)[gt_vis[:, 4]]
+    assert np.median(err) < 2.0
+    assert np.mean(err) < 0.5 * np.mean(moved)  # far better than assuming the points stand still
+
+
 def _online_cfg(p, out, **kw):
     from hinflow.algos.hinflow import OnlineConfig
 
