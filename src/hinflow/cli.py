@@ -11,6 +11,7 @@ from hinflow.commands.collect import Collect
 from hinflow.commands.dataset_info import DatasetInfo
 from hinflow.commands.import_videos import ImportVideos
 from hinflow.commands.show_flows import ShowFlows
+from hinflow.commands.sweep import Report, Sweep
 from hinflow.commands.train import Eval, Online, OnlineVPT, Pretrain, Run, TrainPlanner
 
 
@@ -18,6 +19,7 @@ def main() -> None:
     commands = {
         "collect": Collect, "import-videos": ImportVideos, "dataset-info": DatasetInfo, "show-flows": ShowFlows,
         "train-planner": TrainPlanner, "pretrain": Pretrain, "online": Online, "online-vpt": OnlineVPT, "eval": Eval, "run": Run,
+        "sweep": Sweep, "report": Report,
     }
     cmd = tyro.extras.subcommand_cli_from_dict(commands, prog="hinflow", description=__doc__)
     try:

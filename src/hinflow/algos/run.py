@@ -1,8 +1,10 @@
 """`hinflow run`: every stage of one experiment, skipping stages whose outputs exist.
 
     collect videos + demos (shared per task) -> train planner (shared per task) -> pretrain (per run)
-    -> online (HinFlow only) -> final evaluation -> summary.json
-Layout: <root>/data/<task>/{videos,demos}, <root>/planner/<task>/, <root>/runs/<task>/<method>_seed<seed>/.
+    -> online (HinFlow) -> final evaluation -> summary.json
+Online VPT replaces pretrain + online with its own stage (IDM on demos, BC on pseudo-labelled videos, online
+refits). Layout: <root>/data/<task>/{videos,demos}, <root>/planner/<task>/,
+<root>/runs/<task>/<method>_seed<seed>[__<tag>]/.
 """
 from __future__ import annotations
 
@@ -22,7 +24,7 @@ class RunConfig:
     method: str = "hinflow"  # hinflow | atm-seg | atm-grid | bc | online-vpt
     seed: int = 0
     root: Path = Path("runs")
-    preset: Literal["default", "demo"] = "default"  # "demo": a few-minute version of everything
+    preset: Literal["default", "demo", "tiny"] = "default"  # "demo": a few-minute version; "tiny": for tests
     videos: int | None = None  # overrides of the preset's budget
     demos: int | None = None
     planner_steps: int | None = None
@@ -33,6 +35,8 @@ class RunConfig:
     online_eval_every: int | None = None
     tracker: TrackerName = "gt"  # relabels online rollouts (the planner's videos are labelled in simulation)
     tracker_checkpoint: Path | None = None
+    flow_len: int | None = None  # future flow steps the policy reads (default: the method's)
+    tag: str = ""  # appended to the run folder name (sweeps over config fields)
     threads: int = 2
     policy: PolicyConfig = field(default_factory=PolicyConfig)
 
@@ -43,6 +47,8 @@ PRESETS = {
                     eval_episodes=50, online_eval_every=2500),
     "demo": dict(videos=20, demos=5, planner_steps=300, pretrain_steps=600, online_steps=1500, utd=0.5,
                  eval_episodes=10, online_eval_every=750),
+    "tiny": dict(videos=2, demos=2, planner_steps=5, pretrain_steps=5, online_steps=40, utd=0.5,
+                 eval_episodes=1, online_eval_every=20),
 }
 
 
@@ -54,25 +60,50 @@ def budget(cfg: RunConfig) -> dict:
     return b
 
 
+def run_dir(cfg: RunConfig) -> Path:
+    from hinflow.tasks import get_task
+
+    short = get_task(cfg.task).name.split("/")[-1]
+    return cfg.root / "runs" / short / (f"{cfg.method}_seed{cfg.seed}" + (f"__{cfg.tag}" if cfg.tag else ""))
+
+
+def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
+    """The data and planner a task's runs share: collect videos + demos if missing, train the planner if missing
+    (sweeps call this once per task before starting runs in parallel). Returns (data folder, planner path)."""
+    from hinflow.algos.methods import get_method
+    from hinflow.data.collect import collect
+    from hinflow.data.hdf5 import episode_files
+    from hinflow.planner.train import TrainPlannerConfig, train_planner
+    from hinflow.tasks import get_task
+
+    stage = stage or (lambda name, fn: fn())
+    spec = get_task(cfg.task)
+    b = budget(cfg)
+    short = spec.name.split("/")[-1]
+    data = cfg.root / "data" / short
+    planner_dir = cfg.root / "planner" / short
+    for kind, n in (("videos", b["videos"]), ("demos", b["demos"])):
+        have = len(episode_files(data / kind)) if (data / kind).is_dir() else 0
+        if have < n:
+            stage(f"collect {kind}", lambda kind=kind, n=n, have=have: collect(spec.name, n, kind, data / kind, resume=have > 0))
+    planner = planner_dir / "planner.pt"
+    if get_method(cfg.method).use_flows and not planner.exists():
+        stage("train planner", lambda: train_planner(TrainPlannerConfig(
+            data=(data / "videos",), out=planner_dir, steps=b["planner_steps"], threads=cfg.threads)))
+    return data, planner
+
+
 def run(cfg: RunConfig) -> dict:
     from hinflow.algos.bc import PretrainConfig, pretrain
     from hinflow.algos.hinflow import OnlineConfig, online
     from hinflow.algos.methods import get_method
     from hinflow.algos.vpt import OnlineVPTConfig, online_vpt
-    from hinflow.data.collect import collect
-    from hinflow.data.hdf5 import episode_files
     from hinflow.eval.rollouts import evaluate
-    from hinflow.planner.train import TrainPlannerConfig, train_planner
     from hinflow.tasks import get_task
 
     spec = get_task(cfg.task)
     method = get_method(cfg.method)
     b = budget(cfg)
-    short = spec.name.split("/")[-1]
-    data = cfg.root / "data" / short
-    planner_dir = cfg.root / "planner" / short
-    out = cfg.root / "runs" / short / f"{method.name}_seed{cfg.seed}"
-    out.mkdir(parents=True, exist_ok=True)
     times: dict[str, float] = {}
 
     def stage(name, fn):
@@ -82,15 +113,10 @@ def run(cfg: RunConfig) -> dict:
         times[name] = time.perf_counter() - t
         return res
 
-    for kind, n in (("videos", b["videos"]), ("demos", b["demos"])):
-        have = len(episode_files(data / kind)) if (data / kind).is_dir() else 0
-        if have < n:
-            stage(f"collect {kind}", lambda kind=kind, n=n: collect(spec.name, n, kind, data / kind, resume=have > 0))
-    planner = planner_dir / "planner.pt"
-    if method.use_flows and not planner.exists():
-        stage("train planner", lambda: train_planner(TrainPlannerConfig(
-            data=(data / "videos",), out=planner_dir, steps=b["planner_steps"], threads=cfg.threads)))
-    summary: dict = {"task": spec.name, "method": method.name, "seed": cfg.seed, "budget": b}
+    data, planner = prepare_task(cfg, stage)
+    out = run_dir(cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    summary: dict = {"task": spec.name, "method": method.name, "seed": cfg.seed, "tag": cfg.tag, "budget": b}
     if method.pipeline == "online-vpt":  # its own pretraining: IDM on demos, BC on pseudo-labelled videos
         vpt_summary = out / "online" / "summary.json"  # a finished Online VPT stage is not redone
         res = json.loads(vpt_summary.read_text()) if vpt_summary.exists() else stage("online-vpt", lambda: online_vpt(OnlineVPTConfig(
@@ -105,7 +131,8 @@ def run(cfg: RunConfig) -> dict:
         if not policy.exists():
             stage("pretrain", lambda: pretrain(PretrainConfig(
                 demos=data / "demos", method=method.name, planner=planner if method.use_flows else None,
-                out=out / "pretrain", steps=b["pretrain_steps"], seed=cfg.seed, threads=cfg.threads, policy=cfg.policy)))
+                out=out / "pretrain", steps=b["pretrain_steps"], seed=cfg.seed, threads=cfg.threads, policy=cfg.policy,
+                flow_len=cfg.flow_len)))
         final_policy = policy
     if method.pipeline == "hinflow":
         ocfg = OnlineConfig(policy=policy, planner=planner, demos=data / "demos", out=out / "online",

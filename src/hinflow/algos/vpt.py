@@ -80,7 +80,10 @@ def idm_config(policy_cfg: PolicyConfig) -> PolicyConfig:
     return replace(policy_cfg, frame_stack=2, chunk=1, flow_len=0, points_per_view=1, use_flows=False)
 
 
-def fit(model, opt, dataset, steps: int, batch_size: int, cfg_aug, gen, grad_clip, rng) -> float:
+def fit(model, opt, dataset, steps: int, batch_size: int, cfg_aug, gen, grad_clip, rng, desc: str = "fit",
+        progress: bool = True) -> float:
+    from tqdm import tqdm
+
     from hinflow.algos.bc import train_steps
 
     def batches():
@@ -88,7 +91,8 @@ def fit(model, opt, dataset, steps: int, batch_size: int, cfg_aug, gen, grad_cli
             yield default_collate([dataset[int(i)] for i in rng.integers(0, len(dataset), batch_size)])
 
     model.train()
-    loss = train_steps(model, opt, None, batches(), cfg_aug, gen, grad_clip)
+    with tqdm(total=steps, desc=desc, unit="step", leave=False, disable=not progress) as bar:
+        loss = train_steps(model, opt, None, batches(), cfg_aug, gen, grad_clip, bar=bar)
     model.eval()
     return float("nan") if loss is None else loss.item()
 
@@ -154,7 +158,7 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
     def refit(idm_steps: int, policy_steps: int) -> None:
         t = time.perf_counter()
         state["idm_loss"].append(fit(idm, idm_opt, TransitionDataset(demos + rollouts), idm_steps, cfg.batch_size,
-                                     cfg.augment, gen, cfg.grad_clip, rng))
+                                     cfg.augment, gen, cfg.grad_clip, rng, "IDM", cfg.progress))
         timing["idm_s"] += time.perf_counter() - t
         t = time.perf_counter()
         labelled = pseudo_label(idm, videos)
@@ -162,7 +166,7 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
         t = time.perf_counter()
         ds = PolicyDataset(demos + labelled, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk)
         state["policy_loss"].append(fit(policy, pol_opt, ds, policy_steps, cfg.batch_size, cfg.augment, gen,
-                                        cfg.grad_clip, rng))
+                                        cfg.grad_clip, rng, "policy", cfg.progress))
         timing["policy_s"] += time.perf_counter() - t
         log.scalars({"idm_mse": state["idm_loss"][-1], "policy_mse": state["policy_loss"][-1]}, state["env_steps"], "losses/")
 
