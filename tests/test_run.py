@@ -28,3 +28,15 @@ def test_run_hinflow_end_to_end_then_reuse(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     s = json.loads((tmp_path / "runs" / "place-sphere" / "bc_seed0" / "summary.json").read_text())
     assert set(s["stage_s"]) == {"pretrain", "evaluate"}
+
+
+def test_run_online_vpt_end_to_end(tmp_path):
+    cmd = [sys.executable, "-m", "hinflow.cli", "run", "--task", "maniskill/place-sphere", "--method", "online-vpt",
+           "--root", str(tmp_path), *TINY]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    run_dir = tmp_path / "runs" / "place-sphere" / "online-vpt_seed0"
+    s = json.loads((run_dir / "summary.json").read_text())
+    assert set(s["stage_s"]) == {"collect videos", "collect demos", "online-vpt", "evaluate"}  # no planner
+    assert s["online"]["env_steps"] == 150 and [h["env_steps"] for h in s["online"]["history"]] == [0, 150]
+    assert (run_dir / "online" / "idm.pt").exists() and (run_dir / "eval" / "episodes.csv").exists()
