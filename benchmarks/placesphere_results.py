@@ -1,8 +1,10 @@
 """Collect the PlaceSphere runs into benchmarks/results/placesphere.json (no new training: reads run folders).
 
-Offline methods have one policy, so success at the start and the end of "the online phase" are the same
-50-episode evaluation. HinFlow's start/end are its online evaluations (10 episodes, seeds 0..9) at 0 and at
-the last env step; the 50-episode evaluation of its final policy is added where the run made one.
+- every `hinflow run` / `hinflow sweep` run under runs/runs/place-sphere/ (any method and seed): success at the
+  start and end of the online phase (its 10-episode evaluations, seeds 0..9; offline methods: their final
+  evaluation for both) and the final 50-episode evaluation;
+- the stand-alone runs of earlier sessions: offline baselines (runs/offline/...), and `hinflow online` /
+  `hinflow online-vpt` runs (runs/online/...), with the command that made each.
 """
 from __future__ import annotations
 
@@ -12,6 +14,15 @@ from pathlib import Path
 from _common import write
 
 RUNS = Path("runs")
+ONLINE_CMD = ("hinflow online --policy runs/offline/place-sphere/hinflow_seed0/policy.pt --planner "
+              "runs/planner/place-sphere/planner.pt --demos runs/data/place-sphere/demos --env-steps 10000 --utd 0.5 "
+              "--threads 1 --seed 0")
+STANDALONE_ONLINE = {  # folder -> (method label, extra flags)
+    "hinflow_seed0": ("hinflow", ""),
+    "hinflow_seed0_gripflip": ("hinflow + gripper exploration (flip p=0.03, hold 15)",
+                               " --gripper-flip-prob 0.03 --gripper-hold 15"),
+    "hinflow_seed0_lk": ("hinflow, relabelled by Lucas-Kanade (--tracker lk)", " --tracker lk"),
+}
 
 
 def main() -> None:
@@ -24,35 +35,36 @@ def main() -> None:
                          "success_start": ev["success_rate"], "success_end": ev["success_rate"],
                          "eval_episodes": ev["episodes"], "wall_s": None,
                          "command": f"python benchmarks/offline_baselines.py --methods {m}"})
-    online0 = RUNS / "online" / "place-sphere" / "hinflow_seed0" / "summary.json"
-    if online0.exists():
-        s = json.loads(online0.read_text())
-        runs.append({"method": "hinflow", "seed": 0, "success_start": s["success_start"], "success_end": s["success_end"],
-                     "eval_episodes": 10, "env_steps": s["env_steps"], "updates": s["updates"],
-                     "wall_s": sum(s["timing"].values()), "history": s["history"],
-                     "command": "hinflow online --policy runs/offline/place-sphere/hinflow_seed0/policy.pt "
-                                "--planner runs/planner/place-sphere/planner.pt --demos runs/data/place-sphere/demos "
-                                "--env-steps 10000 --utd 0.5 --threads 1 --seed 0"})
-    grip = RUNS / "online" / "place-sphere" / "hinflow_seed0_gripflip" / "summary.json"
-    if grip.exists():
-        s = json.loads(grip.read_text())
-        runs.append({"method": "hinflow + gripper exploration (flip p=0.03, hold 15)", "seed": 0,
-                     "success_start": s["success_start"], "success_end": s["success_end"], "eval_episodes": 10,
-                     "env_steps": s["env_steps"], "updates": s["updates"], "wall_s": sum(s["timing"].values()),
-                     "history": s["history"],
-                     "command": "hinflow online --policy runs/offline/place-sphere/hinflow_seed0/policy.pt "
-                                "--planner runs/planner/place-sphere/planner.pt --demos runs/data/place-sphere/demos "
-                                "--env-steps 10000 --utd 0.5 --threads 1 --seed 0 --gripper-flip-prob 0.03 --gripper-hold 15"})
-    for seed in (1, 2):
-        f = RUNS / "runs" / "place-sphere" / f"hinflow_seed{seed}" / "summary.json"
+    for folder, (label, flags) in STANDALONE_ONLINE.items():
+        f = RUNS / "online" / "place-sphere" / folder / "summary.json"
         if f.exists():
             s = json.loads(f.read_text())
-            runs.append({"method": "hinflow", "seed": seed, "success_start": s["online"]["success_start"],
-                         "success_end": s["online"]["success_end"], "eval_episodes": 10,
-                         "final_eval_50": s["eval"]["success_rate"], "env_steps": s["online"]["env_steps"],
-                         "updates": s["online"]["updates"], "wall_s": s["wall_s"], "stage_s": s["stage_s"],
-                         "history": s["online"]["history"],
-                         "command": f"hinflow run --task maniskill/place-sphere --method hinflow --seed {seed} --threads 1"})
+            runs.append({"method": label, "seed": 0, "success_start": s["success_start"], "success_end": s["success_end"],
+                         "eval_episodes": 10, "env_steps": s["env_steps"], "updates": s["updates"],
+                         "wall_s": sum(s["timing"].values()), "timing": s["timing"], "history": s["history"],
+                         "command": ONLINE_CMD.replace("--seed 0", f"--seed 0{flags}") +
+                                    f" --out runs/online/place-sphere/{folder}"})
+    vpt = RUNS / "online" / "place-sphere" / "online-vpt_seed0" / "summary.json"
+    if vpt.exists():
+        s = json.loads(vpt.read_text())
+        runs.append({"method": "online-vpt", "seed": 0, "success_start": s["success_start"], "success_end": s["success_end"],
+                     "eval_episodes": 10, "env_steps": s["env_steps"], "wall_s": sum(s["timing"].values()),
+                     "timing": s["timing"], "history": s["history"], "idm_loss": s["idm_loss"],
+                     "command": "hinflow online-vpt --demos runs/data/place-sphere/demos --videos runs/data/place-sphere/videos "
+                                "--out runs/online/place-sphere/online-vpt_seed0 --idm-steps 3000 --policy-steps 3000 "
+                                "--idm-finetune-steps 500 --policy-finetune-steps 1000 --threads 1 --seed 0"})
+    for f in sorted((RUNS / "runs" / "place-sphere").glob("*/summary.json")):
+        s = json.loads(f.read_text())
+        on = s.get("online")
+        runs.append({"method": s["method"], "seed": s["seed"],
+                     "success_start": on["success_start"] if on else s["eval"]["success_rate"],
+                     "success_end": on["success_end"] if on else s["eval"]["success_rate"],
+                     "eval_episodes": 10 if on else s["eval"]["episodes"], "final_eval": s["eval"]["success_rate"],
+                     "final_eval_episodes": s["eval"]["episodes"], "wall_s": s["wall_s"], "stage_s": s["stage_s"],
+                     "history": on["history"] if on else None,
+                     "command": f"hinflow run --task maniskill/place-sphere --method {s['method']} --seed {s['seed']} "
+                                "(via hinflow sweep --methods hinflow atm-seg bc --seeds 0 1 2 --root runs; seed 1 of "
+                                "hinflow by hinflow run --threads 1)"})
     write("placesphere", {"task": "maniskill/place-sphere", "runs": runs})
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hinflow.data.hdf5 import episode_files, read_episode
-from hinflow.data.import_videos import ImportError_, import_videos
+from hinflow.data.import_videos import VideoImportError, import_videos
 from test_lk_tracker import texture
 
 T, SIZE = 12, 128
@@ -80,7 +80,7 @@ def test_videos_without_actions_import_as_videos(tmp_path):
 
 def _assert_fails(src, tmp_path, match):
     out = tmp_path / "data"
-    with pytest.raises(ImportError_, match=match):
+    with pytest.raises(VideoImportError, match=match):
         import_videos(src, out, "real/push-square", progress=False)
     assert not out.exists() and not (tmp_path / "data.partial").exists()
 
@@ -129,3 +129,9 @@ def test_a_failure_while_writing_leaves_nothing(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="disk full"):
         import_videos(src, tmp_path / "data", "real/push-square", progress=False)
     assert not (tmp_path / "data").exists() and not (tmp_path / "data.partial").exists()
+
+
+def test_episodes_with_different_objects(tmp_path):
+    src = make_folder(tmp_path)
+    (src / "ep1" / "masks" / "third" / "cube.png").rename(src / "ep1" / "masks" / "third" / "ball.png")
+    _assert_fails(src, tmp_path, r"ep1: objects on view 'third' are \['ball'\], but ep0 has \['cube'\]")

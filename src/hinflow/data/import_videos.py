@@ -31,7 +31,7 @@ from hinflow.errors import HinflowError
 VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv")
 
 
-class ImportError_(HinflowError, ValueError):
+class VideoImportError(HinflowError, ValueError):
     """Bad input to import-videos; the message names the file and the problem."""
 
 
@@ -52,28 +52,28 @@ def _read_video(path: Path, size: int) -> np.ndarray:
         if path.is_dir():
             files = sorted(p for p in path.iterdir() if p.suffix.lower() == ".png")
             if not files:
-                raise ImportError_(f"{path}: no PNG frames in this folder")
+                raise VideoImportError(f"{path}: no PNG frames in this folder")
             frames = []
             for f in files:
                 try:
                     frames.append(iio.imread(f))
                 except Exception as e:
-                    raise ImportError_(f"{f}: unreadable image ({e})") from None
+                    raise VideoImportError(f"{f}: unreadable image ({e})") from None
         else:
             frames = list(iio.imread(path))
-    except ImportError_:
+    except VideoImportError:
         raise
     except Exception as e:
-        raise ImportError_(f"{path}: unreadable video ({e})") from None
+        raise VideoImportError(f"{path}: unreadable video ({e})") from None
     if not frames:
-        raise ImportError_(f"{path}: the video has no frames")
+        raise VideoImportError(f"{path}: the video has no frames")
     out = []
     for f in frames:
         f = np.asarray(f)
         if f.ndim == 2:
             f = np.repeat(f[..., None], 3, -1)
         if f.ndim != 3 or f.shape[-1] not in (3, 4):
-            raise ImportError_(f"{path}: frames must be RGB images, got shape {f.shape}")
+            raise VideoImportError(f"{path}: frames must be RGB images, got shape {f.shape}")
         out.append(cv2.resize(f[..., :3].astype(np.uint8), (size, size), interpolation=cv2.INTER_AREA))
     return np.stack(out)
 
@@ -84,10 +84,10 @@ def _read_array(folder: Path, stem: str) -> tuple[np.ndarray | None, Path | None
             try:
                 a = np.load(path) if path.suffix == ".npy" else np.loadtxt(path, delimiter=",", ndmin=2)
             except Exception as e:
-                raise ImportError_(f"{path}: unreadable {stem} array ({e})") from None
+                raise VideoImportError(f"{path}: unreadable {stem} array ({e})") from None
             a = np.asarray(a, np.float32)
             if a.ndim != 2:
-                raise ImportError_(f"{path}: {stem} must be a (T, D) array, got shape {a.shape}")
+                raise VideoImportError(f"{path}: {stem} must be a (T, D) array, got shape {a.shape}")
             return a, path
     return None, None
 
@@ -98,7 +98,7 @@ def _find_view(folder: Path, view: str) -> Path:
             return folder / f"{view}{ext}"
     if (folder / view).is_dir():
         return folder / view
-    raise ImportError_(f"{folder}: missing view {view!r} (expected {view}.mp4 or a {view}/ folder of PNG frames)")
+    raise VideoImportError(f"{folder}: missing view {view!r} (expected {view}.mp4 or a {view}/ folder of PNG frames)")
 
 
 def _objects(folder: Path, view: str, orig_hw: tuple[int, int] | None, size: int) -> dict[str, np.ndarray]:
@@ -112,11 +112,11 @@ def _objects(folder: Path, view: str, orig_hw: tuple[int, int] | None, size: int
             try:
                 m = np.asarray(iio.imread(p))
             except Exception as e:
-                raise ImportError_(f"{p}: unreadable mask ({e})") from None
+                raise VideoImportError(f"{p}: unreadable mask ({e})") from None
             m = m.max(-1) if m.ndim == 3 else m
             rows, cols = np.nonzero(m)
             if len(rows) == 0:
-                raise ImportError_(f"{p}: the mask of {p.stem!r} is empty")
+                raise VideoImportError(f"{p}: the mask of {p.stem!r} is empty")
             scale = np.array([size / m.shape[1], size / m.shape[0]])
             objs[p.stem] = (np.stack([cols, rows], 1) + 0.5) * scale
     pj = folder / "points.json"
@@ -128,7 +128,7 @@ def _objects(folder: Path, view: str, orig_hw: tuple[int, int] | None, size: int
                 h, w = orig_hw if orig_hw else (size, size)
                 objs[name] = pts * np.array([size / w, size / h])
         except (ValueError, AttributeError) as e:
-            raise ImportError_(f"{pj}: expected {{\"<view>\": {{\"<object>\": [[x, y], ...]}}}} ({e})") from None
+            raise VideoImportError(f"{pj}: expected {{\"<view>\": {{\"<object>\": [[x, y], ...]}}}} ({e})") from None
     return objs
 
 
@@ -152,16 +152,16 @@ def read_raw_episode(folder: Path, views: tuple[str, ...], size: int) -> RawEpis
         objects[view] = _objects(folder, view, _original_hw(path), size)
     lengths = {v: len(f) for v, f in frames.items()}
     if len(set(lengths.values())) > 1:
-        raise ImportError_(f"{folder}: views have unequal lengths {lengths}")
+        raise VideoImportError(f"{folder}: views have unequal lengths {lengths}")
     T = next(iter(lengths.values()))
     if T < 2:
-        raise ImportError_(f"{folder}: an episode needs at least 2 frames, got {T}")
+        raise VideoImportError(f"{folder}: an episode needs at least 2 frames, got {T}")
     actions, apath = _read_array(folder, "actions")
     if actions is not None and len(actions) != T:
-        raise ImportError_(f"{apath}: {len(actions)} actions for {T} video frames (one action per frame needed)")
+        raise VideoImportError(f"{apath}: {len(actions)} actions for {T} video frames (one action per frame needed)")
     proprio, ppath = _read_array(folder, "proprio")
     if proprio is not None and len(proprio) != T:
-        raise ImportError_(f"{ppath}: {len(proprio)} rows for {T} video frames")
+        raise VideoImportError(f"{ppath}: {len(proprio)} rows for {T} video frames")
     return RawEpisode(folder.name, frames, actions, proprio, objects)
 
 
@@ -203,14 +203,14 @@ def import_videos(src: Path, out: Path, task: str, views: tuple[str, ...] = ("th
 
     src, out = Path(src), Path(out)
     if not src.is_dir():
-        raise ImportError_(f"{src}: no such folder")
+        raise VideoImportError(f"{src}: no such folder")
     if out.exists():
-        raise ImportError_(f"{out} already exists; choose another --out (nothing was written)")
+        raise VideoImportError(f"{out} already exists; choose another --out (nothing was written)")
     if tracker_name == "gt":
-        raise ImportError_("the ground-truth tracker needs simulator state; imported videos use --tracker lk or cotracker")
+        raise VideoImportError("the ground-truth tracker needs simulator state; imported videos use --tracker lk or cotracker")
     folders = sorted(p for p in src.iterdir() if p.is_dir())
     if not folders:
-        raise ImportError_(f"{src}: no episode folders inside (expected one sub-folder per episode)")
+        raise VideoImportError(f"{src}: no episode folders inside (expected one sub-folder per episode)")
     tracker = make_tracker(tracker_name, tracker_checkpoint)
     try:  # a registered task lends its point counts and task id; any other name is a new (real-robot) task
         spec = get_task(task)
@@ -225,9 +225,15 @@ def import_videos(src: Path, out: Path, task: str, views: tuple[str, ...] = ("th
     kinds = {r.actions is not None for r in raws}
     if len(kinds) > 1:
         missing = [r.name for r in raws if r.actions is None]
-        raise ImportError_(f"{src}: some episodes have actions and some do not (none in {missing[:5]}); "
+        raise VideoImportError(f"{src}: some episodes have actions and some do not (none in {missing[:5]}); "
                            "import demos and videos into separate datasets")
     kind = "demos" if kinds == {True} else "videos"
+    layout = {v: sorted(raws[0].objects[v]) for v in views}  # every episode must give the same query points
+    for r in raws[1:]:
+        for v in views:
+            if sorted(r.objects[v]) != layout[v]:
+                raise VideoImportError(f"{src / r.name}: objects on view {v!r} are {sorted(r.objects[v])}, but "
+                                       f"{raws[0].name} has {layout[v]}; every episode needs the same masks/points")
     rng = np.random.default_rng(seed)
     tmp = out.with_name(out.name + ".partial")
     if tmp.exists():
