@@ -28,6 +28,7 @@ class SweepConfig:
     preset: Literal["default", "demo", "tiny"] = "default"
     address: str | None = None  # an existing Ray cluster ("auto", "ray://host:10001"); default: start one here
     workers: int | None = None  # runs at a time on a local instance (default: one per core)
+    threads_per_run: int | None = None  # torch threads per run (default: cores / workers; 1 if the machine is shared)
     report: bool = True  # write <root>/report/ at the end
 
 
@@ -118,7 +119,7 @@ def sweep(cfg: SweepConfig) -> dict:
 
     cores = os.cpu_count() or 1
     workers = cfg.workers or cores
-    threads = max(1, cores // workers)
+    threads = cfg.threads_per_run or max(1, cores // workers)
     runs = sweep_configs(cfg, threads)
     todo = [rc for rc in runs if not (run_dir(rc) / "summary.json").exists()]
     results = [{"run": str(run_dir(rc)), "status": "skipped (finished before)"} for rc in runs if rc not in todo]
