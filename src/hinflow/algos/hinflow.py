@@ -84,6 +84,16 @@ def plot_curve(history: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+def record_eval(out: Path, history: list[dict], title: str) -> None:
+    """Rewrite eval.csv (one row per evaluation so far) and the success-curve PNG after an evaluation."""
+    cols = [c for c in ("env_steps", "updates", "success_rate", "episodes") if c in history[0]]
+    with open(out / "eval.csv", "w") as f:
+        f.write(",".join(cols) + "\n")
+        for h in history:
+            f.write(",".join(str(h[c]) for c in cols) + "\n")
+    plot_curve(history, out / "success_curve.png", title)
+
+
 def relabel_in_hindsight(ep, spec, body_names, samplers, tracker, rng, env_image_size: int, image_size: int):
     """A finished rollout -> an episode record whose flows are the ones it achieved (tracker), at the policy's
     resolution, with its success flags erased so nothing downstream can learn from them."""
@@ -166,11 +176,7 @@ def online(cfg: OnlineConfig) -> dict:
         policy.train()
         state["history"].append({"env_steps": state["env_steps"], "updates": state["updates"], **res})
         log.scalars({"success_rate": res["success_rate"], "episode_steps": res["mean_steps"]}, state["env_steps"], "eval/")
-        with open(out / "eval.csv", "w") as f:
-            f.write("env_steps,updates,success_rate,episodes\n")
-            for h in state["history"]:
-                f.write(f"{h['env_steps']},{h['updates']},{h['success_rate']},{h['episodes']}\n")
-        plot_curve(state["history"], out / "success_curve.png", f"HinFlow online, {spec.name}")
+        record_eval(out, state["history"], f"HinFlow online, {spec.name}")
         state["next_eval"] = state["env_steps"] + cfg.eval_every
 
     # -- the loop ---------------------------------------------------------------------------------

@@ -116,7 +116,7 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
     from tqdm import tqdm
 
     from hinflow.algos.bc import policy_config_for
-    from hinflow.algos.hinflow import EVAL_SEED0, ONLINE_SEED0, plot_curve
+    from hinflow.algos.hinflow import EVAL_SEED0, ONLINE_SEED0, record_eval
     from hinflow.algos.actor import FlowActor, make_query_samplers
     from hinflow.algos.methods import get_method
     from hinflow.data.datasets import PolicyDataset, load_episodes
@@ -182,11 +182,7 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
         timing["eval_s"] += time.perf_counter() - t
         state["history"].append({"env_steps": state["env_steps"], **res})
         log.scalars({"success_rate": res["success_rate"], "episode_steps": res["mean_steps"]}, state["env_steps"], "eval/")
-        with open(out / "eval.csv", "w") as f:
-            f.write("env_steps,success_rate,episodes\n")
-            for h in state["history"]:
-                f.write(f"{h['env_steps']},{h['success_rate']},{h['episodes']}\n")
-        plot_curve(state["history"], out / "success_curve.png", f"Online VPT, {spec.name}")
+        record_eval(out, state["history"], f"Online VPT, {spec.name}")
 
     print(f"[online-vpt] IDM on {len(demos)} demos, pseudo-labels for {len(videos)} videos, BC policy", flush=True)
     refit(cfg.idm_steps, cfg.policy_steps)
