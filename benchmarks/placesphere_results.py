@@ -35,15 +35,15 @@ def main() -> None:
                          "success_start": ev["success_rate"], "success_end": ev["success_rate"],
                          "eval_episodes": ev["episodes"], "wall_s": None,
                          "command": f"python benchmarks/offline_baselines.py --methods {m}"})
-    for m, n_eval in (("hinflow", 30), ("bc", 20)):  # the same policy size trained on 10x the demos
-        d = RUNS / "offline" / "place-sphere" / f"{m}_50demos"
+    for m, n_eval, steps in (("hinflow", 30, 3000), ("bc", 20, 3000), ("bc", 20, 8000)):  # 10x the demos
+        d = RUNS / "offline" / "place-sphere" / (f"{m}_50demos" + ("_8k" if steps != 3000 else ""))
         if (d / "eval" / "summary.json").exists():
             ev = json.loads((d / "eval" / "summary.json").read_text())
             planner = " --planner runs/planner/place-sphere/planner.pt" if m == "hinflow" else ""
-            runs.append({"method": f"{m} pretrained on 50 demos (offline)", "seed": 0, "success_start": ev["success_rate"],
+            runs.append({"method": f"{m} pretrained on 50 demos, {steps} updates (offline)", "seed": 0, "success_start": ev["success_rate"],
                          "success_end": ev["success_rate"], "eval_episodes": ev["episodes"], "wall_s": None,
                          "command": "hinflow collect --episodes 50 --kind demos --out runs/data/place-sphere/demos50 && "
-                                    f"hinflow pretrain --demos runs/data/place-sphere/demos50 --method {m} --threads 1 "
+                                    f"hinflow pretrain --demos runs/data/place-sphere/demos50 --method {m} --steps {steps} "
                                     f"--out {d} && hinflow eval --policy {d}/policy.pt{planner} --episodes {n_eval} --out {d}/eval"})
     for folder, (label, flags) in STANDALONE_ONLINE.items():
         f = RUNS / "online" / "place-sphere" / folder / "summary.json"
