@@ -1,5 +1,4 @@
 """The light robot must render faster-to-draw meshes without changing anything physical."""
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import gymnasium as gym
 
-from hinflow.envs.base import VIEWS, check_image_size
+from hinflow.envs.base import check_image_size
 from hinflow.tasks import TaskSpec
 
 
