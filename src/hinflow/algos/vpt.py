@@ -63,14 +63,12 @@ class TransitionDataset(Dataset):
         return len(self.index)
 
     def __getitem__(self, i: int) -> dict:
+        from hinflow.data.datasets import frame_inputs  # here, not at import: keeps the CLI's start-up light
+
         e, t = self.index[i]
         ep = self.episodes[e]
         frames = np.array([t, min(t + 1, ep.num_steps - 1)])
-        item = {
-            "images": torch.from_numpy(np.stack([ep.views[v].video[frames].transpose(0, 3, 1, 2) for v in self.views])),
-            "proprio": torch.from_numpy(ep.proprio[frames].astype(np.float32)),
-            "flows": torch.zeros(len(self.views), 1, 1, 2),  # the IDM reads no flows
-        }
+        item = {**frame_inputs(ep, self.views, frames), "flows": torch.zeros(len(self.views), 1, 1, 2)}  # no flows
         if ep.actions is not None:
             item["actions"] = torch.from_numpy(ep.actions[t : t + 1].astype(np.float32))
         return item
@@ -85,14 +83,12 @@ def fit(model, opt, dataset, steps: int, batch_size: int, cfg_aug, gen, grad_cli
     from tqdm import tqdm
 
     from hinflow.algos.bc import train_steps
+    from hinflow.data.datasets import random_batch
 
-    def batches():
-        for _ in range(steps):
-            yield default_collate([dataset[int(i)] for i in rng.integers(0, len(dataset), batch_size)])
-
+    batches = (random_batch(dataset, batch_size, rng) for _ in range(steps))
     model.train()
     with tqdm(total=steps, desc=desc, unit="step", leave=False, disable=not progress) as bar:
-        loss = train_steps(model, opt, None, batches(), cfg_aug, gen, grad_clip, bar=bar)
+        loss = train_steps(model, opt, None, batches, cfg_aug, gen, grad_clip, bar=bar)
     model.eval()
     return float("nan") if loss is None else loss.item()
 
@@ -100,15 +96,13 @@ def fit(model, opt, dataset, steps: int, batch_size: int, cfg_aug, gen, grad_cli
 @torch.no_grad()
 def pseudo_label(idm, videos, batch_size: int = 256) -> list:
     """Each video episode with the IDM's actions filled in (clipped to the action range)."""
-    from dataclasses import replace as dc_replace
-
     idm.eval()
     out = []
     for ep in videos:
         ds = TransitionDataset([ep])
         acts = [idm.predict_chunk(default_collate([ds[i] for i in range(s, min(s + batch_size, len(ds)))]))[:, 0]
                 for s in range(0, len(ds), batch_size)]
-        out.append(dc_replace(ep, actions=torch.cat(acts).numpy().clip(-1, 1)))
+        out.append(replace(ep, actions=torch.cat(acts).numpy().clip(-1, 1)))
     return out
 
 

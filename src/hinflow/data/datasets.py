@@ -12,11 +12,22 @@ from typing import Sequence
 import cv2
 import numpy as np
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import Dataset, default_collate
 
 from hinflow.data.hdf5 import EpisodeData, episode_files, read_episode
 
 VIEW_ORDER = ("third", "wrist")
+
+
+def frame_inputs(ep: EpisodeData, views: Sequence[str], frames: np.ndarray) -> dict:
+    """The image and proprio inputs of the given frames: images (V, F, 3, H, W) uint8, proprio (F, P)."""
+    return {"images": torch.from_numpy(np.stack([ep.views[v].video[frames].transpose(0, 3, 1, 2) for v in views])),
+            "proprio": torch.from_numpy(ep.proprio[frames].astype(np.float32))}
+
+
+def random_batch(dataset: Dataset, batch_size: int, rng: np.random.Generator) -> dict:
+    """A batch of items drawn uniformly with replacement."""
+    return default_collate([dataset[int(i)] for i in rng.integers(0, len(dataset), batch_size)])
 
 
 def _resize_video(video: np.ndarray, size: int) -> np.ndarray:
@@ -104,8 +115,7 @@ class PolicyDataset(Dataset):
         L = self.flow_len + 1
         vds = [ep.views[v] for v in self.views]
         return {
-            "images": torch.from_numpy(np.stack([vd.video[frames].transpose(0, 3, 1, 2) for vd in vds])),
-            "proprio": torch.from_numpy(ep.proprio[frames].astype(np.float32)),
+            **frame_inputs(ep, self.views, frames),
             "flows": torch.from_numpy(np.stack([vd.tracks[t, :L] for vd in vds]).astype(np.float32)),
             "flow_vis": torch.from_numpy(np.stack([vd.vis[t, :L] for vd in vds])),
             "actions": torch.from_numpy(ep.actions[steps].astype(np.float32)),

@@ -6,9 +6,7 @@ never do. Samples are built with PolicyDataset's item logic, so the learner sees
 from __future__ import annotations
 
 import numpy as np
-from torch.utils.data import default_collate
-
-from hinflow.data.datasets import PolicyDataset
+from hinflow.data.datasets import PolicyDataset, random_batch
 from hinflow.data.hdf5 import EpisodeData
 
 
@@ -48,8 +46,7 @@ class ReplayBuffer:
     def sample(self, batch_size: int) -> dict:
         if self._ds is None:
             self._ds = PolicyDataset(self.episodes, self.frame_stack, self.flow_len, self.chunk)
-        idx = self.rng.integers(0, len(self._ds), batch_size)
-        return default_collate([self._ds[int(i)] for i in idx])
+        return random_batch(self._ds, batch_size, self.rng)
 
     def batches(self, n: int, batch_size: int):
         for _ in range(n):
