@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from hinflow.tracking.base import Clip, TrackerInputError
+from hinflow.tracking.geometry import pixel_index
 
 
 class LucasKanadeTracker:
@@ -41,7 +42,7 @@ class LucasKanadeTracker:
         pos = np.zeros((Q, steps + 1, N, 2), np.float64)
         alive = np.zeros((Q, steps + 1, N), bool)
         pos[:, 0] = queries
-        alive[:, 0] = _inside(queries, H, W)
+        alive[:, 0] = pixel_index(queries, H, W)[2]
         for f in range(T - 1):
             s = f - t0
             q = np.nonzero((s >= 0) & (s < steps))[0]
@@ -54,7 +55,7 @@ class LucasKanadeTracker:
             back, ok_b = self._flow(gray[f + 1], gray[f], fwd)
             fwd = fwd.astype(np.float64) + 0.5
             ok = ok_f & ok_b & (np.linalg.norm(back - start, axis=-1) < self.fb_threshold)
-            ok = ok.reshape(len(q), N) & _inside(fwd.reshape(len(q), N, 2), H, W) & alive[q, s]
+            ok = ok.reshape(len(q), N) & pixel_index(fwd.reshape(len(q), N, 2), H, W)[2] & alive[q, s]
             prev = pos[q, s]
             pos[q, s + 1] = np.where(ok[..., None], fwd.reshape(len(q), N, 2), prev)
             alive[q, s + 1] = ok
@@ -92,6 +93,3 @@ class LucasKanadeTracker:
                     out[:, k], vis[:, k] = pos[:, -o], alive[:, -o]
         return out, vis
 
-
-def _inside(p: np.ndarray, H: int, W: int) -> np.ndarray:
-    return (p[..., 0] >= 0) & (p[..., 0] < W) & (p[..., 1] >= 0) & (p[..., 1] < H)
