@@ -44,7 +44,8 @@ class RawEpisode:
     objects: dict[str, dict[str, np.ndarray]]  # view -> object -> (M, 2) candidate first-frame pixels
 
 
-def _read_video(path: Path, size: int) -> np.ndarray:
+def _read_video(path: Path, size: int) -> tuple[np.ndarray, tuple[int, int]]:
+    """Frames resized to size x size, and the recorded (height, width) (clicked points are in its pixels)."""
     import cv2
     import imageio.v3 as iio
 
@@ -75,7 +76,7 @@ def _read_video(path: Path, size: int) -> np.ndarray:
         if f.ndim != 3 or f.shape[-1] not in (3, 4):
             raise VideoImportError(f"{path}: frames must be RGB images, got shape {f.shape}")
         out.append(cv2.resize(f[..., :3].astype(np.uint8), (size, size), interpolation=cv2.INTER_AREA))
-    return np.stack(out)
+    return np.stack(out), np.asarray(frames[0]).shape[:2]
 
 
 def _read_array(folder: Path, stem: str) -> tuple[np.ndarray | None, Path | None]:
@@ -101,7 +102,7 @@ def _find_view(folder: Path, view: str) -> Path:
     raise VideoImportError(f"{folder}: missing view {view!r} (expected {view}.mp4 or a {view}/ folder of PNG frames)")
 
 
-def _objects(folder: Path, view: str, orig_hw: tuple[int, int] | None, size: int) -> dict[str, np.ndarray]:
+def _objects(folder: Path, view: str, orig_hw: tuple[int, int], size: int) -> dict[str, np.ndarray]:
     """Candidate first-frame pixels (at `size`) per object, from masks or clicked points."""
     import imageio.v3 as iio
 
@@ -125,31 +126,19 @@ def _objects(folder: Path, view: str, orig_hw: tuple[int, int] | None, size: int
             clicked = json.loads(pj.read_text()).get(view, {})
             for name, pts in clicked.items():
                 pts = np.asarray(pts, np.float64).reshape(-1, 2)
-                h, w = orig_hw if orig_hw else (size, size)
+                h, w = orig_hw
                 objs[name] = pts * np.array([size / w, size / h])
         except (ValueError, AttributeError) as e:
             raise VideoImportError(f"{pj}: expected {{\"<view>\": {{\"<object>\": [[x, y], ...]}}}} ({e})") from None
     return objs
 
 
-def _original_hw(path: Path) -> tuple[int, int] | None:
-    import imageio.v3 as iio
-
-    try:
-        first = next(p for p in sorted(path.iterdir()) if p.suffix.lower() == ".png") if path.is_dir() else path
-        if path.is_dir():
-            return np.asarray(iio.imread(first)).shape[:2]
-        return tuple(iio.improps(path).shape[1:3])
-    except Exception:
-        return None
-
-
 def read_raw_episode(folder: Path, views: tuple[str, ...], size: int) -> RawEpisode:
     frames, objects = {}, {}
     for view in views:
         path = _find_view(folder, view)
-        frames[view] = _read_video(path, size)
-        objects[view] = _objects(folder, view, _original_hw(path), size)
+        frames[view], orig_hw = _read_video(path, size)
+        objects[view] = _objects(folder, view, orig_hw, size)
     lengths = {v: len(f) for v, f in frames.items()}
     if len(set(lengths.values())) > 1:
         raise VideoImportError(f"{folder}: views have unequal lengths {lengths}")
