@@ -54,12 +54,10 @@ def _cast(old, text: str):
         try:
             return json.loads(text)
         except ValueError:
-            return text if old is None else _fail(old, text)
+            if old is None:  # an optional field: a word stays a string
+                return text
+            raise HinflowError(f"expected a {type(old).__name__}, got {text!r}") from None
     return text
-
-
-def _fail(old, text):
-    raise HinflowError(f"expected a {type(old).__name__}, got {text!r}")
 
 
 def set_field(cfg, dotted: str, text: str, _full: str | None = None):
