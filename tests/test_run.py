@@ -11,32 +11,30 @@ TINY = ["--videos", "3", "--demos", "2", "--planner-steps", "5", "--pretrain-ste
         "--online-eval-every", "1000", "--eval-episodes", "1", "--threads", "1"]
 
 
-def test_run_hinflow_end_to_end_then_reuse(tmp_path):
-    cmd = [sys.executable, "-m", "hinflow.cli", "run", "--task", "maniskill/place-sphere", "--method", "hinflow",
-           "--root", str(tmp_path), *TINY]
+def run_tiny(root, method: str) -> tuple:
+    """`hinflow run` on the tiny budget; returns the run folder and its summary."""
+    cmd = [sys.executable, "-m", "hinflow.cli", "run", "--task", "maniskill/place-sphere", "--method", method,
+           "--root", str(root), *TINY]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
-    run_dir = tmp_path / "runs" / "place-sphere" / "hinflow_seed0"
-    s = json.loads((run_dir / "summary.json").read_text())
+    run_dir = root / "runs" / "place-sphere" / f"{method}_seed0"
+    return run_dir, json.loads((run_dir / "summary.json").read_text())
+
+
+def test_run_hinflow_end_to_end_then_reuse(tmp_path):
+    run_dir, s = run_tiny(tmp_path, "hinflow")
     assert set(s["stage_s"]) == {"collect videos", "collect demos", "train planner", "pretrain", "online", "evaluate"}
     assert s["online"]["env_steps"] == 150 and s["eval"]["episodes"] == 1
     for f in ("online/success_curve.png", "online/eval.csv", "online/metrics.csv", "eval/episodes.csv",
               "eval/rollout_seed0.mp4", "pretrain/policy.pt", "online/policy.pt"):
         assert (run_dir / f).exists(), f
     # BC reuses the collected data and needs no planner; nothing is collected twice
-    r = subprocess.run(cmd[:7] + ["bc"] + cmd[8:], capture_output=True, text=True, timeout=900)
-    assert r.returncode == 0, r.stderr[-3000:]
-    s = json.loads((tmp_path / "runs" / "place-sphere" / "bc_seed0" / "summary.json").read_text())
+    _, s = run_tiny(tmp_path, "bc")
     assert set(s["stage_s"]) == {"pretrain", "evaluate"}
 
 
 def test_run_online_vpt_end_to_end(tmp_path):
-    cmd = [sys.executable, "-m", "hinflow.cli", "run", "--task", "maniskill/place-sphere", "--method", "online-vpt",
-           "--root", str(tmp_path), *TINY]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
-    assert r.returncode == 0, r.stderr[-3000:]
-    run_dir = tmp_path / "runs" / "place-sphere" / "online-vpt_seed0"
-    s = json.loads((run_dir / "summary.json").read_text())
+    run_dir, s = run_tiny(tmp_path, "online-vpt")
     assert set(s["stage_s"]) == {"collect videos", "collect demos", "online-vpt", "evaluate"}  # no planner
     assert s["online"]["env_steps"] == 150 and [h["env_steps"] for h in s["online"]["history"]] == [0, 150]
     assert (run_dir / "online" / "idm.pt").exists() and (run_dir / "eval" / "episodes.csv").exists()
