@@ -49,7 +49,8 @@ def load_policy(path) -> tuple[FlowPolicy, dict]:
     from hinflow.runlog import load_checkpoint
 
     ckpt = load_checkpoint(path, "policy")
-    policy = FlowPolicy(PolicyConfig(**ckpt["config"]))
+    # Checkpoints older than PolicyConfig.flow_encoding read raw positions.
+    policy = FlowPolicy(PolicyConfig(**{"flow_encoding": "positions", **ckpt["config"]}))
     policy.load_state_dict(ckpt["state_dict"])
     return policy.eval(), ckpt
 

@@ -17,6 +17,11 @@ class PolicyConfig:
     flow_len: tyro.conf.Suppress[int] = 8  # future flow steps the head reads (paper: 8 of the planner's 16)
     points_per_view: tyro.conf.Suppress[int] = 32  # read from the data
     use_flows: tyro.conf.Suppress[bool] = True  # False = plain BC (flows zeroed in training and acting)
+    # How the head reads a flow. "displacement": each point's start position and its scaled motion since the
+    # start (the same information, but the motion that carries the action is no longer a small difference of
+    # two large inputs; benchmarks/results/flow_inverse_dynamics.json). "positions": raw positions (ATM's way).
+    flow_encoding: str = "displacement"
+    flow_disp_scale: float = 10.0  # displacements in image-width units are ~0.01-0.1; scale them to ~0.1-1
     encoder: str = "conv"  # "conv": strided-conv stem (CPU); "patch": ViT patch embedding (paper)
     patch_size: int = 16  # for encoder="patch"
     conv_channels: int = 32

@@ -51,6 +51,16 @@ class PatchStem(nn.Module):
         return self.net(x).flatten(2).transpose(1, 2)
 
 
+def flow_features(flows: torch.Tensor, cfg: PolicyConfig) -> torch.Tensor:
+    """(..., L+1, N, 2) positions in [0, 1] -> head inputs of the same shape (see PolicyConfig.flow_encoding)."""
+    if cfg.flow_encoding == "positions":
+        return flows * 2 - 1
+    if cfg.flow_encoding == "displacement":
+        start = flows[..., :1, :, :]
+        return torch.cat([start * 2 - 1, (flows[..., 1:, :, :] - start) * cfg.flow_disp_scale], -3)
+    raise ValueError(f"unknown flow_encoding {cfg.flow_encoding!r}; choose displacement or positions")
+
+
 class FlowPolicy(nn.Module):
     def __init__(self, cfg: PolicyConfig):
         super().__init__()
@@ -90,7 +100,7 @@ class FlowPolicy(nn.Module):
         seq = (seq + self.temporal_pos).reshape(B, 3 * F_, -1)
         out = self.temporal(seq, mask=self.causal)
         act_tok = out[:, -1]  # the action CLS of the current (last) frame
-        f = flows.reshape(B, -1) * 2 - 1
+        f = flow_features(flows, cfg).reshape(B, -1)
         if not cfg.use_flows:
             f = torch.zeros_like(f)
         return torch.tanh(self.head(torch.cat([act_tok, f], 1))).reshape(B, cfg.chunk, cfg.action_dim)
