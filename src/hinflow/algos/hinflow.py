@@ -42,6 +42,7 @@ class OnlineConfig:
     gripper_hold: int = 10  # steps a flipped gripper command is held
     tracker: TrackerName = "gt"  # relabels rollouts: simulator ground truth, or a video tracker (lk, cotracker)
     tracker_checkpoint: Path | None = None  # CoTracker3 checkpoint file for tracker="cotracker"
+    env_workers: int = 0  # >0: episodes run in this many worker processes while the learner updates (lag: that many episodes)
     seed_steps: int = 0  # env steps collected before the first update
     capacity: int = 80_000  # online steps kept (demos are extra and permanent)
     episode_steps: int | None = None  # default: the task's horizon (shorter only for tests and demos)
@@ -57,6 +58,10 @@ class OnlineConfig:
 
 EVAL_SEED0 = 0  # evaluation seeds 0 .. eval_episodes-1, the same at every evaluation
 ONLINE_SEED0 = 3_000_000  # online episodes use their own seeds, disjoint from videos, demos and evaluation
+
+
+def online_seed(run_seed: int, episode: int) -> int:
+    return ONLINE_SEED0 + run_seed * 100_000 + episode
 
 
 def _rng_state(rng: np.random.Generator, gen: torch.Generator) -> dict:
@@ -141,6 +146,15 @@ def online(cfg: OnlineConfig) -> dict:
     actor = build_actor(cfg.policy, cfg.planner, env, rng, cfg.noise_std, policy=policy, ckpt=pre,
                         gripper_flip_prob=cfg.gripper_flip_prob, gripper_hold=cfg.gripper_hold)
     eval_actor = build_actor(cfg.policy, cfg.planner, env, np.random.default_rng(0), 0.0, policy=policy, ckpt=pre)
+    workers = None
+    if cfg.env_workers > 0:
+        from hinflow.algos.rollout_workers import RolloutWorkers
+
+        workers = RolloutWorkers(cfg.env_workers, cfg.policy, cfg.planner,
+                                 dict(noise_std=cfg.noise_std, gripper_flip_prob=cfg.gripper_flip_prob,
+                                      gripper_hold=cfg.gripper_hold),
+                                 env_seed=lambda k: online_seed(cfg.seed, k), noise_seed=lambda k: [cfg.seed, k],
+                                 max_steps=cfg.episode_steps)
     relabel_samplers = default_samplers(spec, env.body_names, env.image_size)
     tracker = make_tracker(cfg.tracker, cfg.tracker_checkpoint)
     buffer = ReplayBuffer(cfg.capacity, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk, seed=cfg.seed)
@@ -184,48 +198,55 @@ def online(cfg: OnlineConfig) -> dict:
     timing = {"act_env_s": 0.0, "relabel_s": 0.0, "update_s": 0.0, "eval_s": 0.0}
     policy.train()
     bar = tqdm(total=cfg.env_steps, initial=state["env_steps"], desc="online", unit="step", disable=not cfg.progress)
-    while state["env_steps"] < cfg.env_steps:
-        if state["env_steps"] >= state["next_eval"]:
+    try:
+        while state["env_steps"] < cfg.env_steps:
+            if state["env_steps"] >= state["next_eval"]:
+                t = time.perf_counter()
+                run_eval()
+                timing["eval_s"] += time.perf_counter() - t
+                bar.set_postfix(success=state["history"][-1]["success_rate"])
+
+            # 1. roll out the hierarchical policy with exploration noise, to the horizon (here or in a worker)
             t = time.perf_counter()
-            run_eval()
-            timing["eval_s"] += time.perf_counter() - t
-            bar.set_postfix(success=state["history"][-1]["success_rate"])
+            if workers is None:
+                policy.eval()
+                actor.reset()
+                ep = run_episode(env, actor, online_seed(cfg.seed, state["episodes"]), cfg.episode_steps)
+                policy.train()
+            else:
+                ep = workers.next(state["episodes"], policy)
+            timing["act_env_s"] += time.perf_counter() - t
 
-        # 1. roll out the hierarchical policy with exploration noise, to the horizon
-        t = time.perf_counter()
-        policy.eval()
-        actor.reset()
-        ep = run_episode(env, actor, ONLINE_SEED0 + cfg.seed * 100_000 + state["episodes"], cfg.episode_steps)
-        policy.train()
-        timing["act_env_s"] += time.perf_counter() - t
+            # 2. hindsight relabelling: the flows this episode actually achieved
+            t = time.perf_counter()
+            data = relabel_in_hindsight(ep, spec, env.body_names, relabel_samplers, tracker, rng, env.image_size,
+                                        pcfg.image_size)
+            name = f"rollout_{state['episodes']:05d}.h5"
+            write_episode(buf_dir / name, data)
+            state["buffer_files"].append(name)
+            for _ in buffer.add(data):  # buffer_files runs parallel to buffer.online, oldest first
+                (buf_dir / state["buffer_files"].pop(0)).unlink(missing_ok=True)
+            timing["relabel_s"] += time.perf_counter() - t
+            state["env_steps"] += len(ep)
+            state["episodes"] += 1
+            bar.update(len(ep))
 
-        # 2. hindsight relabelling: the flows this episode actually achieved
-        t = time.perf_counter()
-        data = relabel_in_hindsight(ep, spec, env.body_names, relabel_samplers, tracker, rng, env.image_size,
-                                    pcfg.image_size)
-        name = f"rollout_{state['episodes']:05d}.h5"
-        write_episode(buf_dir / name, data)
-        state["buffer_files"].append(name)
-        for _ in buffer.add(data):  # buffer_files runs parallel to buffer.online, oldest first
-            (buf_dir / state["buffer_files"].pop(0)).unlink(missing_ok=True)
-        timing["relabel_s"] += time.perf_counter() - t
-        state["env_steps"] += len(ep)
-        state["episodes"] += 1
-        bar.update(len(ep))
-
-        # 3. imitate the relabelled experience
-        t = time.perf_counter()
-        if state["env_steps"] >= cfg.seed_steps:
-            n = int(round(cfg.utd * len(ep)))
-            loss = train_steps(policy, opt, None, buffer.batches(n, cfg.batch_size), cfg.augment, gen, cfg.grad_clip)
-            state["updates"] += n
-            if loss is not None:
-                log.scalars({"action_mse": loss.item()}, state["env_steps"], "losses/")
-        timing["update_s"] += time.perf_counter() - t
-        log.scalars({"buffer_steps": len(buffer), "updates": state["updates"], "episodes": state["episodes"]},
-                    state["env_steps"], "charts/")
-        if state["episodes"] % cfg.checkpoint_every == 0:
-            save()
+            # 3. imitate the relabelled experience
+            t = time.perf_counter()
+            if state["env_steps"] >= cfg.seed_steps:
+                n = int(round(cfg.utd * len(ep)))
+                loss = train_steps(policy, opt, None, buffer.batches(n, cfg.batch_size), cfg.augment, gen, cfg.grad_clip)
+                state["updates"] += n
+                if loss is not None:
+                    log.scalars({"action_mse": loss.item()}, state["env_steps"], "losses/")
+            timing["update_s"] += time.perf_counter() - t
+            log.scalars({"buffer_steps": len(buffer), "updates": state["updates"], "episodes": state["episodes"]},
+                        state["env_steps"], "charts/")
+            if state["episodes"] % cfg.checkpoint_every == 0:
+                save()
+    finally:  # also on errors: stop the workers and drop their in-flight episodes
+        if workers is not None:
+            workers.close()
     bar.close()
     t = time.perf_counter()
     run_eval()

@@ -36,6 +36,7 @@ class RunConfig:
     tracker: TrackerName = "gt"  # relabels online rollouts (the planner's videos are labelled in simulation)
     tracker_checkpoint: Path | None = None
     flow_len: int | None = None  # future flow steps the policy reads (default: the method's)
+    env_workers: int = 0  # HinFlow online: episodes stepped in worker processes while the learner updates
     tag: str = ""  # appended to the run folder name (sweeps over config fields)
     threads: int = 2
     policy: PolicyConfig = field(default_factory=PolicyConfig)
@@ -138,7 +139,7 @@ def run(cfg: RunConfig) -> dict:
         ocfg = OnlineConfig(policy=policy, planner=planner, demos=data / "demos", out=out / "online",
                             env_steps=b["online_steps"], utd=b["utd"], eval_every=b["online_eval_every"],
                             seed=cfg.seed, threads=cfg.threads, tracker=cfg.tracker,
-                            tracker_checkpoint=cfg.tracker_checkpoint, resume=(out / "online" / "checkpoint.pt").exists())
+                            tracker_checkpoint=cfg.tracker_checkpoint, env_workers=cfg.env_workers, resume=(out / "online" / "checkpoint.pt").exists())
         res = stage("online", lambda: online(ocfg))
         summary["online"] = {k: res[k] for k in ("success_start", "success_end", "env_steps", "updates", "history")}
         final_policy = out / "online" / "policy.pt"
