@@ -77,3 +77,35 @@ def test_select_action_deterministic_after_reset():
     second = [m.select_action(o) for o in obs]
     np.testing.assert_array_equal(np.stack(first), np.stack(second))
     assert first[0].shape == (4,) and np.abs(np.stack(first)).max() <= 1
+
+
+def test_displacement_flow_encoding_keeps_start_and_scales_motion():
+    from hinflow.policy.modeling import flow_features
+
+    flows = torch.rand(3, 2, 9, 5, 2)
+    cfg = _tiny()
+    assert cfg.flow_encoding == "displacement"
+    f = flow_features(flows, cfg)
+    assert f.shape == flows.shape
+    torch.testing.assert_close(f[:, :, 0], flows[:, :, 0] * 2 - 1)
+    torch.testing.assert_close(f[:, :, 1:], (flows[:, :, 1:] - flows[:, :, :1]) * cfg.flow_disp_scale)
+    # a translated flow keeps its motion features: only the start changes
+    g = flow_features(flows + 0.1, cfg)
+    torch.testing.assert_close(g[:, :, 1:], f[:, :, 1:])
+    torch.testing.assert_close(flow_features(flows, _tiny(flow_encoding="positions")), flows * 2 - 1)
+    with pytest.raises(ValueError, match="flow_encoding"):
+        flow_features(flows, _tiny(flow_encoding="bogus"))
+
+
+def test_checkpoint_without_flow_encoding_loads_as_positions(tmp_path):
+    from dataclasses import asdict
+
+    from hinflow.algos.bc import load_policy
+    from hinflow.runlog import save_checkpoint
+
+    cfg = asdict(_tiny())
+    del cfg["flow_encoding"]  # written before the field existed
+    save_checkpoint(tmp_path / "old.pt", {"kind": "policy", "config": cfg,
+                                          "state_dict": FlowPolicy(_tiny()).state_dict()})
+    policy, _ = load_policy(tmp_path / "old.pt")
+    assert policy.cfg.flow_encoding == "positions"

@@ -12,7 +12,7 @@ from pathlib import Path
 import torch
 
 from hinflow.algos.methods import get_method
-from hinflow.data.augment import AugmentConfig, augment
+from hinflow.data.augment import AugmentConfig, augment, flow_noise
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.policy.modeling import FlowPolicy
 
@@ -63,7 +63,7 @@ def augment_policy_batch(batch: dict, cfg: AugmentConfig, gen: torch.Generator) 
         img, (fl,) = augment(images[:, v], [batch["flows"][:, v]], cfg, gen)
         views.append(img)
         flows.append(fl)
-    return dict(batch, images=torch.stack(views, 1), flows=torch.stack(flows, 1))
+    return dict(batch, images=torch.stack(views, 1), flows=flow_noise(torch.stack(flows, 1), cfg.flow_noise_px * cfg.augment, gen))
 
 
 def train_steps(policy, opt, sched, batches, cfg_aug, gen, grad_clip, log=None, log_every=50, step0=0, bar=None):

@@ -17,6 +17,18 @@ class AugmentConfig:
     aug_shift: int = 8  # max random shift in pixels of a 128 px image (scaled to the actual size)
     aug_jitter: float = 0.3  # brightness, contrast and saturation factors drawn from [1 - j, 1 + j]
     augment: bool = True
+    # Gaussian noise (pixels of a 128 px image) on the future flow positions the policy trains on. Hindsight
+    # flows are exact but the planner's are not; noise keeps the policy from trusting every pixel of a plan.
+    # Not in the paper (0 = off); applied to every sample (not gated by aug_prob), off with augment=False.
+    flow_noise_px: float = 0.0
+
+
+def flow_noise(flows: torch.Tensor, noise_px: float, gen: torch.Generator | None = None) -> torch.Tensor:
+    """flows (..., L+1, N, 2) in [0, 1]: the query points (index 0) stay, positions 1..L get N(0, noise_px/128)."""
+    if noise_px <= 0:
+        return flows
+    noise = torch.randn(flows[..., 1:, :, :].shape, generator=gen, dtype=flows.dtype) * (noise_px / 128)
+    return torch.cat([flows[..., :1, :, :], flows[..., 1:, :, :] + noise], -3)
 
 
 def random_shift(images: torch.Tensor, tracks: list[torch.Tensor], shift_px: torch.Tensor):
