@@ -55,3 +55,18 @@ def test_probability_zero_is_identity_and_jitter_bounded():
     x = torch.rand(4, 3, 8, 8)
     y = colour_jitter(x, torch.tensor([[1.3, 0.7, 1.2]] * 4))
     assert y.min() >= 0 and y.max() <= 1 and not torch.allclose(x, y)
+
+
+def test_flow_noise_leaves_query_points_and_has_the_requested_spread():
+    from hinflow.algos.bc import augment_policy_batch
+    from hinflow.data.augment import AugmentConfig, flow_noise
+
+    flows = torch.rand(64, 2, 9, 32, 2)
+    noisy = flow_noise(flows, 4.0, torch.Generator().manual_seed(0))
+    torch.testing.assert_close(noisy[:, :, 0], flows[:, :, 0])
+    std = (noisy[:, :, 1:] - flows[:, :, 1:]).std().item()
+    assert abs(std - 4.0 / 128) < 0.002
+    assert flow_noise(flows, 0.0) is flows
+    batch = {"images": torch.zeros(64, 2, 2, 3, 16, 16, dtype=torch.uint8), "flows": flows}
+    off = augment_policy_batch(batch, AugmentConfig(augment=False, flow_noise_px=4.0), torch.Generator())
+    torch.testing.assert_close(off["flows"], flows)
