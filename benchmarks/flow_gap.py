@@ -64,7 +64,8 @@ def main() -> None:
                "action_mse_gt_flows": float(((gt_pred - ep.actions) ** 2).mean()),
                "action_mse_planner_flows": float(((np.stack(plan_pred) - ep.actions) ** 2).mean()),
                # per action dimension (x, y, z, gripper): which motions the policy fails to reproduce
-               "action_mse_per_dim_gt_flows": ((gt_pred - ep.actions) ** 2).mean(0).tolist()}
+               "action_mse_per_dim_gt_flows": ((gt_pred - ep.actions) ** 2).mean(0).tolist(),
+               "action_mse_per_dim_planner_flows": ((np.stack(plan_pred) - ep.actions) ** 2).mean(0).tolist()}
         k = min(8, L)
         for v, view in enumerate(VIEWS):
             n = ep.point_groups[0][1] if view == "third" else plans.shape[3]  # gripper group / whole grid
@@ -78,7 +79,8 @@ def main() -> None:
                          "cosine": float(((g * q).sum(-1) / (np.linalg.norm(g, axis=-1) * np.linalg.norm(q, axis=-1) + 1e-6)).mean())}
         rows.append(row)
     mean = {k: float(np.mean([r[k] for r in rows])) for k in ("action_mse_gt_flows", "action_mse_planner_flows")}
-    mean["action_mse_per_dim_gt_flows"] = np.mean([r["action_mse_per_dim_gt_flows"] for r in rows], 0).tolist()
+    for k in ("action_mse_per_dim_gt_flows", "action_mse_per_dim_planner_flows"):
+        mean[k] = np.mean([r[k] for r in rows], 0).tolist()
     mean["action_var_per_dim"] = np.concatenate([read_episode(f).actions for f in
                                                  episode_files(args.demos)[args.skip: args.skip + args.episodes]]).var(0).tolist()
     for view in VIEWS:

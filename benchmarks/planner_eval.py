@@ -1,8 +1,10 @@
 """Train the CPU-default planner per task on its collected videos and write the held-out accuracy table.
 
 Expects runs/data/<task short name>/videos (from `hinflow collect --kind videos`).
-Usage: python benchmarks/planner_eval.py [--tasks maniskill/place-sphere ...] [--steps 4000]
-       -> benchmarks/results/planner_eval.json (merged with earlier tasks' entries)
+Usage: python benchmarks/planner_eval.py [--tasks maniskill/place-sphere ...] [--steps 12000]
+       [--from-run DIR]  (read DIR/planner_eval.json of a finished `hinflow train-planner` instead of training)
+       -> benchmarks/results/planner_eval.json (merged with earlier tasks' entries; a task's previous entry is
+          kept under "previous" when its number of updates differs)
 """
 from __future__ import annotations
 
@@ -18,7 +20,8 @@ def main() -> None:
 
     p = argparse.ArgumentParser()
     p.add_argument("--tasks", nargs="*", default=["maniskill/place-sphere"])
-    p.add_argument("--steps", type=int, default=4000)
+    p.add_argument("--steps", type=int, default=12000)
+    p.add_argument("--from-run", type=Path, help="a finished train-planner output folder (one task)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--runs", type=Path, default=Path("runs"))
     args = p.parse_args()
@@ -28,10 +31,13 @@ def main() -> None:
         short = task.split("/")[-1]
         cfg = TrainPlannerConfig(data=(args.runs / "data" / short / "videos",), out=args.runs / "planner" / short,
                                  steps=args.steps, threads=args.threads)
-        res = train_planner(cfg)
+        res = json.loads((args.from_run / "planner_eval.json").read_text()) if args.from_run else train_planner(cfg)
+        old = table.get(task)
         table[task] = {**res["eval"], "train_s": res["train_s"], "s_per_update": res["s_per_update"],
                        "steps": res["steps"], "train_episodes": res["train_episodes"], "val_episodes": res["val_episodes"],
                        "checkpoint": res["checkpoint"]}
+        if old is not None and old.get("steps") != res["steps"]:
+            table[task]["previous"] = {k: v for k, v in old.items() if k != "previous"}
     write("planner_eval", {"note": "pixel errors at 128 px over visible positions of held-out episodes", **table})
 
 

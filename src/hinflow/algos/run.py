@@ -44,7 +44,7 @@ class RunConfig:
 
 PRESETS = {
     # CPU default, sized by measurement for this 2-core machine (see README "Budgets").
-    "default": dict(videos=300, demos=5, planner_steps=4000, pretrain_steps=3000, online_steps=10_000, utd=0.5,
+    "default": dict(videos=300, demos=5, planner_steps=12_000, pretrain_steps=3000, online_steps=10_000, utd=0.5,
                     eval_episodes=50, online_eval_every=2500),
     "demo": dict(videos=20, demos=5, planner_steps=300, pretrain_steps=600, online_steps=1500, utd=0.5,
                  eval_episodes=10, online_eval_every=750),

@@ -17,7 +17,7 @@ from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
 class TrainPlannerConfig:
     data: tuple[Path, ...] = (Path("runs/data/place-sphere/videos"),)  # folders of video episodes
     out: Path = Path("runs/planner")
-    steps: int = 4000
+    steps: int = 12_000  # 4,000 beat the reference predictors but steered PlaceSphere to 0 %; see README
     batch_size: int = 32
     lr: float = 5e-4
     weight_decay: float = 1e-4
