@@ -42,6 +42,9 @@ def test_round_trip_is_exact(tmp_path, kind):
     assert (back.task, back.kind, back.seed, back.task_id, back.point_groups, back.body_names, back.flow_horizon) == \
         (ep.task, ep.kind, ep.seed, ep.task_id, ep.point_groups, ep.body_names, ep.flow_horizon)
     assert [p.name for p in episode_files(tmp_path)] == ["e.h5"]
+    assert back.success_recorded is True
+    ep.success_recorded = False
+    assert read_episode(write_episode(tmp_path / "e.h5", ep)).success_recorded is False
 
 
 def test_truncated_file_named_error(tmp_path):

@@ -78,6 +78,17 @@ def test_videos_without_actions_import_as_videos(tmp_path):
     assert ep.views["wrist"].points.shape == (T, 4, 2)  # clicked points replace the grid on that view
 
 
+def test_dataset_info_says_success_is_not_recorded_for_imports(tmp_path, capsys):
+    from hinflow.commands.dataset_info import DatasetInfo
+
+    src = make_folder(tmp_path, episodes=1)
+    import_videos(src, tmp_path / "d", "real/push-square", points_per_object=4, progress=False)
+    assert read_episode(episode_files(tmp_path / "d")[0]).success_recorded is False
+    DatasetInfo(tmp_path / "d", out=tmp_path / "f.png").run()
+    out = capsys.readouterr().out
+    assert "success (evaluation only): not recorded" in out and (tmp_path / "f.png").exists()
+
+
 def _assert_fails(src, tmp_path, match):
     out = tmp_path / "data"
     with pytest.raises(VideoImportError, match=match):

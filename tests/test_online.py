@@ -37,7 +37,7 @@ def test_relabelled_flows_equal_tracker_ground_truth(place_sphere_env, expert_ep
     samplers = default_samplers(env.spec_, env.body_names, env.image_size)
     data = relabel_in_hindsight(ep, env.spec_, env.body_names, samplers, GroundTruthTracker(), np.random.default_rng(4),
                                 env.image_size, env.image_size)
-    assert not data.success.any() and data.kind == "rollouts"
+    assert not data.success.any() and not data.success_recorded and data.kind == "rollouts"
     np.testing.assert_array_equal(data.actions, np.stack(ep.actions))
     for view in ("third", "wrist"):
         clip = Clip.from_observations(ep.observations, view)

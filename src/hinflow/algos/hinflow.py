@@ -109,6 +109,7 @@ def relabel_in_hindsight(ep, spec, body_names, samplers, tracker, rng, env_image
     flows = label_episode(ep.observations, samplers, tracker, rng)
     data = episode_data(ep, spec, body_names, flows, "rollouts", env_image_size)
     data.success = np.zeros_like(data.success)
+    data.success_recorded = False
     return load_episodes([data], image_size)[0]
 
 

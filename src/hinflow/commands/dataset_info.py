@@ -26,20 +26,24 @@ class DatasetInfo:
             from hinflow.errors import HinflowError
 
             raise HinflowError(f"{self.path}: no episode files (*.h5)")
-        steps, succ, kinds, tasks = 0, 0, set(), set()
+        steps, succ, recorded, kinds, tasks = 0, 0, 0, set(), set()
         size = 0
         for p in files:
             with open_episode(p) as f:
                 a = f["root"].attrs
                 steps += int(a["num_steps"])
-                succ += bool(a.get("success", False))
+                if a.get("success_recorded", True):
+                    recorded += 1
+                    succ += bool(a.get("success", False))
                 kinds.add(str(a["kind"]))
                 tasks.add(str(a["task"]))
             size += p.stat().st_size
         print(f"{self.path}: {len(files)} episodes, {steps} steps ({steps / len(files):.1f} per episode), "
               f"kind {'/'.join(sorted(kinds))}, task {'/'.join(sorted(tasks))}")
-        print(f"success (recorded, evaluation only): {succ}/{len(files)} = {succ / len(files):.1%}; "
-              f"size on disk {size / 2**20:.1f} MiB")
+        rate = f"{succ}/{recorded} = {succ / recorded:.1%}" if recorded else "not recorded"
+        if 0 < recorded < len(files):
+            rate += f" ({len(files) - recorded} episodes without a record)"
+        print(f"success (evaluation only): {rate}; size on disk {size / 2**20:.1f} MiB")
         pick = files[np.random.default_rng(self.seed).integers(len(files))]
         ep = read_episode(pick)
         views = {view: (v.video, v.tracks * v.video.shape[1], v.vis,

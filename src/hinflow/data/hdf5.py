@@ -50,6 +50,7 @@ class EpisodeData:
     body_names: list = field(default_factory=list)
     flow_horizon: int = 16
     recorded_image_size: int | None = None  # the camera resolution at collection (videos may be resized since)
+    success_recorded: bool = True  # False: `success` is all False because nobody knows (imports, relabelled rollouts)
 
     def __post_init__(self):
         if self.recorded_image_size is None:
@@ -76,7 +77,7 @@ def write_episode(path: str | Path, ep: EpisodeData) -> Path:
         root = f.create_group("root")
         attrs = dict(schema_version=SCHEMA_VERSION, task=ep.task, task_id=ep.task_id, kind=ep.kind, seed=ep.seed,
                      num_steps=ep.num_steps, image_size=ep.recorded_image_size, flow_horizon=ep.flow_horizon,
-                     success=bool(np.any(ep.success)), point_groups=json.dumps(ep.point_groups),
+                     success=bool(np.any(ep.success)), success_recorded=bool(ep.success_recorded), point_groups=json.dumps(ep.point_groups),
                      body_names=json.dumps(ep.body_names))
         root.attrs.update(attrs)
         if ep.kind != "videos":
@@ -166,6 +167,7 @@ def read_episode(path: str | Path) -> EpisodeData:
             task_id=int(a.get("task_id", 0)), task_emb=root["task_emb"][()] if "task_emb" in root else None,
             point_groups=json.loads(a.get("point_groups", "[]")), body_names=json.loads(a.get("body_names", "[]")),
             flow_horizon=int(a["flow_horizon"]), recorded_image_size=int(a["image_size"]),
+            success_recorded=bool(a.get("success_recorded", True)),
         )
 
 

@@ -249,7 +249,7 @@ def import_videos(src: Path, out: Path, task: str, views: tuple[str, ...] = ("th
             name = spec.name if spec else task
             write_episode(tmp / f"{i:05d}_{raw.name}.h5", EpisodeData(
                 task=name, kind=kind, seed=i, proprio=raw.proprio if raw.proprio is not None else np.zeros((T, 8), np.float32),
-                success=np.zeros(T, bool), views=vdata, actions=raw.actions,
+                success=np.zeros(T, bool), success_recorded=False, views=vdata, actions=raw.actions,
                 task_id=task_index(name) if spec else 0,
                 task_emb=task_embedding(name) if spec else np.zeros(len(TASKS), np.float32),
                 point_groups=groups, body_names=[], flow_horizon=FLOW_HORIZON, recorded_image_size=image_size))

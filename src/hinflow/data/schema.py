@@ -2,6 +2,8 @@
 
     /root                      attrs: schema_version, task, task_id, kind ("videos" | "demos" | "rollouts"), seed,
                                num_steps, image_size, flow_horizon, success (episode-level, evaluation only),
+                               success_recorded (False when success is unknown: imported videos, relabelled
+                               rollouts; absent = True),
                                point_groups (JSON [[name, count], ...] of the third-person query points),
                                body_names (JSON, segmentation id -> body name)
     /root/actions              (T, A) float32            demos and rollouts: videos carry no actions
