@@ -229,6 +229,6 @@ def _as_transitions(ep, image_size: int) -> list:
     views = {v: ViewData(video=np.stack([o["rgb"][v] for o in obs]), points=np.zeros((T, 1, 2)),
                          tracks=np.zeros((T, 1, 1, 2)), vis=np.zeros((T, 1, 1), bool)) for v in ("third", "wrist")}
     data = EpisodeData(task="", kind="rollouts", seed=int(ep.seed), proprio=np.stack([o["proprio"] for o in obs]),
-                       success=np.zeros(T, bool), views=views, actions=np.stack(ep.actions),
+                       success=np.zeros(T, bool), success_recorded=False, views=views, actions=np.stack(ep.actions),
                        recorded_image_size=obs[0]["rgb"]["third"].shape[0])
     return load_episodes([data], image_size)
