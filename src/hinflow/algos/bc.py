@@ -63,7 +63,8 @@ def augment_policy_batch(batch: dict, cfg: AugmentConfig, gen: torch.Generator) 
         img, (fl,) = augment(images[:, v], [batch["flows"][:, v]], cfg, gen)
         views.append(img)
         flows.append(fl)
-    return dict(batch, images=torch.stack(views, 1), flows=flow_noise(torch.stack(flows, 1), cfg.flow_noise_px * cfg.augment, gen))
+    flows = flow_noise(torch.stack(flows, 1), cfg.flow_noise_px if cfg.augment else 0.0, gen)
+    return dict(batch, images=torch.stack(views, 1), flows=flows)
 
 
 def train_steps(policy, opt, sched, batches, cfg_aug, gen, grad_clip, log=None, log_every=50, step0=0, bar=None):

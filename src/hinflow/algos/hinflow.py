@@ -42,7 +42,7 @@ class OnlineConfig:
     gripper_hold: int = 10  # steps a flipped gripper command is held
     tracker: TrackerName = "gt"  # relabels rollouts: simulator ground truth, or a video tracker (lk, cotracker)
     tracker_checkpoint: Path | None = None  # CoTracker3 checkpoint file for tracker="cotracker"
-    env_workers: int = 0  # >0: episodes run in this many worker processes while the learner updates (lag: that many episodes)
+    env_workers: int = 0  # >0: episodes run in worker processes while the learner updates (hinflow.algos.rollout_workers)
     seed_steps: int = 0  # env steps collected before the first update
     capacity: int = 80_000  # online steps kept (demos are extra and permanent)
     episode_steps: int | None = None  # default: the task's horizon (shorter only for tests and demos)

@@ -2,9 +2,10 @@
 
 Each worker owns an environment and a copy of the actor (policy + frozen planner). The learner submits an
 episode together with the current policy weights and collects finished episodes in submission order; with
-`n` workers, `n` episodes are in flight, so an episode acts with weights that are up to `n` episodes old (the
-usual actor-learner lag; the paper's loop has none, and `n` = 0 in `hinflow online` keeps it that way). Episode k always uses env seed `seeds(k)` and its own
-noise stream, so a run does not depend on which worker picked the episode up.
+`n` workers, `n` episodes are in flight while the learner trains, so an episode acts with weights that miss
+the updates of up to `n` earlier episodes (the usual actor-learner lag; the paper's loop has none, and
+`--env-workers 0`, the default, keeps it that way). Episode k always uses env seed `env_seed(k)` and noise
+stream `noise_seed(k)`, so a run does not depend on which worker picked the episode up.
 
 Workers are spawned (not forked): the parent's renderer and torch threads must not leak into them.
 """

@@ -139,7 +139,8 @@ def run(cfg: RunConfig) -> dict:
         ocfg = OnlineConfig(policy=policy, planner=planner, demos=data / "demos", out=out / "online",
                             env_steps=b["online_steps"], utd=b["utd"], eval_every=b["online_eval_every"],
                             seed=cfg.seed, threads=cfg.threads, tracker=cfg.tracker,
-                            tracker_checkpoint=cfg.tracker_checkpoint, env_workers=cfg.env_workers, resume=(out / "online" / "checkpoint.pt").exists())
+                            tracker_checkpoint=cfg.tracker_checkpoint, env_workers=cfg.env_workers,
+                            resume=(out / "online" / "checkpoint.pt").exists())
         res = stage("online", lambda: online(ocfg))
         summary["online"] = {k: res[k] for k in ("success_start", "success_end", "env_steps", "updates", "history")}
         final_policy = out / "online" / "policy.pt"
