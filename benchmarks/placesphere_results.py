@@ -4,7 +4,10 @@
   start and end of the online phase (its 10-episode evaluations, seeds 0..9; offline methods: their final
   evaluation for both) and the final 50-episode evaluation;
 - the stand-alone runs of earlier sessions: offline baselines (runs/offline/...), and `hinflow online` /
-  `hinflow online-vpt` runs (runs/online/...), with the command that made each.
+  `hinflow online-vpt` runs (runs/online/...), with the command that made each;
+- the CPU-default sweep with the 12,000-update planner and the displacement flow encoding
+  (runs/s3sweep/runs/place-sphere/) and its stand-alone companion runs (runs/s3/...).
+Every entry names its `setup`: which planner and flow encoding it used (BC uses neither).
 """
 from __future__ import annotations
 
@@ -14,6 +17,10 @@ from pathlib import Path
 from _common import write
 
 RUNS = Path("runs")
+OLD = "planner 4k updates, positions encoding"
+NEW = "planner 12k updates, displacement encoding (CPU default)"
+SWEEP_CMD = ("hinflow sweep --methods hinflow atm-seg --seeds 0 1 2 --root runs/s3sweep --workers 2 --threads-per-run 1 "
+             "(runs/s3sweep/data and planner link to runs/data/place-sphere and runs/s3/planner_12k)")
 ONLINE_CMD = ("hinflow online --policy runs/offline/place-sphere/hinflow_seed0/policy.pt --planner "
               "runs/planner/place-sphere/planner.pt --demos runs/data/place-sphere/demos --env-steps 10000 --utd 0.5 "
               "--threads 1 --seed 0")
@@ -64,18 +71,35 @@ def main() -> None:
                                 "--out runs/online/place-sphere/online-vpt_seed0 --idm-steps 3000 --policy-steps 3000 "
                                 "--idm-finetune-steps 500 --policy-finetune-steps 1000 --threads 1 --seed 0"})
     for f in sorted((RUNS / "runs" / "place-sphere").glob("*/summary.json")):
+        runs.append(_run_folder(f, "(via hinflow sweep --methods hinflow atm-seg bc --seeds 0 1 2 --root runs; seed 1 "
+                                   "of hinflow by hinflow run --threads 1)"))
+    for r in runs:
+        r["setup"] = "no flows" if r["method"].startswith("bc") else OLD
+    new = [_run_folder(f, f"(via {SWEEP_CMD})") for f in sorted((RUNS / "s3sweep" / "runs" / "place-sphere").glob("*/summary.json"))]
+    f = RUNS / "s3" / "online_pos_p12k_seed0" / "summary.json"
+    if f.exists():
         s = json.loads(f.read_text())
-        on = s.get("online")
-        runs.append({"method": s["method"], "seed": s["seed"],
-                     "success_start": on["success_start"] if on else s["eval"]["success_rate"],
-                     "success_end": on["success_end"] if on else s["eval"]["success_rate"],
-                     "eval_episodes": 10 if on else s["eval"]["episodes"], "final_eval": s["eval"]["success_rate"],
-                     "final_eval_episodes": s["eval"]["episodes"], "wall_s": s["wall_s"], "stage_s": s["stage_s"],
-                     "history": on["history"] if on else None,
-                     "command": f"hinflow run --task maniskill/place-sphere --method {s['method']} --seed {s['seed']} "
-                                "(via hinflow sweep --methods hinflow atm-seg bc --seeds 0 1 2 --root runs; seed 1 of "
-                                "hinflow by hinflow run --threads 1)"})
-    write("placesphere", {"task": "maniskill/place-sphere", "runs": runs})
+        new.append({"method": "hinflow, positions encoding", "seed": 0, "success_start": s["success_start"],
+                    "success_end": s["success_end"], "eval_episodes": 10, "env_steps": s["env_steps"],
+                    "wall_s": sum(s["timing"].values()), "history": s["history"],
+                    "command": "hinflow online --policy runs/offline/place-sphere/hinflow_seed0/policy.pt --planner "
+                               "runs/s3/planner_12k/planner.pt --demos runs/data/place-sphere/demos --out "
+                               "runs/s3/online_pos_p12k_seed0 --threads 1"})
+    for r in new:
+        r["setup"] = "planner 12k updates, positions encoding" if "positions" in r["method"] else NEW
+    write("placesphere", {"task": "maniskill/place-sphere", "runs": runs + new})
+
+
+def _run_folder(f: Path, how: str) -> dict:
+    s = json.loads(f.read_text())
+    on = s.get("online")
+    return {"method": s["method"], "seed": s["seed"],
+            "success_start": on["success_start"] if on else s["eval"]["success_rate"],
+            "success_end": on["success_end"] if on else s["eval"]["success_rate"],
+            "eval_episodes": 10 if on else s["eval"]["episodes"], "final_eval": s["eval"]["success_rate"],
+            "final_eval_episodes": s["eval"]["episodes"], "wall_s": s["wall_s"], "stage_s": s["stage_s"],
+            "history": on["history"] if on else None,
+            "command": f"hinflow run --task maniskill/place-sphere --method {s['method']} --seed {s['seed']} {how}"}
 
 
 if __name__ == "__main__":
