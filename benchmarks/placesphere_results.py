@@ -75,7 +75,8 @@ def main() -> None:
                                    "of hinflow by hinflow run --threads 1)"))
     for r in runs:
         r["setup"] = "no flows" if r["method"].startswith("bc") else OLD
-    new = [_run_folder(f, f"(via {SWEEP_CMD})") for f in sorted((RUNS / "s3sweep" / "runs" / "place-sphere").glob("*/summary.json"))]
+    new = [_run_folder(f, f"(via {SWEEP_CMD})") for f in sorted((RUNS / "s3sweep" / "runs" / "place-sphere").glob("*/summary.json"))
+           if not f.parent.name.startswith("bc_")]  # bc_* there are copies of runs/runs/place-sphere/bc_*, for the report
     f = RUNS / "s3" / "online_pos_p12k_seed0" / "summary.json"
     if f.exists():
         s = json.loads(f.read_text())
@@ -85,6 +86,16 @@ def main() -> None:
                     "command": "hinflow online --policy runs/offline/place-sphere/hinflow_seed0/policy.pt --planner "
                                "runs/s3/planner_12k/planner.pt --demos runs/data/place-sphere/demos --out "
                                "runs/s3/online_pos_p12k_seed0 --threads 1"})
+    for seed in range(3):  # the sweep's pretrained HinFlow policies on the final evaluation's 50 seeds
+        f = RUNS / "s3" / f"eval_pretrained_hinflow_seed{seed}" / "summary.json"
+        if f.exists():
+            ev = json.loads(f.read_text())
+            pol = f"runs/s3sweep/runs/place-sphere/hinflow_seed{seed}/pretrain/policy.pt"
+            new.append({"method": "hinflow pretrained (before online)", "seed": seed,
+                        "success_start": ev["success_rate"], "success_end": ev["success_rate"],
+                        "eval_episodes": ev["episodes"], "wall_s": None,
+                        "command": f"hinflow eval --policy {pol} --planner runs/s3/planner_12k/planner.pt "
+                                   f"--episodes 50 --out runs/s3/eval_pretrained_hinflow_seed{seed}"})
     for r in new:
         r["setup"] = "planner 12k updates, positions encoding" if "positions" in r["method"] else NEW
     write("placesphere", {"task": "maniskill/place-sphere", "runs": runs + new})
