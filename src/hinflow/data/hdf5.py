@@ -77,8 +77,8 @@ def write_episode(path: str | Path, ep: EpisodeData) -> Path:
         root = f.create_group("root")
         attrs = dict(schema_version=SCHEMA_VERSION, task=ep.task, task_id=ep.task_id, kind=ep.kind, seed=ep.seed,
                      num_steps=ep.num_steps, image_size=ep.recorded_image_size, flow_horizon=ep.flow_horizon,
-                     success=bool(np.any(ep.success)), success_recorded=bool(ep.success_recorded), point_groups=json.dumps(ep.point_groups),
-                     body_names=json.dumps(ep.body_names))
+                     success=bool(np.any(ep.success)), success_recorded=bool(ep.success_recorded),
+                     point_groups=json.dumps(ep.point_groups), body_names=json.dumps(ep.body_names))
         root.attrs.update(attrs)
         if ep.kind != "videos":
             root.create_dataset("actions", data=np.asarray(ep.actions, np.float32))

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import tyro
 
@@ -20,7 +21,7 @@ class PolicyConfig:
     # How the head reads a flow. "displacement": each point's start position and its scaled motion since the
     # start (the same information, but the motion that carries the action is no longer a small difference of
     # two large inputs; benchmarks/results/flow_inverse_dynamics.json). "positions": raw positions (ATM's way).
-    flow_encoding: str = "displacement"
+    flow_encoding: Literal["displacement", "positions"] = "displacement"
     flow_disp_scale: float = 10.0  # displacements in image-width units are ~0.01-0.1; scale them to ~0.1-1
     encoder: str = "conv"  # "conv": strided-conv stem (CPU); "patch": ViT patch embedding (paper)
     patch_size: int = 16  # for encoder="patch"
