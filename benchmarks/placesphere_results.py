@@ -96,6 +96,15 @@ def main() -> None:
                         "eval_episodes": ev["episodes"], "wall_s": None,
                         "command": f"hinflow eval --policy {pol} --planner runs/s3/planner_12k/planner.pt "
                                    f"--episodes 50 --out runs/s3/eval_pretrained_hinflow_seed{seed}"})
+    f = RUNS / "s3" / "atm-grid_p12k" / "eval" / "summary.json"
+    if f.exists():
+        ev = json.loads(f.read_text())
+        new.append({"method": "atm-grid", "seed": 0, "success_start": ev["success_rate"], "success_end": ev["success_rate"],
+                    "eval_episodes": ev["episodes"], "wall_s": None,
+                    "command": "hinflow pretrain --method atm-grid --planner runs/s3/planner_12k/planner.pt --demos "
+                               "runs/data/place-sphere/demos --out runs/s3/atm-grid_p12k --threads 1 && hinflow eval "
+                               "--policy runs/s3/atm-grid_p12k/policy.pt --planner runs/s3/planner_12k/planner.pt "
+                               "--episodes 50 --out runs/s3/atm-grid_p12k/eval"})
     for r in new:
         r["setup"] = "planner 12k updates, positions encoding" if "positions" in r["method"] else NEW
     write("placesphere", {"task": "maniskill/place-sphere", "runs": runs + new})
