@@ -21,13 +21,15 @@ from _common import write
 
 
 def episode_following(ep, planner, k: int) -> dict:
+    from hinflow.algos.actor import resize  # the actor's own resizing, so the planner sees what it saw acting
+
     out = {}
     for v, view in enumerate(("third", "wrist")):
         vd = ep.views[view]
         n = ep.point_groups[0][1] if view == "third" else vd.points.shape[1]  # gripper group / whole grid
         T = ep.num_steps - k  # steps whose k-th future position lies inside the episode
         size = planner.cfg.image_size
-        img = torch.from_numpy(np.stack([_resize(f, size) for f in vd.video[:T]]).transpose(0, 3, 1, 2).copy())
+        img = torch.from_numpy(np.stack([resize(f, size) for f in vd.video[:T]]).transpose(0, 3, 1, 2).copy())
         with torch.no_grad():
             pred = planner.predict(img, torch.from_numpy(vd.points[:T]).float(), torch.full((T,), ep.task_id),
                                    torch.full((T,), v)).numpy()[:, k - 1, :n]  # (T, n, 2): position at t + k
@@ -39,12 +41,6 @@ def episode_following(ep, planner, k: int) -> dict:
         out[view] = {"planner_vs_achieved_px": float(err.mean()), "zero_motion_px": float(zero.mean()),
                      "requested_px": float(asked.mean())}
     return out
-
-
-def _resize(frame, size):
-    import cv2
-
-    return frame if frame.shape[0] == size else cv2.resize(frame, (size, size), interpolation=cv2.INTER_AREA)
 
 
 def main() -> None:

@@ -37,21 +37,17 @@ def main() -> None:
     for m in ("bc", "atm-grid", "atm-seg", "hinflow"):
         d = RUNS / "offline" / "place-sphere" / f"{m}_seed0"
         if (d / "eval" / "summary.json").exists():
-            ev = json.loads((d / "eval" / "summary.json").read_text())
-            runs.append({"method": m if m != "hinflow" else "hinflow (pretrained, before online)", "seed": 0,
-                         "success_start": ev["success_rate"], "success_end": ev["success_rate"],
-                         "eval_episodes": ev["episodes"], "wall_s": None,
-                         "command": f"python benchmarks/offline_baselines.py --methods {m}"})
+            runs.append(_eval_entry(d / "eval" / "summary.json", m if m != "hinflow" else "hinflow (pretrained, before online)",
+                                    0, f"python benchmarks/offline_baselines.py --methods {m}"))
     for m, n_eval, steps in (("hinflow", 30, 3000), ("bc", 20, 3000), ("bc", 20, 8000)):  # 10x the demos
         d = RUNS / "offline" / "place-sphere" / (f"{m}_50demos" + ("_8k" if steps != 3000 else ""))
         if (d / "eval" / "summary.json").exists():
-            ev = json.loads((d / "eval" / "summary.json").read_text())
             planner = " --planner runs/planner/place-sphere/planner.pt" if m == "hinflow" else ""
-            runs.append({"method": f"{m} pretrained on 50 demos, {steps} updates (offline)", "seed": 0, "success_start": ev["success_rate"],
-                         "success_end": ev["success_rate"], "eval_episodes": ev["episodes"], "wall_s": None,
-                         "command": "hinflow collect --episodes 50 --kind demos --out runs/data/place-sphere/demos50 && "
-                                    f"hinflow pretrain --demos runs/data/place-sphere/demos50 --method {m} --steps {steps} "
-                                    f"--out {d} && hinflow eval --policy {d}/policy.pt{planner} --episodes {n_eval} --out {d}/eval"})
+            runs.append(_eval_entry(
+                d / "eval" / "summary.json", f"{m} pretrained on 50 demos, {steps} updates (offline)", 0,
+                "hinflow collect --episodes 50 --kind demos --out runs/data/place-sphere/demos50 && "
+                f"hinflow pretrain --demos runs/data/place-sphere/demos50 --method {m} --steps {steps} "
+                f"--out {d} && hinflow eval --policy {d}/policy.pt{planner} --episodes {n_eval} --out {d}/eval"))
     for folder, (label, flags) in STANDALONE_ONLINE.items():
         f = RUNS / "online" / "place-sphere" / folder / "summary.json"
         if f.exists():
@@ -89,25 +85,27 @@ def main() -> None:
     for seed in range(3):  # the sweep's pretrained HinFlow policies on the final evaluation's 50 seeds
         f = RUNS / "s3" / f"eval_pretrained_hinflow_seed{seed}" / "summary.json"
         if f.exists():
-            ev = json.loads(f.read_text())
             pol = f"runs/s3sweep/runs/place-sphere/hinflow_seed{seed}/pretrain/policy.pt"
-            new.append({"method": "hinflow pretrained (before online)", "seed": seed,
-                        "success_start": ev["success_rate"], "success_end": ev["success_rate"],
-                        "eval_episodes": ev["episodes"], "wall_s": None,
-                        "command": f"hinflow eval --policy {pol} --planner runs/s3/planner_12k/planner.pt "
-                                   f"--episodes 50 --out runs/s3/eval_pretrained_hinflow_seed{seed}"})
+            new.append(_eval_entry(f, "hinflow pretrained (before online)", seed,
+                                   f"hinflow eval --policy {pol} --planner runs/s3/planner_12k/planner.pt "
+                                   f"--episodes 50 --out runs/s3/eval_pretrained_hinflow_seed{seed}"))
     f = RUNS / "s3" / "atm-grid_p12k" / "eval" / "summary.json"
     if f.exists():
-        ev = json.loads(f.read_text())
-        new.append({"method": "atm-grid", "seed": 0, "success_start": ev["success_rate"], "success_end": ev["success_rate"],
-                    "eval_episodes": ev["episodes"], "wall_s": None,
-                    "command": "hinflow pretrain --method atm-grid --planner runs/s3/planner_12k/planner.pt --demos "
+        new.append(_eval_entry(f, "atm-grid", 0,
+                               "hinflow pretrain --method atm-grid --planner runs/s3/planner_12k/planner.pt --demos "
                                "runs/data/place-sphere/demos --out runs/s3/atm-grid_p12k --threads 1 && hinflow eval "
                                "--policy runs/s3/atm-grid_p12k/policy.pt --planner runs/s3/planner_12k/planner.pt "
-                               "--episodes 50 --out runs/s3/atm-grid_p12k/eval"})
+                               "--episodes 50 --out runs/s3/atm-grid_p12k/eval"))
     for r in new:
         r["setup"] = "planner 12k updates, positions encoding" if "positions" in r["method"] else NEW
     write("placesphere", {"task": "maniskill/place-sphere", "runs": runs + new})
+
+
+def _eval_entry(f: Path, method: str, seed: int, command: str) -> dict:
+    """An offline policy's `hinflow eval` summary: its one success rate is both start and end."""
+    ev = json.loads(f.read_text())
+    return {"method": method, "seed": seed, "success_start": ev["success_rate"], "success_end": ev["success_rate"],
+            "eval_episodes": ev["episodes"], "wall_s": None, "command": command}
 
 
 def _run_folder(f: Path, how: str) -> dict:

@@ -144,8 +144,10 @@ def online(cfg: OnlineConfig) -> dict:
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     torch.manual_seed(cfg.seed)
-    actor = build_actor(cfg.policy, cfg.planner, env, rng, cfg.noise_std, policy=policy, ckpt=pre,
-                        gripper_flip_prob=cfg.gripper_flip_prob, gripper_hold=cfg.gripper_hold)
+    actor = None  # acts here only without env workers (they build their own)
+    if cfg.env_workers == 0:
+        actor = build_actor(cfg.policy, cfg.planner, env, rng, cfg.noise_std, policy=policy, ckpt=pre,
+                            gripper_flip_prob=cfg.gripper_flip_prob, gripper_hold=cfg.gripper_hold)
     eval_actor = build_actor(cfg.policy, cfg.planner, env, np.random.default_rng(0), 0.0, policy=policy, ckpt=pre)
     workers = None
     if cfg.env_workers > 0:

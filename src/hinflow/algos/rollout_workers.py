@@ -69,6 +69,6 @@ class RolloutWorkers:
         return self.pending.popleft()[1].result()
 
     def close(self) -> None:
-        for _, f in self.pending:
-            f.cancel()
+        """Drop queued episodes; wait for the ones already running (a worker cannot be stopped mid-step)."""
         self.pool.shutdown(wait=True, cancel_futures=True)
+        self.pending.clear()
