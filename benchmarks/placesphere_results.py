@@ -96,8 +96,23 @@ def main() -> None:
                                "runs/data/place-sphere/demos --out runs/s3/atm-grid_p12k --threads 1 && hinflow eval "
                                "--policy runs/s3/atm-grid_p12k/policy.pt --planner runs/s3/planner_12k/planner.pt "
                                "--episodes 50 --out runs/s3/atm-grid_p12k/eval"))
+    # 20-episode evaluations (seeds 0..19) of pretrained HinFlow policies: encoding x planner (README table)
+    for folder, policy, planner, label in (
+            ("ev_disp", "runs/s3/pre_disp", "runs/planner/place-sphere", "displacement, planner 4k"),
+            ("ev_disp_noise4", "runs/s3/pre_disp_noise4", "runs/planner/place-sphere", "displacement + 4 px flow noise, planner 4k"),
+            ("ev_pos_p12k", "runs/offline/place-sphere/hinflow_seed0", "runs/s3/planner_12k", "positions, planner 12k"),
+            ("ev_disp_p12k", "runs/s3/pre_disp", "runs/s3/planner_12k", "displacement, planner 12k"),
+            ("ev_disp_noise4_p12k", "runs/s3/pre_disp_noise4", "runs/s3/planner_12k", "displacement + 4 px flow noise, planner 12k")):
+        f = RUNS / "s3" / folder / "summary.json"
+        if f.exists():
+            e = _eval_entry(f, f"hinflow pretrained ({label})", 0,
+                            f"hinflow eval --policy {policy}/policy.pt --planner {planner}/planner.pt --episodes 20 "
+                            f"--out runs/s3/{folder}")
+            e["setup"] = label
+            new.append(e)
     for r in new:
-        r["setup"] = "planner 12k updates, positions encoding" if "positions" in r["method"] else NEW
+        if "setup" not in r:
+            r["setup"] = "planner 12k updates, positions encoding" if "positions" in r["method"] else NEW
     write("placesphere", {"task": "maniskill/place-sphere", "runs": runs + new})
 
 
