@@ -2,15 +2,18 @@
 
 Success = the task's success flag at any step of the episode (the expert then holds still).
 Usage: python benchmarks/experts.py [--episodes 50] [--tasks ...]   -> benchmarks/results/experts.json
+Measuring a subset of tasks replaces only their entries; each entry names the git revision and command it came from.
 """
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 import time
 
 import numpy as np
 
-from _common import write
+from _common import RESULTS, git_rev, write
 
 
 def bench(task: str, episodes: int, diverse: bool) -> dict:
@@ -44,7 +47,16 @@ def main() -> None:
     p.add_argument("--tasks", nargs="*", default=["maniskill/place-sphere", "maniskill/pull-cube-tool", "maniskill/poke-cube"])
     p.add_argument("--diverse", action="store_true", help="the randomised expert used for video collection")
     args = p.parse_args()
-    write("experts" + ("_diverse" if args.diverse else ""), {t: bench(t, args.episodes, args.diverse) for t in args.tasks})
+    name = "experts" + ("_diverse" if args.diverse else "")
+    old = RESULTS / f"{name}.json"
+    kept = {}
+    if old.exists():
+        prev = json.loads(old.read_text())
+        for task, entry in prev.items():
+            if isinstance(entry, dict) and "success_rate" in entry and task not in args.tasks:
+                kept[task] = {"git": prev.get("git"), "date": prev.get("date"), "command": prev.get("command"), **entry}
+    stamp = {"git": git_rev(), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "command": " ".join(["python"] + sys.argv)}
+    write(name, {**kept, **{t: {**stamp, **bench(t, args.episodes, args.diverse)} for t in args.tasks}})
 
 
 if __name__ == "__main__":

@@ -75,33 +75,38 @@ def pull_cube_tool(sim, rng, diverse):
     comes from behind, high, and drops in beyond the cube.
     """
     tool0 = _p(sim.l_shape_tool.pose)
-    grasp_rel = np.array([0.03, 0, 0])  # no jitter here: far cubes leave no slack in reach
+    grasp_rel = np.array([0.03, 0, 0])  # near the handle start: far cubes leave no slack in reach
     grasp = tool0 + grasp_rel
     c0 = _p(sim.cube.pose)
-    half_diag = float(sim.cube_half_size) * 1.41  # the cube may be turned by up to 30 degrees
+    yaw = 2 * np.arctan2(float(sim.cube.pose.q[0, 3]), float(sim.cube.pose.q[0, 0]))  # z-rotation only
+    half = float(sim.cube_half_size)
+    reach_x = half * (abs(np.cos(yaw)) + abs(np.sin(yaw)))  # the turned cube's half extent along x (and y)
     hook_in = float(sim.handle_length - sim.hook_length)
     handle_half = float(sim.width) / 2
     margin = 0.015
-    x = c0[0] + half_diag + margin - hook_in + grasp_rel[0]  # TCP x that puts the hook's inner face beyond the cube
-    y_pull = c0[1] - half_diag - handle_half - 0.005  # TCP y with the handle just beside the cube
-    y_side = c0[1] - half_diag - 2 * float(sim.width) - 0.01  # hook entirely beside the cube
+    x = c0[0] + reach_x + margin - hook_in + grasp_rel[0]  # TCP x that puts the hook's inner face beyond the cube
+    y_pull = c0[1] - reach_x - handle_half - 0.005  # TCP y with the handle just beside the cube
+    y_side = c0[1] - reach_x - 2 * float(sim.width) - 0.01  # hook entirely beside the cube
     base = _p(sim.agent.robot.get_links()[0].pose)
     side_reachable = np.hypot(x - base[0], y_side - base[1]) < 0.80
     y_travel = min(y_side, grasp[1]) if side_reachable else y_pull
-    travel_z = grasp[2] + (0.1 if side_reachable else 0.15)
+    travel_z = grasp[2] + (0.1 if side_reachable else 0.2)  # high enough that the sagging hook clears the cube
     low = grasp[2] + 0.005
-    pull = rng.uniform(0.38, 0.42) if diverse else 0.4
+    pull = rng.uniform(0.43, 0.47) if diverse else 0.45  # 0.4 left the farthest cubes just short of the 0.6 m radius
 
+    # At the edge of reach the travel and lowering targets may be unreachable: stop pressing after 8 stalled
+    # steps rather than the full max_steps, which leaves the horizon enough time for the long pull.
+    stall = 8
     return [
         Waypoint(lambda: grasp + [0, 0, 0.08], OPEN, tol=0.01),
         Waypoint(lambda: grasp, OPEN, speed=0.03),
         Waypoint(lambda: grasp, CLOSED, tol=1.0, hold=6),
-        Waypoint(lambda: np.r_[grasp[:2], travel_z], CLOSED, tol=0.01),
-        Waypoint(lambda: np.r_[grasp[0], y_travel, travel_z], CLOSED, tol=0.01),
-        Waypoint(lambda: np.r_[x, y_travel, travel_z], CLOSED, tol=0.01, max_steps=60),
-        Waypoint(lambda: np.r_[x, y_travel, low], CLOSED, tol=0.008, speed=0.03, max_steps=40),
-        Waypoint(lambda: np.r_[x, y_pull, low], CLOSED, tol=0.006, speed=0.02, max_steps=40),
-        Waypoint(lambda: np.r_[x - pull, y_pull, low], CLOSED, tol=0.008, speed=0.02, max_steps=100),
+        Waypoint(lambda: np.r_[grasp[:2], travel_z], CLOSED, tol=0.01, patience=stall),
+        Waypoint(lambda: np.r_[grasp[0], y_travel, travel_z], CLOSED, tol=0.01, patience=stall),
+        Waypoint(lambda: np.r_[x, y_travel, travel_z], CLOSED, tol=0.01, max_steps=60, patience=stall),
+        Waypoint(lambda: np.r_[x, y_travel, low], CLOSED, tol=0.008, speed=0.03, max_steps=40, patience=stall),
+        Waypoint(lambda: np.r_[x, y_pull, low], CLOSED, tol=0.006, speed=0.02, max_steps=40, patience=stall),
+        Waypoint(lambda: np.r_[x - pull, y_pull, low], CLOSED, tol=0.008, speed=0.02, max_steps=100, patience=stall),
         Waypoint(lambda: np.r_[x - pull, y_pull, low], CLOSED, tol=1.0, hold=10),
     ]
 

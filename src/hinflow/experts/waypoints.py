@@ -24,6 +24,7 @@ class Waypoint:
     speed: float = 0.05  # metres per step cap
     hold: int = 0  # extra steps to stay once reached (e.g. to let the fingers close)
     max_steps: int = 60  # give up on a target that cannot be reached and go on
+    patience: int | None = None  # ... or sooner, after this many steps without getting 1 mm closer (out of reach)
 
 
 class WaypointFollower:
@@ -38,6 +39,8 @@ class WaypointFollower:
         self.i = 0
         self._held = 0
         self._steps = 0
+        self._best = np.inf  # closest distance to the current target so far, and when it was last improved
+        self._best_step = 0
         self.done = False
 
     def act(self) -> np.ndarray:
@@ -49,10 +52,14 @@ class WaypointFollower:
         err = wp.target() - self.tcp()
         dist = float(np.linalg.norm(err))
         self._steps += 1
-        if dist < wp.tol or self._steps > wp.max_steps:
+        if dist < self._best - 0.001:
+            self._best, self._best_step = dist, self._steps
+        stalled = wp.patience is not None and self._steps - self._best_step > wp.patience
+        if dist < wp.tol or stalled or self._steps > wp.max_steps:
             self._held += 1
             if self._held > wp.hold + self.pauses[self.i]:
                 self.i, self._held, self._steps = self.i + 1, 0, 0
+                self._best, self._best_step = np.inf, 0
         step = self.gain * err
         cap = wp.speed * self.speed_scale
         n = np.linalg.norm(step)
