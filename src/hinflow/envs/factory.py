@@ -10,4 +10,8 @@ def make_env(task: str, image_size: int = 128, **kwargs):
         from hinflow.envs.maniskill import ManiSkillEnv
 
         return ManiSkillEnv(spec, image_size=image_size, **kwargs)
+    if spec.backend == "libero":
+        from hinflow.envs.libero import LiberoEnv
+
+        return LiberoEnv(spec, image_size=image_size, **kwargs)
     raise NotImplementedError(f"backend {spec.backend!r} of task {spec.name!r} is not available")

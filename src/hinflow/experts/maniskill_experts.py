@@ -3,8 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from hinflow.errors import HinflowError
-from hinflow.experts.waypoints import CLOSED, OPEN, Waypoint, WaypointFollower
+from hinflow.experts.waypoints import CLOSED, OPEN, Waypoint
+
+ACTION_SCALE = 0.1  # metres per unit action of pd_ee_delta_pos (its pos_lower/upper are +-0.1)
 
 
 def _p(x) -> np.ndarray:
@@ -118,10 +119,5 @@ EXPERTS = {
 }
 
 
-def make_expert(task_name: str, env, rng: np.random.Generator, diverse: bool = False) -> WaypointFollower:
-    """Build the expert for the episode that `env` was just reset to."""
-    if task_name not in EXPERTS:
-        raise HinflowError(f"no scripted expert for {task_name!r}; experts exist for: {', '.join(sorted(EXPERTS))}")
-    sim = env.sim
-    waypoints = EXPERTS[task_name](sim, rng, diverse)
-    return WaypointFollower(waypoints, tcp=lambda: _p(sim.agent.tcp.pose), rng=rng, diverse=diverse)
+def tcp(sim) -> np.ndarray:
+    return _p(sim.agent.tcp.pose)

@@ -13,7 +13,7 @@ from typing import Callable
 import numpy as np
 
 OPEN, CLOSED = 1.0, -1.0
-ACTION_SCALE = 0.1  # metres per unit action of ManiSkill's pd_ee_delta_pos (its pos_lower/upper are +-0.1)
+ACTION_SCALE = 0.1  # metres of target offset per unit action, unless the backend says otherwise
 
 
 @dataclass
@@ -24,13 +24,16 @@ class Waypoint:
     speed: float = 0.05  # metres per step cap
     hold: int = 0  # extra steps to stay once reached (e.g. to let the fingers close)
     max_steps: int = 60  # give up on a target that cannot be reached and go on
+    rotation: Callable[[], np.ndarray] | None = None  # -> actions of the task's rotation DoFs (e.g. yaw), if any
     patience: int | None = None  # ... or sooner, after this many steps without getting 1 mm closer (out of reach)
 
 
 class WaypointFollower:
     def __init__(self, waypoints: list[Waypoint], tcp: Callable[[], np.ndarray], rng: np.random.Generator,
-                 diverse: bool = False, gain: float = 1.0):
+                 diverse: bool = False, gain: float = 1.0, action_scale: float = ACTION_SCALE, rotation_dofs: int = 0):
         self.wps = waypoints
+        self.rotation_dofs = rotation_dofs  # actions between translation and gripper (zero unless a waypoint turns)
+        self.action_scale = action_scale  # metres of target offset per unit action
         self.tcp = tcp
         self.rng = rng
         self.gain = gain
@@ -47,7 +50,7 @@ class WaypointFollower:
         if self.i >= len(self.wps):
             self.done = True
             last = self.wps[-1].gripper if self.wps else OPEN
-            return np.array([0, 0, 0, last], np.float32)
+            return np.array([0, 0, 0] + [0] * self.rotation_dofs + [last], np.float32)
         wp = self.wps[self.i]
         err = wp.target() - self.tcp()
         dist = float(np.linalg.norm(err))
@@ -65,5 +68,8 @@ class WaypointFollower:
         n = np.linalg.norm(step)
         if n > cap:
             step *= cap / n
-        a = np.clip(step / ACTION_SCALE, -1, 1)
-        return np.concatenate([a, [wp.gripper]]).astype(np.float32)
+        a = np.clip(step / self.action_scale, -1, 1)
+        rot = np.zeros(self.rotation_dofs)
+        if wp.rotation is not None:
+            rot = np.clip(np.asarray(wp.rotation(), np.float64).reshape(self.rotation_dofs), -1, 1)
+        return np.concatenate([a, rot, [wp.gripper]]).astype(np.float32)

@@ -1,0 +1,173 @@
+"""LIBERO backend (robosuite 1.4 on MuJoCo 3): the same observation format as ManiSkill (see envs/base.py).
+
+We render ourselves instead of through robosuite's camera observables: one pass gives RGB and depth of a camera,
+one more pass its geom segmentation, mapped to MuJoCo *body* ids so the ground-truth tracker can carry a pixel
+with its body. MSAA is off (rendering is triangle-bound on llvmpipe; 4x MSAA roughly doubles the cost) and
+resets are soft (`hard_reset=False`: 0.3-2 s instead of 6-12 s, the scene XML is not reloaded).
+
+Initial states: seeds 0..49 are LIBERO's shipped init states of the task (its evaluation protocol); any other
+seed resets with the BDDL's own random object placement, seeded, so collected videos and demos never reuse the
+evaluation states.
+
+Actions follow the ManiSkill convention: translation in [-1, 1] (x 5 cm per step, OSC_POSE's scale), then the
+task's allowed rotation DoFs (x 0.5 rad), then the gripper (+1 open, -1 closed; robosuite's sign is the opposite).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from hinflow.envs.base import check_image_size
+from hinflow.tasks import TaskSpec
+
+_ROT_AXES = {"roll": 3, "pitch": 4, "yaw": 5}  # indices into OSC_POSE's 6-D delta (world-frame axis-angle)
+NUM_INIT_STATES = 50  # LIBERO ships 50 init states per task
+SETTLE_STEPS = 5  # zero-action physics steps after a reset so objects come to rest (LIBERO's own practice)
+
+
+def _mj_to_opencv_world_to_cam(pos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
+    """MuJoCo cameras look along -z with y up; OpenCV along +z with y down. Returns (3, 4) world -> camera."""
+    r = xmat.reshape(3, 3) @ np.diag([1.0, -1.0, -1.0])  # camera -> world rotation, OpenCV axes
+    return np.concatenate([r.T, (-r.T @ pos)[:, None]], axis=1)
+
+
+class LiberoEnv(gym.Env):
+    """gymnasium env over one LIBERO task (a BDDL file) with two 128² cameras, depth and body segmentation."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, spec: TaskSpec, image_size: int = 128, record_poses: bool = True, msaa: bool = False):
+        from hinflow.envs.libero_setup import prepare
+
+        root = prepare()
+        from libero.libero.envs import OffScreenRenderEnv
+
+        self.spec_ = spec
+        self.record_poses = record_poses
+        self.image_size = check_image_size(image_size)
+        bddl = root / "bddl_files" / f"{spec.env_id}.bddl"
+        if not bddl.exists():
+            raise FileNotFoundError(f"task {spec.name!r}: BDDL file {bddl} not found in the LIBERO install")
+        self._init_states = _load_init_states(root / "init_files" / f"{spec.env_id}.pruned_init")
+        self._cams = {"third": spec.third_camera, "wrist": spec.wrist_camera}
+        self._env = OffScreenRenderEnv(
+            bddl_file_name=str(bddl), camera_names=list(self._cams.values()), camera_heights=self.image_size,
+            camera_widths=self.image_size, use_camera_obs=False, hard_reset=False, horizon=10 * spec.horizon,
+            ignore_done=True, controller="OSC_POSE",
+        )
+        self._env.reset()  # builds the scene and the GL context
+        self._sim = self._env.env.sim
+        model = self._sim.model
+        if not msaa:
+            model.vis.quality.offsamples = 0
+            ctx = self._sim._render_context_offscreen
+            ctx.con.free()
+            ctx._set_mujoco_context_and_buffers()
+        self._cam_ids = {v: model.camera_name2id(c) for v, c in self._cams.items()}
+        self._geom_body = np.asarray(model.geom_bodyid, np.int32)
+        self.body_names = [model.body_id2name(i) for i in range(model.nbody)]
+        self.body_names[0] = "background"  # the world body: floor, walls and the static scene
+        extent = float(model.stat.extent)
+        self._near, self._far = model.vis.map.znear * extent, model.vis.map.zfar * extent
+        self._rot_idx = [_ROT_AXES[d] for d in spec.rotation_dofs]
+        n = 3 + len(self._rot_idx) + 1
+        self.action_space = gym.spaces.Box(-np.ones(n, np.float32), np.ones(n, np.float32), dtype=np.float32)
+        self._t = 0
+
+    # -- segmentation ids -> bodies --------------------------------------------------------------
+    def seg_ids(self, names) -> list[int]:
+        """Segmentation ids (MuJoCo body ids) of the bodies called `names`."""
+        missing = [nm for nm in names if nm not in self.body_names]
+        if missing:
+            raise KeyError(f"bodies {missing} not in this scene; present: {self.body_names}")
+        return [i for i, nm in enumerate(self.body_names) if nm in names]
+
+    # -- rendering -------------------------------------------------------------------------------
+    def _render(self, view: str, segment: bool):
+        ctx, s = self._sim._render_context_offscreen, self.image_size
+        ctx.render(s, s, camera_id=self._cam_ids[view], segmentation=False)
+        rgb, z = ctx.read_pixels(s, s, depth=True)
+        depth = self._near / (1.0 - z * (1.0 - self._near / self._far))  # normalised z-buffer -> metres
+        depth = np.where(z < 1.0, depth, 0.0).astype(np.float32)  # nothing hit -> 0, as in ManiSkill
+        seg = None
+        if segment:
+            ctx.render(s, s, camera_id=self._cam_ids[view], segmentation=True)
+            objtype_id = ctx.read_pixels(s, s, segmentation=True)
+            geom = np.where(objtype_id[..., 0] == 5, objtype_id[..., 1], -1)  # mjOBJ_GEOM = 5
+            seg = np.where(geom >= 0, self._geom_body[np.maximum(geom, 0)], 0).astype(np.int32)[::-1].copy()
+        # MuJoCo reads pixels bottom row first; OpenCV images (and our K, E) are top row first.
+        return rgb[::-1].copy(), depth[::-1].copy(), seg
+
+    def _observation(self) -> dict:
+        data = self._sim.data
+        obs = {"rgb": {}, "depth": {}, "seg": {}, "cams": {}}
+        s = self.image_size
+        for view, cam_id in self._cam_ids.items():
+            rgb, depth, seg = self._render(view, segment=True)
+            obs["rgb"][view], obs["depth"][view], obs["seg"][view] = rgb, depth, seg
+            f = 0.5 * s / np.tan(np.radians(self._sim.model.cam_fovy[cam_id]) / 2)
+            K = np.array([[f, 0, s / 2], [0, f, s / 2], [0, 0, 1]], np.float64)
+            E = _mj_to_opencv_world_to_cam(np.array(data.cam_xpos[cam_id]), np.array(data.cam_xmat[cam_id]))
+            obs["cams"][view] = {"K": K, "E": E}
+        robot = self._env.env.robots[0]
+        joints = np.array(data.qpos[robot._ref_joint_pos_indexes], np.float32)
+        fingers = np.array(data.qpos[robot._ref_gripper_joint_pos_indexes], np.float32)
+        obs["proprio"] = np.concatenate([joints, fingers])  # joint state (7) + gripper state (2), as the paper
+        if self.record_poses:
+            poses = np.zeros((len(self.body_names), 4, 4), np.float32)
+            poses[:, :3, :3] = np.asarray(data.xmat).reshape(-1, 3, 3)
+            poses[:, :3, 3] = data.xpos
+            poses[:, 3, 3] = 1
+            obs["body_poses"] = poses
+        return obs
+
+    # -- gymnasium API ---------------------------------------------------------------------------
+    def _osc_action(self, action: np.ndarray) -> np.ndarray:
+        a = np.zeros(7)
+        a[:3] = action[:3]
+        for k, i in enumerate(self._rot_idx):
+            a[i] = action[3 + k]
+        a[6] = -action[-1]  # robosuite closes at +1
+        return a
+
+    def reset(self, *, seed: int | None = None, options=None):
+        super().reset(seed=seed)
+        seed = 0 if seed is None else int(seed)
+        if 0 <= seed < min(NUM_INIT_STATES, len(self._init_states)):
+            self._env.reset()
+            self._env.set_init_state(self._init_states[seed])
+        else:
+            np.random.seed(seed % 2**32)  # robosuite's placement samplers draw from numpy's global RNG
+            self._env.reset()
+        for _ in range(SETTLE_STEPS):
+            self._env.step(self._osc_action(np.r_[np.zeros(self.action_space.shape[0] - 1), 1.0]))
+        self._t = 0
+        return self._observation(), {"success": bool(self._env.check_success())}
+
+    def step(self, action):
+        action = np.clip(np.asarray(action, np.float64).reshape(-1), -1, 1)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"{self.spec_.name}: action of shape {action.shape}, expected {self.action_space.shape}")
+        self._env.step(self._osc_action(action))
+        self._t += 1
+        truncated = self._t >= self.spec_.horizon
+        return self._observation(), 0.0, False, truncated, {"success": bool(self._env.check_success())}
+
+    # -- privileged state, for scripted experts only ---------------------------------------------
+    @property
+    def sim(self):
+        """The raw robosuite env (privileged state). Experts may read it; learners must not."""
+        return self._env.env
+
+    def close(self):
+        self._env.close()
+
+
+def _load_init_states(path: Path) -> np.ndarray:
+    import torch
+
+    if not path.exists():
+        return np.zeros((0,))
+    return np.asarray(torch.load(path, weights_only=False))

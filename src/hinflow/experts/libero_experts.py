@@ -1,0 +1,97 @@
+"""Scripted experts for the LIBERO tasks, reading privileged state from the robosuite env (`env.sim`).
+
+Same waypoint follower and action space as the ManiSkill experts (translation, the task's allowed rotations,
+gripper); OSC_POSE moves its target 5 cm per unit action.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from hinflow.experts.waypoints import CLOSED, OPEN, Waypoint
+
+ACTION_SCALE = 0.05  # metres per unit action of OSC_POSE (output_max 0.05)
+
+
+def _body(rs, name: str) -> np.ndarray:
+    return np.array(rs.sim.data.body_xpos[rs.sim.model.body_name2id(name)], np.float64)
+
+
+def tcp(rs) -> np.ndarray:
+    robot = rs.robots[0]
+    return np.array(rs.sim.data.site_xpos[robot.eef_site_id], np.float64)
+
+
+def place_butter(rs, rng, diverse):
+    b0 = _body(rs, "butter_1_main")
+    jitter = rng.uniform(-0.004, 0.004, 3) * [1, 1, 0] if diverse else np.zeros(3)
+    lift = rng.uniform(0.18, 0.24) if diverse else 0.2
+
+    def basket():
+        return _body(rs, "basket_1_main")
+
+    return [
+        Waypoint(lambda: b0 + [0, 0, 0.10] + jitter, OPEN, tol=0.01),
+        Waypoint(lambda: b0 + [0, 0, 0.005] + jitter, OPEN, tol=0.006, speed=0.03),
+        Waypoint(lambda: b0 + [0, 0, 0.005] + jitter, CLOSED, tol=1.0, hold=12),
+        Waypoint(lambda: np.r_[b0[:2], b0[2] + lift], CLOSED, tol=0.02),
+        Waypoint(lambda: np.r_[basket()[:2], b0[2] + lift], CLOSED, tol=0.015),
+        Waypoint(lambda: basket() + [0, 0, 0.12], CLOSED, tol=0.015, speed=0.03),
+        Waypoint(lambda: basket() + [0, 0, 0.12], OPEN, tol=1.0, hold=10),
+        Waypoint(lambda: basket() + [0, 0, 0.22], OPEN, tol=0.02),
+    ]
+
+
+
+
+def _collision_geoms(rs, body: str) -> list[int]:
+    m = rs.sim.model
+    bid = m.body_name2id(body)
+    return [g for g in range(m.ngeom) if m.geom_bodyid[g] == bid and (m.geom_contype[g] or m.geom_conaffinity[g])]
+
+
+def _wrap_half_turn(a: float) -> float:
+    """Angle in (-pi/2, pi/2]: a parallel-jaw grasp is the same after half a turn."""
+    return float((a + np.pi / 2) % np.pi - np.pi / 2)
+
+
+def place_book(rs, rng, diverse):
+    """The book stands on its spine: turn the fingers across its thickness, grasp it near the top, carry it
+    upright over the caddy's left compartment and lower it in."""
+    g = _collision_geoms(rs, "black_book_1_main")[0]  # one box; the body origin is off its centre
+    centre = rs.sim.data.geom_xpos[g].copy()
+    axes = rs.sim.data.geom_xmat[g].reshape(3, 3)
+    half = rs.sim.model.geom_size[g]
+    left, right = (rs.sim.model.body_name2id(f"gripper0_{s}finger") for s in ("left", "right"))
+    target = rs.sim.data.site_xpos[rs.sim.model.site_name2id("desk_caddy_1_left_contain_region")].copy()
+    jitter = rng.uniform(-0.004, 0.004, 3) * [1, 1, 0] if diverse else np.zeros(3)
+    # The fingers close along the line between them; the book's thickness lies along its box's x axis.
+    want = float(np.arctan2(axes[1, 0], axes[0, 0]))
+
+    def turn():
+        between = rs.sim.data.body_xpos[left] - rs.sim.data.body_xpos[right]
+        fingers = np.arctan2(between[1], between[0])
+        return np.array([_wrap_half_turn(want - fingers) / 0.5])
+
+    height = 2 * float(np.abs(axes[2] * half).sum())  # vertical extent of the (upright) box
+    top = centre[2] + height / 2
+    depth = 0.025  # grasp this far below the top (the palm meets the book ~3 cm down)
+    b0 = centre
+    carry = target[2] + 0.15 + height - depth  # the book's bottom well above the caddy's walls
+    return [
+        Waypoint(lambda: np.r_[b0[:2] + jitter[:2], top + 0.08], OPEN, tol=0.01, rotation=turn, hold=8),
+        Waypoint(lambda: np.r_[b0[:2] + jitter[:2], top - depth], OPEN, tol=0.006, speed=0.03, rotation=turn),
+        Waypoint(lambda: np.r_[b0[:2] + jitter[:2], top - depth], CLOSED, tol=1.0, hold=12),
+        # Slowly: the pinched book hangs from the fingers and swings out if carried fast.
+        Waypoint(lambda: np.r_[b0[:2], carry], CLOSED, tol=0.02),
+        Waypoint(lambda: np.r_[target[:2], carry], CLOSED, tol=0.01, speed=0.035, max_steps=80),
+        # Lower until the book's bottom reaches the compartment region's centre, then let go.
+        Waypoint(lambda: np.r_[target[:2], target[2] + height - depth], CLOSED, tol=0.008, speed=0.02),
+        Waypoint(lambda: np.r_[target[:2], target[2] + height - depth], OPEN, tol=1.0, hold=10),
+        Waypoint(lambda: np.r_[target[:2], carry], OPEN, tol=0.02),
+    ]
+
+
+EXPERTS = {
+    "libero/place-butter": place_butter,
+    "libero/place-book": place_book,
+}
