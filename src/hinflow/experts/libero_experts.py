@@ -91,7 +91,52 @@ def place_book(rs, rng, diverse):
     ]
 
 
+
+def _box_bounds(rs, body: str) -> tuple[np.ndarray, np.ndarray]:
+    """World-aligned bounds of a body's box collision geoms (LIBERO's objects are boxes for collision)."""
+    d, m = rs.sim.data, rs.sim.model
+    gs = [g for g in _collision_geoms(rs, body) if m.geom_type[g] == 6]
+    ext = [np.abs(d.geom_xmat[g].reshape(3, 3)) @ m.geom_size[g] for g in gs]
+    lo = np.min([d.geom_xpos[g] - e for g, e in zip(gs, ext)], axis=0)
+    hi = np.max([d.geom_xpos[g] + e for g, e in zip(gs, ext)], axis=0)
+    return lo, hi
+
+
+def hide_chocolate(rs, rng, diverse):
+    """Pick the pudding, drop it into the open top drawer, then push the drawer shut from its front."""
+    c0 = _body(rs, "chocolate_pudding_1_main")
+    clo, chi = _box_bounds(rs, "chocolate_pudding_1_main")
+    dlo, dhi = _box_bounds(rs, "wooden_cabinet_1_cabinet_top")  # the drawer, open towards +y (the robot's left)
+    grip = (clo + chi) / 2
+    # The hand is ~9 cm wide either side of the fingers along y: grasp off-centre (at most 1.5 cm, the fingers
+    # still straddle the pudding) so its side clears the open drawer's front panel on the way down.
+    grip[1] = max(grip[1], min(dhi[1] + 0.09, grip[1] + 0.015))
+    jitter = rng.uniform(-0.003, 0.003, 3) * [1, 0, 0] if diverse else np.zeros(3)
+    above = dhi[2] + 0.08  # carried pudding clears the drawer's sides
+    drop = np.r_[(dlo[0] + dhi[0]) / 2, (dlo[1] + dhi[1]) / 2 - 0.02]
+    front = dhi[1]
+    push_z = dhi[2] - 0.008  # fingertips at the panel's top edge, so the hand passes over the cabinet's top
+    shut = float(rs.sim.data.qpos[rs.sim.model.get_joint_qpos_addr("wooden_cabinet_1_top_level")])  # metres open
+    return [
+        Waypoint(lambda: np.r_[grip[:2], above] + jitter, OPEN, tol=0.01),
+        Waypoint(lambda: grip + jitter, OPEN, tol=0.006, speed=0.03),
+        Waypoint(lambda: grip + jitter, CLOSED, tol=1.0, hold=12),
+        Waypoint(lambda: np.r_[grip[:2], above], CLOSED, tol=0.02),
+        Waypoint(lambda: np.r_[drop, above], CLOSED, tol=0.015),
+        Waypoint(lambda: np.r_[drop, dhi[2] + 0.02], CLOSED, tol=0.01, speed=0.03),
+        Waypoint(lambda: np.r_[drop, dhi[2] + 0.02], OPEN, tol=1.0, hold=8),
+        Waypoint(lambda: np.r_[drop, above + 0.04], OPEN, tol=0.02),
+        # In front of the drawer, down to its front panel, then push it in along -y by what it was open.
+        Waypoint(lambda: np.r_[drop[0], front + 0.05, above + 0.04], CLOSED, tol=0.015),
+        Waypoint(lambda: np.r_[drop[0], front + 0.05, push_z], CLOSED, tol=0.01),
+        Waypoint(lambda: np.r_[drop[0], front - abs(shut) - 0.02, push_z], CLOSED, tol=0.008, speed=0.02,
+                 max_steps=80, patience=12),
+        Waypoint(lambda: np.r_[drop[0], front + 0.06, push_z + 0.02], CLOSED, tol=0.02),
+    ]
+
+
 EXPERTS = {
     "libero/place-butter": place_butter,
     "libero/place-book": place_book,
+    "libero/hide-chocolate": hide_chocolate,
 }
