@@ -52,3 +52,27 @@ def tiny_pipeline(tmp_path_factory):
     pretrain(PretrainConfig(demos=demos, out=root / "policy", steps=5, batch_size=8, policy=policy_cfg,
                             planner=root / "planner" / "planner.pt", progress=False, threads=1))
     return {"root": root, "demos": demos, "planner": root / "planner" / "planner.pt", "policy": root / "policy" / "policy.pt"}
+
+
+@pytest.fixture(scope="session")
+def libero_butter_env():
+    """The LIBERO Place Butter scene (needs `make libero`); building it costs ~15 s."""
+    from hinflow.envs import make_env
+
+    env = make_env("libero/place-butter")
+    yield env
+    env.close()
+
+
+@pytest.fixture(scope="session")
+def libero_butter_episode(libero_butter_env):
+    """The scripted expert placing the butter from LIBERO's init state 0: gripper, butter and wrist camera move."""
+    from hinflow.envs.rollout import run_episode
+    from hinflow.experts import make_expert
+
+    env = libero_butter_env
+    holder = {}
+    rng = np.random.default_rng(0)
+    return run_episode(env, lambda o: holder["e"].act(), seed=0,
+                       on_reset=lambda o: holder.update(e=make_expert(env.spec_.name, env, rng)),
+                       stop_when=lambda ep: holder["e"].done)

@@ -10,9 +10,21 @@ def test_paper_point_counts_and_horizons():
     assert [b.count for b in ps.bodies] == [16, 10, 6]
     assert [b.count for b in pct.bodies] == [16, 8, 8]
     assert [b.count for b in pc.bodies] == [10, 8, 8, 6]
+    libero = {t: get_task(f"libero/{t}") for t in ("place-butter", "place-book", "hide-chocolate", "close-microwave")}
+    assert [s.horizon for s in libero.values()] == [250, 200, 300, 300]
+    assert [[b.count for b in s.bodies] for s in libero.values()] == [[16, 16], [16, 16], [16, 8, 8], [16, 8, 8]]
     for spec in TASKS.values():
         assert spec.third_points == 32 and spec.wrist_points == 32
-        assert spec.rotation_dofs == () and spec.control_mode == "pd_ee_delta_pos"
+        if spec.backend == "maniskill":
+            assert spec.rotation_dofs == () and spec.control_mode == "pd_ee_delta_pos"
+
+
+def test_task_tokens_are_fixed():
+    """Recorded datasets store the token: adding a task must never renumber the existing ones."""
+    from hinflow.tasks import task_index
+
+    assert [task_index(f"maniskill/{t}") for t in ("place-sphere", "poke-cube", "pull-cube-tool")] == [0, 1, 2]
+    assert sorted(task_index(t) for t in TASKS) == list(range(len(TASKS)))
 
 
 def test_unknown_task_lists_choices():

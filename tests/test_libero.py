@@ -1,0 +1,96 @@
+"""The LIBERO backend goes through the same code paths as ManiSkill: observation format, ground-truth tracking,
+experts and collection. Needs `make libero` (which `make test` runs)."""
+import numpy as np
+import pytest
+
+from hinflow.tracking import Clip, GroundTruthTracker
+from hinflow.tracking.label import default_samplers, label_episode
+from test_sim_tracking import _landed_elsewhere, _on_body_fraction
+
+pytestmark = [pytest.mark.sim, pytest.mark.libero]
+
+
+def test_observation_format(libero_butter_env):
+    env = libero_butter_env
+    obs, info = env.reset(seed=0)
+    assert info["success"] is False
+    for view in ("third", "wrist"):
+        assert obs["rgb"][view].shape == (128, 128, 3) and obs["rgb"][view].dtype == np.uint8
+        assert obs["depth"][view].shape == (128, 128) and (obs["depth"][view] > 0).mean() > 0.95
+        seg = obs["seg"][view]
+        assert seg.min() >= 0 and seg.max() < len(env.body_names)
+        assert obs["cams"][view]["E"].shape == (3, 4)
+    assert obs["proprio"].shape == (9,)  # 7 joints + 2 fingers
+    assert obs["body_poses"].shape == (len(env.body_names), 4, 4)
+    # The butter's body origin projects onto butter pixels: intrinsics, extrinsics and the image flip agree.
+    butter = env.seg_ids(["butter_1_main"])[0]
+    p = obs["body_poses"][butter][:3, 3]
+    cam = obs["cams"]["third"]
+    x = cam["K"] @ (cam["E"][:, :3] @ p + cam["E"][:, 3])
+    u, v = x[:2] / x[2]
+    rows, cols = np.nonzero(obs["seg"]["third"] == butter)
+    assert len(rows) > 10
+    assert np.hypot(cols.mean() + 0.5 - u, rows.mean() + 0.5 - v) < 4.0
+    assert env.action_space.shape == (4,)  # translation + gripper: no rotation for Place Butter
+
+
+def test_seeds_below_50_are_the_shipped_init_states_others_are_fresh_placements(libero_butter_env):
+    env = libero_butter_env
+    butter = env.seg_ids(["butter_1_main"])[0]
+
+    def start(seed):
+        return env.reset(seed=seed)[0]["body_poses"][butter][:3, 3]
+
+    np.testing.assert_allclose(start(3), start(3), atol=1e-6)
+    np.testing.assert_allclose(start(1234), start(1234), atol=1e-6)
+    assert np.linalg.norm(start(1234) - start(1235)) > 1e-3
+    assert np.linalg.norm(start(3) - start(4)) > 1e-4
+
+
+def test_expert_places_the_butter(libero_butter_episode):
+    assert libero_butter_episode.succeeded
+
+
+def test_points_stay_on_their_bodies(libero_butter_env, libero_butter_episode):
+    env, ep = libero_butter_env, libero_butter_episode
+    samplers = default_samplers(env.spec_, env.body_names, env.image_size)
+    flows = label_episode(ep.observations, samplers, GroundTruthTracker(check_segmentation=False),
+                          np.random.default_rng(0))
+    for view in ("third", "wrist"):
+        clip = Clip.from_observations(ep.observations, view)
+        frac, n = _on_body_fraction(clip, flows[view], moving_only=True)
+        assert n > 500, f"{view}: too few moving visible points to judge ({n})"
+        assert frac >= 0.95, f"{view}: only {frac:.3f} of visible moving points stay on their body"
+
+
+def test_points_covered_by_other_bodies_are_flagged_occluded(libero_butter_env, libero_butter_episode):
+    env, ep = libero_butter_env, libero_butter_episode
+    samplers = default_samplers(env.spec_, env.body_names, env.image_size)
+    clip = Clip.from_observations(ep.observations, "third")
+    flows = label_episode(ep.observations, samplers, GroundTruthTracker(), np.random.default_rng(1))["third"]
+    elsewhere = _landed_elsewhere(clip, flows)
+    assert elsewhere.sum() > 50, "the episode should contain occlusions (fingers over the butter, the basket)"
+    assert not flows.visible[elsewhere].any()
+    assert flows.visible.mean() > 0.5
+
+
+def test_place_book_may_turn_about_z_only():
+    from hinflow.tasks import get_task
+
+    spec = get_task("libero/place-book")
+    assert spec.rotation_dofs == ("yaw",)
+    assert all(get_task(f"libero/{t}").rotation_dofs == () for t in ("place-butter", "hide-chocolate", "close-microwave"))
+
+
+def test_collect_a_libero_video_episode(tmp_path):
+    """The ManiSkill collection path, unchanged, on a LIBERO task: one labelled episode on disk."""
+    from hinflow.data.collect import collect
+    from hinflow.data.hdf5 import episode_files, read_episode
+
+    collect("libero/place-butter", 1, "videos", tmp_path / "v", progress=False)
+    (f,) = episode_files(tmp_path / "v")
+    ep = read_episode(f)
+    assert ep.task == "libero/place-butter"
+    assert ep.views["third"].points.shape[1] == 32  # 16 gripper + 16 butter
+    assert ep.views["wrist"].points.shape[1] == 32
+    assert ep.success.any()
