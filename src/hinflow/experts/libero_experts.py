@@ -103,35 +103,80 @@ def _box_bounds(rs, body: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def hide_chocolate(rs, rng, diverse):
-    """Pick the pudding, drop it into the open top drawer, then push the drawer shut from its front."""
-    c0 = _body(rs, "chocolate_pudding_1_main")
+    """Nudge the open top drawer in a little (the hand is ~9 cm wide either side of the fingers and would hit its
+    front panel reaching down for the pudding), pick the pudding, drop it into the drawer, push the drawer shut."""
     clo, chi = _box_bounds(rs, "chocolate_pudding_1_main")
-    dlo, dhi = _box_bounds(rs, "wooden_cabinet_1_cabinet_top")  # the drawer, open towards +y (the robot's left)
+    dlo, dhi = _box_bounds(rs, "wooden_cabinet_1_cabinet_top")  # the drawer, open towards +y
     grip = (clo + chi) / 2
-    # The hand is ~9 cm wide either side of the fingers along y: grasp off-centre (at most 1.5 cm, the fingers
-    # still straddle the pudding) so its side clears the open drawer's front panel on the way down.
-    grip[1] = max(grip[1], min(dhi[1] + 0.09, grip[1] + 0.015))
     jitter = rng.uniform(-0.003, 0.003, 3) * [1, 0, 0] if diverse else np.zeros(3)
-    above = dhi[2] + 0.08  # carried pudding clears the drawer's sides
-    drop = np.r_[(dlo[0] + dhi[0]) / 2, (dlo[1] + dhi[1]) / 2 - 0.02]
+    x = (dlo[0] + dhi[0]) / 2
     front = dhi[1]
+    opened = abs(float(rs.sim.data.qpos[rs.sim.model.get_joint_qpos_addr("wooden_cabinet_1_top_level")]))
+    nudge = max(0.0, front - (grip[1] - 0.125))  # the drawer front ends >= 12.5 cm short of the fingers
     push_z = dhi[2] - 0.008  # fingertips at the panel's top edge, so the hand passes over the cabinet's top
-    shut = float(rs.sim.data.qpos[rs.sim.model.get_joint_qpos_addr("wooden_cabinet_1_top_level")])  # metres open
+    above = dhi[2] + 0.1  # the carried pudding clears the drawer's sides
+    drop_y = front - nudge - 0.06  # inside the part of the drawer still out of the cabinet
+
+    def push_to(y, **kw):
+        return Waypoint(lambda: np.r_[x, y, push_z], CLOSED, tol=0.008, speed=0.02, max_steps=60, patience=10, **kw)
+
     return [
+        Waypoint(lambda: np.r_[x, front + 0.05, above], CLOSED, tol=0.015),
+        Waypoint(lambda: np.r_[x, front + 0.05, push_z], CLOSED, tol=0.01),
+        push_to(front - nudge),
+        Waypoint(lambda: np.r_[x, front - nudge + 0.05, above], CLOSED, tol=0.02),
         Waypoint(lambda: np.r_[grip[:2], above] + jitter, OPEN, tol=0.01),
         Waypoint(lambda: grip + jitter, OPEN, tol=0.006, speed=0.03),
         Waypoint(lambda: grip + jitter, CLOSED, tol=1.0, hold=12),
         Waypoint(lambda: np.r_[grip[:2], above], CLOSED, tol=0.02),
-        Waypoint(lambda: np.r_[drop, above], CLOSED, tol=0.015),
-        Waypoint(lambda: np.r_[drop, dhi[2] + 0.02], CLOSED, tol=0.01, speed=0.03),
-        Waypoint(lambda: np.r_[drop, dhi[2] + 0.02], OPEN, tol=1.0, hold=8),
-        Waypoint(lambda: np.r_[drop, above + 0.04], OPEN, tol=0.02),
-        # In front of the drawer, down to its front panel, then push it in along -y by what it was open.
-        Waypoint(lambda: np.r_[drop[0], front + 0.05, above + 0.04], CLOSED, tol=0.015),
-        Waypoint(lambda: np.r_[drop[0], front + 0.05, push_z], CLOSED, tol=0.01),
-        Waypoint(lambda: np.r_[drop[0], front - abs(shut) - 0.02, push_z], CLOSED, tol=0.008, speed=0.02,
-                 max_steps=80, patience=12),
-        Waypoint(lambda: np.r_[drop[0], front + 0.06, push_z + 0.02], CLOSED, tol=0.02),
+        Waypoint(lambda: np.r_[x, drop_y, above], CLOSED, tol=0.015),
+        Waypoint(lambda: np.r_[x, drop_y, dhi[2] + 0.02], CLOSED, tol=0.01, speed=0.03),
+        Waypoint(lambda: np.r_[x, drop_y, dhi[2] + 0.02], OPEN, tol=1.0, hold=8),
+        Waypoint(lambda: np.r_[x, drop_y + 0.08, above], CLOSED, tol=0.02),
+        Waypoint(lambda: np.r_[x, front - nudge + 0.04, push_z], CLOSED, tol=0.01),
+        push_to(front - opened - 0.02),
+        Waypoint(lambda: np.r_[x, front - opened + 0.06, push_z + 0.03], CLOSED, tol=0.02),
+    ]
+
+
+def close_microwave(rs, rng, diverse):
+    """Push the mug out of the door's sweep, then push the open door shut along its arc from the outside."""
+    mlo, mhi = _box_bounds(rs, "white_yellow_mug_1_main")
+    mug = (mlo + mhi) / 2
+    m = rs.sim.model
+    joint = m.joint_name2id("microwave_1_microjoint")
+    hinge = np.array(rs.sim.data.xpos[m.jnt_bodyid[joint]], np.float64)  # the door's body origin is on the hinge
+    dlo, dhi = _box_bounds(rs, "microwave_1_microdoorroot")
+    corners = np.array([[x, y] for x in (dlo[0], dhi[0]) for y in (dlo[1], dhi[1])])
+    tip = corners[np.argmax(np.linalg.norm(corners - hinge[:2], axis=1))]  # the door's free end
+    length = float(np.linalg.norm(tip - hinge[:2]))
+    opened = float(rs.sim.data.qpos[m.jnt_qposadr[joint]])  # radians, negative = open
+    shift = rng.uniform(0.07, 0.09) if diverse else 0.08
+    z_mug = mlo[2] + 0.05
+    z_door = hinge[2]
+    r = 0.75 * length  # push three quarters of the way out along the door
+    start = float(np.degrees(np.arctan2(*(tip - hinge[:2])[::-1])))  # the door's direction now, world degrees
+    shut = start - np.degrees(opened)  # ... and once closed (closing turns it counter-clockwise)
+
+    def on_arc(deg, out=0.035):
+        t = np.radians(deg)
+        along, normal = np.array([np.cos(t), np.sin(t)]), np.array([-np.sin(t), np.cos(t)])
+        return np.r_[hinge[:2] + r * along - out * normal, z_door]  # just outside the door, on the pushing side
+
+    arc = [Waypoint(lambda d=deg: on_arc(d), CLOSED, tol=0.01, speed=0.02, max_steps=30, patience=10)
+           for deg in np.linspace(start + 10, shut + 4, 8)]
+    return [
+        # Behind the mug (the -x side), low, then push it along +x out of the door's sweep.
+        Waypoint(lambda: np.r_[mlo[0] - 0.03, mug[1], mhi[2] + 0.06], CLOSED, tol=0.015),
+        Waypoint(lambda: np.r_[mlo[0] - 0.03, mug[1], z_mug], CLOSED, tol=0.01),
+        Waypoint(lambda: np.r_[mlo[0] - 0.01 + shift, mug[1], z_mug], CLOSED, tol=0.008, speed=0.02, patience=10),
+        Waypoint(lambda: np.r_[mlo[0] + shift - 0.04, mug[1], mhi[2] + 0.08], CLOSED, tol=0.02),
+        # To the outside of the door's free end, then round the arc to closed.
+        # (over the door's top edge: the fingertips hang below the TCP)
+        Waypoint(lambda: np.r_[on_arc(start - 5, out=0.09)[:2], dhi[2] + 0.07], CLOSED, tol=0.02),
+        Waypoint(lambda: on_arc(start - 5, out=0.09), CLOSED, tol=0.01),
+        *arc,
+        Waypoint(lambda: on_arc(shut + 4, out=0.08) + [0, 0, 0.05], CLOSED, tol=0.02),
     ]
 
 
@@ -139,4 +184,5 @@ EXPERTS = {
     "libero/place-butter": place_butter,
     "libero/place-book": place_book,
     "libero/hide-chocolate": hide_chocolate,
+    "libero/close-microwave": close_microwave,
 }
