@@ -2,8 +2,9 @@
 
 We render ourselves instead of through robosuite's camera observables: one pass gives RGB and depth of a camera,
 one more pass its geom segmentation, mapped to MuJoCo *body* ids so the ground-truth tracker can carry a pixel
-with its body. MSAA is off (rendering is triangle-bound on llvmpipe; 4x MSAA roughly doubles the cost) and
-resets are soft (`hard_reset=False`: 0.3-2 s instead of 6-12 s, the scene XML is not reloaded).
+with its body. Rendering is triangle-bound on llvmpipe, so by default heavy visual-only meshes are decimated in
+memory (envs/mujoco_decimate.py) and MSAA is off (4x MSAA roughly doubles the cost); resets are soft
+(`hard_reset=False`: 0.3-2 s instead of 6-12 s, the scene XML is not reloaded).
 
 Initial states: seeds 0..49 are LIBERO's shipped init states of the task (its evaluation protocol); any other
 seed resets with the BDDL's own random object placement, seeded, so collected videos and demos never reuse the
@@ -38,7 +39,9 @@ class LiberoEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, spec: TaskSpec, image_size: int = 128, record_poses: bool = True, msaa: bool = False):
+    def __init__(self, spec: TaskSpec, image_size: int = 128, record_poses: bool = True, msaa: bool = False,
+                 mesh_keep: float | None = 0.25):
+        """mesh_keep: fraction of faces kept in heavy visual-only meshes (None = the original meshes)."""
         from hinflow.envs.libero_setup import prepare
 
         root = prepare()
@@ -60,8 +63,14 @@ class LiberoEnv(gym.Env):
         self._env.reset()  # builds the scene and the GL context
         self._sim = self._env.env.sim
         model = self._sim.model
+        self.mesh_stats = None
+        if mesh_keep is not None:
+            from hinflow.envs.mujoco_decimate import decimate_visual_meshes
+
+            self.mesh_stats = decimate_visual_meshes(model._model, keep=mesh_keep)
         if not msaa:
             model.vis.quality.offsamples = 0
+        if mesh_keep is not None or not msaa:  # the GL context holds the meshes and the MSAA buffers: rebuild it
             ctx = self._sim._render_context_offscreen
             ctx.con.free()
             ctx._set_mujoco_context_and_buffers()
