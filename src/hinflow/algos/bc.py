@@ -45,6 +45,14 @@ def policy_config_for(method_name: str, base: PolicyConfig, frame_stack: int | N
     return replace(base, use_flows=m.use_flows, flow_len=flow_len or m.flow_len, frame_stack=frame_stack or m.frame_stack)
 
 
+def fit_to_data(pcfg: PolicyConfig, demos) -> PolicyConfig:
+    """Sizes the data decides: query points per view, proprio width (ManiSkill 8, LIBERO 9), action width
+    (translation + the task's rotation DoFs + gripper)."""
+    ep = demos[0]
+    return replace(pcfg, points_per_view=ep.views["third"].tracks.shape[2], proprio_dim=ep.proprio.shape[-1],
+                   action_dim=ep.actions.shape[-1] if ep.actions is not None else pcfg.action_dim)
+
+
 def load_policy(path) -> tuple[FlowPolicy, dict]:
     from hinflow.runlog import load_checkpoint
 
@@ -110,7 +118,7 @@ def pretrain(cfg: PretrainConfig) -> dict:
         if cfg.planner is None:
             raise HinflowError(f"method {method.name} trains on planner flows: pass --planner PATH")
         demos = with_planner_flows(demos, load_planner(cfg.planner))
-    pcfg = replace(pcfg, points_per_view=demos[0].views["third"].tracks.shape[2])
+    pcfg = fit_to_data(pcfg, demos)
     ds = PolicyDataset(demos, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk)
     loader = DataLoader(ds, batch_size=cfg.batch_size, drop_last=True,
                         sampler=RandomSampler(ds, replacement=True, num_samples=cfg.steps * cfg.batch_size,

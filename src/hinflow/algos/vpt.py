@@ -109,7 +109,7 @@ def pseudo_label(idm, videos, batch_size: int = 256) -> list:
 def online_vpt(cfg: OnlineVPTConfig) -> dict:
     from tqdm import tqdm
 
-    from hinflow.algos.bc import policy_config_for
+    from hinflow.algos.bc import fit_to_data, policy_config_for
     from hinflow.algos.hinflow import EVAL_SEED0, ONLINE_SEED0, record_eval
     from hinflow.algos.actor import FlowActor, make_query_samplers
     from hinflow.algos.methods import get_method
@@ -140,7 +140,7 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
     for ep in videos:  # segmentation is not needed here, and is most of a video file's memory
         for v in ep.views.values():
             v.seg = None
-    pcfg = replace(pcfg, points_per_view=demos[0].views["third"].tracks.shape[2])
+    pcfg = fit_to_data(pcfg, demos)
     spec = get_task(demos[0].task)
     idm, policy = FlowPolicy(idm_config(pcfg)), FlowPolicy(pcfg)
     idm_opt = torch.optim.AdamW(idm.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
