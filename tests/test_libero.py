@@ -94,3 +94,19 @@ def test_collect_a_libero_video_episode(tmp_path):
     assert ep.views["third"].points.shape[1] == 32  # 16 gripper + 16 butter
     assert ep.views["wrist"].points.shape[1] == 32
     assert ep.success.any()
+
+
+def test_decimated_scene_renders_like_the_original(libero_butter_env):
+    """The default env renders lighter meshes; the picture must stay the same scene (a broken decimation, with
+    holes or scrambled texture coordinates, differs by tens of grey levels)."""
+    from hinflow.envs import make_env
+
+    env = libero_butter_env
+    assert env.mesh_stats["faces_after"] < 0.6 * env.mesh_stats["faces_before"]
+    original = make_env("libero/place-butter", mesh_keep=None)
+    try:
+        a = env.reset(seed=0)[0]["rgb"]["third"].astype(int)
+        b = original.reset(seed=0)[0]["rgb"]["third"].astype(int)
+    finally:
+        original.close()
+    assert np.abs(a - b).mean() < 8.0
