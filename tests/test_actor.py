@@ -34,3 +34,22 @@ def test_gripper_exploration_flips_and_holds():
         assert len(set(g[start:start + 4])) == 1
         assert g[start] == (-1.0 if raw[start] > 0 else 1.0)
     assert np.array_equal(_actor(gripper_flip_prob=0.0)(obs[0]), _actor()(obs[0]))
+
+
+def test_sticky_gripper_holds_each_new_state():
+    """Once the (noisy) gripper command changes sign, the new state is held for `sticky_gripper` steps."""
+    rng = np.random.default_rng(2)
+    obs = [_obs(rng) for _ in range(40)]
+    noisy = _actor(noise_std=2.0)  # large noise: the sign of the raw command flips often
+    raw = np.array([noisy(o)[-1] for o in obs])
+    signs = np.sign(raw)
+    assert (signs[1:] != signs[:-1]).sum() >= 5
+    g = np.array([f[-1] for f in map(_actor(noise_std=2.0, sticky_gripper=4), obs)])
+    executed = np.sign(g)
+    changes = np.nonzero(executed[1:] != executed[:-1])[0] + 1
+    assert len(changes) >= 2
+    for c in changes:
+        assert g[c] in (-1.0, 1.0)
+        assert (executed[c:c + 4] == executed[c]).all()  # held for 4 steps after the change
+    assert (np.diff(changes) >= 4).all()
+    assert (executed[changes] == signs[changes]).all()  # a change follows what the noisy policy asked

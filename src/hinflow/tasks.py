@@ -37,9 +37,9 @@ class TaskSpec:
     description: str = ""
     aliases: tuple[str, ...] = field(default=())
     token: int = -1  # the planner's task token; fixed per task so adding tasks never renumbers recorded data
-    # Online gripper exploration: per-step probability of flipping the gripper command and holding it a few
-    # steps (the paper's "sticky" gripper exploration, which it uses on LIBERO and not on ManiSkill).
-    gripper_flip_prob: float = 0.0
+    # Online exploration: once the (noisy) gripper command changes sign, hold the new state this many steps
+    # (the paper's sticky gripper: opening or closing takes several consistent frames). LIBERO only, as in the paper.
+    sticky_gripper: int = 0
 
     @property
     def third_points(self) -> int:
@@ -58,7 +58,7 @@ def _libero(name: str, bddl: str, horizon: int, bodies: tuple[BodyPoints, ...], 
     return TaskSpec(name=f"libero/{name}", backend="libero", env_id=f"libero_90/{bddl}", horizon=horizon,
                     control_mode="OSC_POSE", bodies=(BodyPoints("gripper", _LIBERO_GRIPPER, 16),) + bodies,
                     rotation_dofs=rotation_dofs, third_camera="agentview", wrist_camera="robot0_eye_in_hand",
-                    description=description, aliases=(name,), token=token, gripper_flip_prob=0.05)
+                    description=description, aliases=(name,), token=token, sticky_gripper=5)
 
 
 TASKS: dict[str, TaskSpec] = {

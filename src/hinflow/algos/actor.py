@@ -33,7 +33,7 @@ def make_query_samplers(method, spec, body_names, image_size: int) -> dict:
 class FlowActor:
     def __init__(self, policy, planner, samplers: dict, task_id: int, rng: np.random.Generator,
                  noise_std: float = 0.0, env_image_size: int = 128, gripper_flip_prob: float = 0.0,
-                 gripper_hold: int = 10):
+                 gripper_hold: int = 10, sticky_gripper: int = 0):
         self.policy, self.planner, self.samplers = policy.eval(), planner, samplers
         self.cfg = policy.cfg
         self.task_id = task_id
@@ -44,6 +44,10 @@ class FlowActor:
         # command, so with this probability per step the command is flipped and held for `gripper_hold` steps.
         self.gripper_flip_prob, self.gripper_hold = gripper_flip_prob, gripper_hold
         self._held_gripper, self._hold_left = 0.0, 0
+        # Sticky gripper (paper, same appendix): once the command changes sign it is held for `sticky_gripper`
+        # steps, so exploration noise cannot chatter the fingers open and shut.
+        self.sticky_gripper = sticky_gripper
+        self._sticky_state, self._sticky_left = 0.0, 0
         self.last_flows = None  # (V, L+1, N, 2) in [0, 1], for drawing
         self.reset()
 
@@ -54,6 +58,7 @@ class FlowActor:
             s.reset()
         self.policy.reset()
         self._hold_left = 0
+        self._sticky_state, self._sticky_left = 0.0, 0
 
     def _push(self, obs) -> None:
         for v in VIEWS:
@@ -96,4 +101,14 @@ class FlowActor:
             if self._hold_left > 0:
                 a[-1] = self._held_gripper
                 self._hold_left -= 1
+        if self.sticky_gripper > 0:
+            if self._sticky_left > 0:
+                a[-1] = self._sticky_state
+                self._sticky_left -= 1
+            else:
+                state = 1.0 if a[-1] > 0 else -1.0
+                if self._sticky_state != 0.0 and state != self._sticky_state:
+                    a[-1] = state
+                    self._sticky_left = self.sticky_gripper - 1
+                self._sticky_state = state
         return np.clip(a, -1, 1)

@@ -38,9 +38,10 @@ class OnlineConfig:
     weight_decay: float = 1e-4
     grad_clip: float = 100.0
     noise_std: float = 0.1  # Gaussian exploration noise on every action dimension (paper: 0.1)
-    # Per step, flip the gripper command and hold it (the paper's gripper exploration, used on LIBERO only).
-    # None = the task's default (TaskSpec.gripper_flip_prob: 0 on ManiSkill).
-    gripper_flip_prob: float | None = None
+    gripper_flip_prob: float = 0.0  # per step, flip the gripper command and hold it (extra gripper exploration)
+    # Sticky gripper: after the noisy gripper command changes sign, hold it this many steps. None = the task's
+    # default (TaskSpec.sticky_gripper: 5 on LIBERO, 0 on ManiSkill, as in the paper).
+    sticky_gripper: int | None = None
     gripper_hold: int = 10  # steps a flipped gripper command is held
     tracker: TrackerName = "gt"  # relabels rollouts: simulator ground truth, or a video tracker (lk, cotracker)
     tracker_checkpoint: Path | None = None  # CoTracker3 checkpoint file for tracker="cotracker"
@@ -142,7 +143,7 @@ def online(cfg: OnlineConfig) -> dict:
     policy, pre = load_policy(cfg.policy)
     pcfg = policy.cfg
     spec = get_task(pre["task"])
-    flip = spec.gripper_flip_prob if cfg.gripper_flip_prob is None else cfg.gripper_flip_prob
+    sticky = spec.sticky_gripper if cfg.sticky_gripper is None else cfg.sticky_gripper
     env = make_env(spec.name, image_size=pre["env_image_size"])
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
@@ -150,15 +151,16 @@ def online(cfg: OnlineConfig) -> dict:
     actor = None  # acts here only without env workers (they build their own)
     if cfg.env_workers == 0:
         actor = build_actor(cfg.policy, cfg.planner, env, rng, cfg.noise_std, policy=policy, ckpt=pre,
-                            gripper_flip_prob=flip, gripper_hold=cfg.gripper_hold)
+                            gripper_flip_prob=cfg.gripper_flip_prob, gripper_hold=cfg.gripper_hold,
+                            sticky_gripper=sticky)
     eval_actor = build_actor(cfg.policy, cfg.planner, env, np.random.default_rng(0), 0.0, policy=policy, ckpt=pre)
     workers = None
     if cfg.env_workers > 0:
         from hinflow.algos.rollout_workers import RolloutWorkers
 
         workers = RolloutWorkers(cfg.env_workers, cfg.policy, cfg.planner,
-                                 dict(noise_std=cfg.noise_std, gripper_flip_prob=flip,
-                                      gripper_hold=cfg.gripper_hold),
+                                 dict(noise_std=cfg.noise_std, gripper_flip_prob=cfg.gripper_flip_prob,
+                                      gripper_hold=cfg.gripper_hold, sticky_gripper=sticky),
                                  env_seed=lambda k: online_seed(cfg.seed, k), noise_seed=lambda k: [cfg.seed, k],
                                  max_steps=cfg.episode_steps)
     relabel_samplers = default_samplers(spec, env.body_names, env.image_size)

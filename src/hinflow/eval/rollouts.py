@@ -17,7 +17,7 @@ from hinflow.algos.methods import get_method
 
 
 def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, policy=None, ckpt=None,
-                gripper_flip_prob: float = 0.0, gripper_hold: int = 10) -> FlowActor:
+                gripper_flip_prob: float = 0.0, gripper_hold: int = 10, sticky_gripper: int = 0) -> FlowActor:
     from hinflow.planner.train import load_planner
 
     if policy is None:
@@ -33,7 +33,7 @@ def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, pol
         planner = load_planner(planner_path)
     samplers = make_query_samplers(method, env.spec_, env.body_names, env.image_size)
     return FlowActor(policy, planner, samplers, ckpt["task_id"], rng, noise_std, env.image_size,
-                     gripper_flip_prob, gripper_hold)
+                     gripper_flip_prob, gripper_hold, sticky_gripper)
 
 
 def flow_frames(observations, flows, scale: int = 4) -> list[np.ndarray]:
