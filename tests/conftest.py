@@ -16,19 +16,21 @@ def place_sphere_env():
     env.close()
 
 
-@pytest.fixture(scope="session")
-def expert_episode(place_sphere_env):
-    """A scripted PlaceSphere episode: the gripper and the sphere both move, and the wrist camera moves."""
+def _expert_episode(env, seed: int):
     from hinflow.envs.rollout import run_episode
     from hinflow.experts import make_expert
 
-    env = place_sphere_env
     holder = {}
     rng = np.random.default_rng(0)
-    ep = run_episode(env, lambda o: holder["e"].act(), seed=3,
-                     on_reset=lambda o: holder.update(e=make_expert(env.spec_.name, env, rng)),
-                     stop_when=lambda ep: holder["e"].done)
-    return ep
+    return run_episode(env, lambda o: holder["e"].act(), seed=seed,
+                       on_reset=lambda o: holder.update(e=make_expert(env.spec_.name, env, rng)),
+                       stop_when=lambda ep: holder["e"].done)
+
+
+@pytest.fixture(scope="session")
+def expert_episode(place_sphere_env):
+    """A scripted PlaceSphere episode: the gripper and the sphere both move, and the wrist camera moves."""
+    return _expert_episode(place_sphere_env, seed=3)
 
 
 @pytest.fixture(scope="session")
@@ -67,12 +69,4 @@ def libero_butter_env():
 @pytest.fixture(scope="session")
 def libero_butter_episode(libero_butter_env):
     """The scripted expert placing the butter from LIBERO's init state 0: gripper, butter and wrist camera move."""
-    from hinflow.envs.rollout import run_episode
-    from hinflow.experts import make_expert
-
-    env = libero_butter_env
-    holder = {}
-    rng = np.random.default_rng(0)
-    return run_episode(env, lambda o: holder["e"].act(), seed=0,
-                       on_reset=lambda o: holder.update(e=make_expert(env.spec_.name, env, rng)),
-                       stop_when=lambda ep: holder["e"].done)
+    return _expert_episode(libero_butter_env, seed=0)

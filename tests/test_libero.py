@@ -5,7 +5,7 @@ import pytest
 
 from hinflow.tracking import Clip, GroundTruthTracker
 from hinflow.tracking.label import default_samplers, label_episode
-from test_sim_tracking import _landed_elsewhere, _on_body_fraction
+from test_sim_tracking import _landed_elsewhere, assert_points_stay_on_their_bodies
 
 pytestmark = [pytest.mark.sim, pytest.mark.libero]
 
@@ -52,15 +52,7 @@ def test_expert_places_the_butter(libero_butter_episode):
 
 
 def test_points_stay_on_their_bodies(libero_butter_env, libero_butter_episode):
-    env, ep = libero_butter_env, libero_butter_episode
-    samplers = default_samplers(env.spec_, env.body_names, env.image_size)
-    flows = label_episode(ep.observations, samplers, GroundTruthTracker(check_segmentation=False),
-                          np.random.default_rng(0))
-    for view in ("third", "wrist"):
-        clip = Clip.from_observations(ep.observations, view)
-        frac, n = _on_body_fraction(clip, flows[view], moving_only=True)
-        assert n > 500, f"{view}: too few moving visible points to judge ({n})"
-        assert frac >= 0.95, f"{view}: only {frac:.3f} of visible moving points stay on their body"
+    assert_points_stay_on_their_bodies(libero_butter_env, libero_butter_episode)
 
 
 def test_points_covered_by_other_bodies_are_flagged_occluded(libero_butter_env, libero_butter_episode):

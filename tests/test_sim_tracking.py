@@ -26,12 +26,10 @@ def _on_body_fraction(clip, flows, moving_only):
     return (seg_at == body[:, None])[sel].mean(), sel.sum()
 
 
-def test_points_stay_on_their_bodies(place_sphere_env, expert_episode):
-    env, ep = place_sphere_env, expert_episode
-    assert ep.succeeded, "the scripted episode should succeed, or the bodies never move together"
+def assert_points_stay_on_their_bodies(env, ep):
+    """Geometry alone (poses, projection, depth test) must keep points on their bodies: segmentation is not
+    consulted here, so this checks the 3-D bookkeeping independently (shared with the LIBERO tests)."""
     samplers = default_samplers(env.spec_, env.body_names, env.image_size)
-    # Geometry alone (poses, projection, depth test) must keep points on their bodies: segmentation is not
-    # consulted here, so this checks the 3-D bookkeeping independently.
     tracker = GroundTruthTracker(check_segmentation=False)
     flows = label_episode(ep.observations, samplers, tracker, np.random.default_rng(0))
     for view in ("third", "wrist"):
@@ -39,6 +37,11 @@ def test_points_stay_on_their_bodies(place_sphere_env, expert_episode):
         frac, n = _on_body_fraction(clip, flows[view], moving_only=True)
         assert n > 500, f"{view}: too few moving visible points to judge ({n})"
         assert frac >= 0.95, f"{view}: only {frac:.3f} of visible moving points stay on their body"
+
+
+def test_points_stay_on_their_bodies(place_sphere_env, expert_episode):
+    assert expert_episode.succeeded, "the scripted episode should succeed, or the bodies never move together"
+    assert_points_stay_on_their_bodies(place_sphere_env, expert_episode)
 
 
 def _landed_elsewhere(clip, flows):
