@@ -1,7 +1,7 @@
 """Env steps/s with both 128^2 cameras rendered (RGB + depth + segmentation), with and without the ground-truth
 tracker's per-step bookkeeping (recording body poses and keeping every observation), plus the one-off cost of
 relabelling a finished episode, and the slower stock configuration for comparison (ManiSkill: the stock robot
-meshes; LIBERO: MuJoCo's default 4x MSAA).
+meshes; LIBERO: its original meshes and MuJoCo's default 4x MSAA).
 
 Raw and tracked stepping alternate in blocks on the same env, so both see the same machine load.
 Measuring some tasks replaces only their entries; the summary means are per backend.
@@ -18,7 +18,7 @@ import numpy as np
 from _common import RESULTS, git_rev, write
 
 # The slower stock configuration each backend is compared with.
-STOCK = {"maniskill": {"light_robot": False}, "libero": {"msaa": True}}
+STOCK = {"maniskill": {"light_robot": False}, "libero": {"msaa": True, "mesh_keep": None}}
 
 
 def bench_task(task: str, steps: int, block: int, stock_steps: int) -> dict:
@@ -101,7 +101,7 @@ def main() -> None:
         per_task[t] = {**stamp, **bench_task(t, args.steps, args.block, args.stock_steps)}
     summary = {}
     for backend, note in (("maniskill", "physx_cpu, light robot meshes; stock = ManiSkill's robot meshes"),
-                          ("libero", "MuJoCo EGL/llvmpipe, MSAA off, soft resets; stock = 4x MSAA")):
+                          ("libero", "MuJoCo EGL/llvmpipe, decimated visual meshes, MSAA off, soft resets; stock = LIBERO's meshes and 4x MSAA")):
         rows = [r for t, r in per_task.items() if get_task(t).backend == backend]
         if rows:
             mean = lambda k: float(np.mean([r[k] for r in rows]))  # noqa: E731
