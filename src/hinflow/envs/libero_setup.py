@@ -24,7 +24,12 @@ class LiberoNotInstalled(EnvConfigError):
 
 def _package_dir(module: str) -> Path | None:
     spec = importlib.util.find_spec(module)
-    return Path(spec.origin).parent if spec is not None and spec.origin else None
+    if spec is None:
+        return None
+    if spec.origin and spec.origin != "namespace":
+        return Path(spec.origin).parent
+    locations = list(spec.submodule_search_locations or [])  # a namespace package (the asset wheels are)
+    return Path(locations[0]) if locations else None
 
 
 def prepare() -> Path:
