@@ -21,5 +21,6 @@ def test_unknown_task_is_one_clear_error(tmp_path):
     r = subprocess.run([sys.executable, "-m", "hinflow.cli", "show-flows", "--task", "nope", "--out", str(tmp_path / "x.mp4")],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode != 0
-    assert "unknown task 'nope'; valid tasks: maniskill/place-sphere" in r.stderr
+    assert "unknown task 'nope'; valid tasks: " in r.stderr
+    assert "maniskill/place-sphere" in r.stderr and "libero/place-butter" in r.stderr
     assert "Traceback" not in r.stderr
