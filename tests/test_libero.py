@@ -102,3 +102,18 @@ def test_decimated_scene_renders_like_the_original(libero_butter_env):
     finally:
         original.close()
     assert np.abs(a - b).mean() < 8.0
+
+
+def test_same_seed_same_rollout(libero_butter_env):
+    """Evaluation seeds mean something only if a seed fixes the whole episode (robosuite draws initial joint
+    noise from numpy's global RNG; the env seeds it)."""
+    env = libero_butter_env
+    a = np.array([0.4, -0.2, -0.3, 1.0], np.float32)
+
+    def rollout(seed):
+        env.reset(seed=seed)
+        return np.stack([env.step(a)[0]["proprio"] for _ in range(8)])
+
+    first = rollout(2)
+    rollout(7)  # something else in between
+    np.testing.assert_array_equal(rollout(2), first)

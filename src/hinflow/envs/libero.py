@@ -144,12 +144,12 @@ class LiberoEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options=None):
         super().reset(seed=seed)
         seed = 0 if seed is None else int(seed)
+        # robosuite draws the robot's initial joint noise and the object placement from numpy's global RNG; the
+        # noise also sets the controller's first goal, so seed it even when an init state overrides the scene.
+        np.random.seed(seed % 2**32)
+        self._env.reset()
         if 0 <= seed < min(NUM_INIT_STATES, len(self._init_states)):
-            self._env.reset()
             self._env.set_init_state(self._init_states[seed])
-        else:
-            np.random.seed(seed % 2**32)  # robosuite's placement samplers draw from numpy's global RNG
-            self._env.reset()
         for _ in range(SETTLE_STEPS):
             self._env.step(self._osc_action(np.r_[np.zeros(self.action_space.shape[0] - 1), 1.0]))
         self._t = 0

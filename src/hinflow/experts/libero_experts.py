@@ -41,8 +41,6 @@ def place_butter(rs, rng, diverse):
     ]
 
 
-
-
 def _collision_geoms(rs, body: str) -> list[int]:
     m = rs.sim.model
     bid = m.body_name2id(body)
@@ -75,21 +73,19 @@ def place_book(rs, rng, diverse):
     height = 2 * float(np.abs(axes[2] * half).sum())  # vertical extent of the (upright) box
     top = centre[2] + height / 2
     depth = 0.025  # grasp this far below the top (the palm meets the book ~3 cm down)
-    b0 = centre
     carry = target[2] + 0.15 + height - depth  # the book's bottom well above the caddy's walls
     return [
-        Waypoint(lambda: np.r_[b0[:2] + jitter[:2], top + 0.08], OPEN, tol=0.01, rotation=turn, hold=8),
-        Waypoint(lambda: np.r_[b0[:2] + jitter[:2], top - depth], OPEN, tol=0.006, speed=0.03, rotation=turn),
-        Waypoint(lambda: np.r_[b0[:2] + jitter[:2], top - depth], CLOSED, tol=1.0, hold=12),
-        # Slowly: the pinched book hangs from the fingers and swings out if carried fast.
-        Waypoint(lambda: np.r_[b0[:2], carry], CLOSED, tol=0.02),
+        Waypoint(lambda: np.r_[centre[:2] + jitter[:2], top + 0.08], OPEN, tol=0.01, rotation=turn, hold=8),
+        Waypoint(lambda: np.r_[centre[:2] + jitter[:2], top - depth], OPEN, tol=0.006, speed=0.03, rotation=turn),
+        Waypoint(lambda: np.r_[centre[:2] + jitter[:2], top - depth], CLOSED, tol=1.0, hold=12),
+        Waypoint(lambda: np.r_[centre[:2], carry], CLOSED, tol=0.02),
+        # Across at <= 3.5 cm a step: the pinched book hangs from the fingers and swings out if carried fast.
         Waypoint(lambda: np.r_[target[:2], carry], CLOSED, tol=0.01, speed=0.035, max_steps=80),
         # Lower until the book's bottom reaches the compartment region's centre, then let go.
         Waypoint(lambda: np.r_[target[:2], target[2] + height - depth], CLOSED, tol=0.008, speed=0.02),
         Waypoint(lambda: np.r_[target[:2], target[2] + height - depth], OPEN, tol=1.0, hold=10),
         Waypoint(lambda: np.r_[target[:2], carry], OPEN, tol=0.02),
     ]
-
 
 
 def _box_bounds(rs, body: str) -> tuple[np.ndarray, np.ndarray]:
