@@ -94,18 +94,17 @@ class LiberoEnv(gym.Env):
         return [i for i, nm in enumerate(self.body_names) if nm in names]
 
     # -- rendering -------------------------------------------------------------------------------
-    def _render(self, view: str, segment: bool):
+    def _render(self, view: str):
         ctx, s = self._sim._render_context_offscreen, self.image_size
         ctx.render(s, s, camera_id=self._cam_ids[view], segmentation=False)
         rgb, z = ctx.read_pixels(s, s, depth=True)
         depth = self._near / (1.0 - z * (1.0 - self._near / self._far))  # normalised z-buffer -> metres
         depth = np.where(z < 1.0, depth, 0.0).astype(np.float32)  # nothing hit -> 0, as in ManiSkill
-        seg = None
-        if segment:
-            ctx.render(s, s, camera_id=self._cam_ids[view], segmentation=True)
-            objtype_id = ctx.read_pixels(s, s, segmentation=True)
-            geom = np.where(objtype_id[..., 0] == 5, objtype_id[..., 1], -1)  # mjOBJ_GEOM = 5
-            seg = np.where(geom >= 0, self._geom_body[np.maximum(geom, 0)], 0).astype(np.int32)[::-1].copy()
+        # Both views are segmented: the wrist grid's points also need the body they sit on.
+        ctx.render(s, s, camera_id=self._cam_ids[view], segmentation=True)
+        objtype_id = ctx.read_pixels(s, s, segmentation=True)
+        geom = np.where(objtype_id[..., 0] == 5, objtype_id[..., 1], -1)  # mjOBJ_GEOM = 5
+        seg = np.where(geom >= 0, self._geom_body[np.maximum(geom, 0)], 0).astype(np.int32)[::-1].copy()
         # MuJoCo reads pixels bottom row first; OpenCV images (and our K, E) are top row first.
         return rgb[::-1].copy(), depth[::-1].copy(), seg
 
@@ -114,7 +113,7 @@ class LiberoEnv(gym.Env):
         obs = {"rgb": {}, "depth": {}, "seg": {}, "cams": {}}
         s = self.image_size
         for view, cam_id in self._cam_ids.items():
-            rgb, depth, seg = self._render(view, segment=True)
+            rgb, depth, seg = self._render(view)
             obs["rgb"][view], obs["depth"][view], obs["seg"][view] = rgb, depth, seg
             f = 0.5 * s / np.tan(np.radians(self._sim.model.cam_fovy[cam_id]) / 2)
             K = np.array([[f, 0, s / 2], [0, f, s / 2], [0, 0, 1]], np.float64)

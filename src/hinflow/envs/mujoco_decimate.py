@@ -14,15 +14,14 @@ import numpy as np
 MESH = 7  # mjGEOM_MESH
 
 
-def visual_only_meshes(model, include_static: bool = False) -> list[int]:
-    """Mesh ids that no colliding geom uses (and, unless include_static, no geom of the static world body:
-    large smooth backdrops are where decimated shading shows most, and they do not move)."""
+def visual_only_meshes(model) -> list[int]:
+    """Mesh ids that no colliding geom uses, nor any geom of the static world body (large smooth backdrops are
+    where decimated shading shows most, and they do not move)."""
     is_mesh = model.geom_type == MESH
     colliding = is_mesh & ((model.geom_contype != 0) | (model.geom_conaffinity != 0))
     static = is_mesh & (model.geom_bodyid == 0)
     used = set(model.geom_dataid[is_mesh].tolist())
-    excluded = set(model.geom_dataid[colliding].tolist()) | (set() if include_static else set(model.geom_dataid[static].tolist()))
-    return sorted(used - excluded)
+    return sorted(used - set(model.geom_dataid[colliding | static].tolist()))
 
 
 def decimate_visual_meshes(model, keep: float = 0.25, min_faces: int = 2000) -> dict:

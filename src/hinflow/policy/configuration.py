@@ -12,8 +12,8 @@ class PolicyConfig:
     image_size: int = 64
     views: int = 2
     frame_stack: tyro.conf.Suppress[int] = 2  # set by the method (see hinflow.algos.methods)
-    proprio_dim: int = 8  # set from the demos by pretrain (ManiSkill 8, LIBERO 9)
-    action_dim: int = 4  # set from the demos by pretrain (translation + allowed rotations + gripper)
+    proprio_dim: tyro.conf.Suppress[int] = 8  # read from the demos by pretrain (ManiSkill 8, LIBERO 9)
+    action_dim: tyro.conf.Suppress[int] = 4  # read from the demos (translation + allowed rotations + gripper)
     chunk: int = 5  # action chunk (paper: 5)
     flow_len: tyro.conf.Suppress[int] = 8  # future flow steps the head reads (paper: 8 of the planner's 16)
     points_per_view: tyro.conf.Suppress[int] = 32  # read from the data
