@@ -6,6 +6,7 @@ import numpy as np
 from hinflow.experts.waypoints import CLOSED, OPEN, Waypoint
 
 ACTION_SCALE = 0.1  # metres per unit action of pd_ee_delta_pos (its pos_lower/upper are +-0.1)
+FAR_REACH = 0.785  # m from the Panda's base: beyond it a gripper-down TCP stalls at table height (PullCubeTool)
 
 
 def _p(x) -> np.ndarray:
@@ -76,19 +77,27 @@ def pull_cube_tool(sim, rng, diverse):
     comes from behind, high, and drops in beyond the cube.
     """
     tool0 = _p(sim.l_shape_tool.pose)
-    grasp_rel = np.array([0.03, 0, 0])  # near the handle start: far cubes leave no slack in reach
-    grasp = tool0 + grasp_rel
     c0 = _p(sim.cube.pose)
+    base = _p(sim.agent.robot.get_links()[0].pose)
     yaw = 2 * np.arctan2(float(sim.cube.pose.q[0, 3]), float(sim.cube.pose.q[0, 0]))  # z-rotation only
     half = float(sim.cube_half_size)
     reach_x = half * (abs(np.cos(yaw)) + abs(np.sin(yaw)))  # the turned cube's half extent along x (and y)
     hook_in = float(sim.handle_length - sim.hook_length)
     handle_half = float(sim.width) / 2
-    margin = 0.015
-    x = c0[0] + reach_x + margin - hook_in + grasp_rel[0]  # TCP x that puts the hook's inner face beyond the cube
     y_pull = c0[1] - reach_x - handle_half - 0.005  # TCP y with the handle just beside the cube
+
+    def tcp_x(grasp_x, margin):  # TCP x that puts the hook's inner face `margin` beyond the cube
+        return c0[0] + reach_x + margin - hook_in + grasp_x
+
+    grasp_rel, margin = np.array([0.03, 0, 0]), 0.015
+    # With the gripper pointing down the TCP reaches ~0.78 m from the base near the table. Farther pull positions
+    # take the tool 1 cm nearer its end and a 5 mm tighter margin: 1.5 cm of reach, for a grasp that holds less
+    # firmly, so only where the default cannot reach.
+    if np.hypot(tcp_x(grasp_rel[0], margin) - base[0], y_pull - base[1]) > FAR_REACH:
+        grasp_rel, margin = np.array([0.02, 0, 0]), 0.01
+    x = tcp_x(grasp_rel[0], margin)
+    grasp = tool0 + grasp_rel
     y_side = c0[1] - reach_x - 2 * float(sim.width) - 0.01  # hook entirely beside the cube
-    base = _p(sim.agent.robot.get_links()[0].pose)
     side_reachable = np.hypot(x - base[0], y_side - base[1]) < 0.80
     y_travel = min(y_side, grasp[1]) if side_reachable else y_pull
     travel_z = grasp[2] + (0.1 if side_reachable else 0.2)  # high enough that the sagging hook clears the cube
