@@ -110,10 +110,40 @@ def main() -> None:
                             f"--out runs/s3/{folder}")
             e["setup"] = label
             new.append(e)
+    new += _extended_runs()
     for r in new:
         if "setup" not in r:
             r["setup"] = "planner 12k updates, positions encoding" if "positions" in r["method"] else NEW
     write("placesphere", {"task": "maniskill/place-sphere", "runs": runs + new})
+
+
+EXT_CMD = ("cp -r runs/s3sweep/runs/place-sphere/hinflow_seed{s}/online runs/s5/ext/seed{s}/online && hinflow online "
+           "--policy runs/s3sweep/runs/place-sphere/hinflow_seed{s}/pretrain/policy.pt --planner "
+           "runs/s3sweep/planner/place-sphere/planner.pt --demos runs/data/place-sphere/demos --out "
+           "runs/s5/ext/seed{s}/online --resume --env-steps {steps} --utd 1 --eval-every 5000 --seed {s} --threads 1 "
+           "&& python -c 'from hinflow.algos.hinflow import export_policy as e; e(\"runs/s5/ext/seed{s}/online/checkpoint.pt\", "
+           "\"runs/s5/ext/seed{s}/policy_{steps}.pt\")' && cp "
+           "runs/s5/ext/seed{s}/online/summary.json runs/s5/ext/seed{s}/history_{steps}.json && hinflow eval --policy "
+           "runs/s5/ext/seed{s}/policy_{steps}.pt --planner runs/s3/planner_12k/planner.pt "
+           "--episodes 50 --out runs/s5/ext/seed{s}/eval{steps}")
+
+
+def _extended_runs() -> list[dict]:
+    """Session 5: the sweep's three HinFlow online runs resumed from their 10k-step checkpoints and continued at
+    utd 1; each extension's final policy evaluated on the 50 evaluation seeds (eval<steps>/)."""
+    out = []
+    for seed in range(3):
+        d = RUNS / "s5" / "ext" / f"seed{seed}"
+        for ev in sorted(d.glob("eval*/summary.json"), key=lambda f: int(f.parent.name[4:])):
+            steps = int(ev.parent.name[4:])
+            hist = json.loads((d / f"history_{steps}.json").read_text())["history"]  # online/summary.json then
+            final = json.loads(ev.read_text())
+            out.append({"method": f"hinflow, online continued to {steps} env steps (utd 0.5 to 10k, then 1)",
+                        "seed": seed, "success_start": hist[0]["success_rate"], "success_end": hist[-1]["success_rate"],
+                        "eval_episodes": 10, "final_eval": final["success_rate"], "final_eval_episodes": final["episodes"],
+                        "env_steps": hist[-1]["env_steps"], "updates": hist[-1]["updates"], "history": hist,
+                        "wall_s": None, "command": EXT_CMD.format(s=seed, steps=steps)})
+    return out
 
 
 def _eval_entry(f: Path, method: str, seed: int, command: str) -> dict:

@@ -140,3 +140,9 @@ def test_sigkill_then_resume_restores_checkpoint_state(tiny_pipeline, tmp_path):
     assert after["state"]["updates"] == at_ckpt["updates"]
     for k, v in ck["policy"].items():
         torch.testing.assert_close(after["policy"][k], v, rtol=0, atol=0)
+    # the run leaves its weights as an ordinary policy checkpoint for `hinflow eval`
+    from hinflow.algos.bc import load_policy
+
+    exported, _ = load_policy(out / "policy.pt")
+    for k, v in exported.state_dict().items():
+        torch.testing.assert_close(v, after["policy"][k], rtol=0, atol=0)

@@ -7,6 +7,7 @@
 No reward and no success value reaches the learner: episodes run to the task horizon, the rollout files carry
 no success, and success is read only by the evaluation every `eval_every` env steps.
 
+The online-trained policy is written to <out>/policy.pt at the end (an ordinary policy checkpoint).
 Resumable: every finished episode is written to <out>/buffer/ as an episode file, and a checkpoint (policy,
 optimizer, counters, RNG states, the list of buffer files) is written atomically every `checkpoint_every`
 episodes. `resume=True` restores the checkpoint and drops episodes written after it.
@@ -114,6 +115,16 @@ def relabel_in_hindsight(ep, spec, body_names, samplers, tracker, rng, env_image
     data.success = np.zeros_like(data.success)
     data.success_recorded = False
     return load_episodes([data], image_size)[0]
+
+
+def export_policy(online_ckpt: Path, dest: Path) -> Path:
+    """Write an online checkpoint's current weights as an ordinary policy checkpoint (for `hinflow eval`)."""
+    from hinflow.runlog import load_checkpoint, save_checkpoint
+
+    ck = load_checkpoint(online_ckpt, "online")
+    return save_checkpoint(dest, {"kind": "policy", "method": ck["method"], "config": ck["policy_config"],
+                                  "state_dict": ck["policy"], "task": ck["task"], "task_id": ck["task_id"],
+                                  "env_image_size": ck["env_image_size"], "planner": ck["planner"]})
 
 
 def online(cfg: OnlineConfig) -> dict:
@@ -260,6 +271,7 @@ def online(cfg: OnlineConfig) -> dict:
     run_eval()
     timing["eval_s"] += time.perf_counter() - t
     save()
+    export_policy(ckpt_path, out / "policy.pt")
     log.close()
     env.close()
     hist = state["history"]

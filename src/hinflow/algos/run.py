@@ -144,7 +144,6 @@ def run(cfg: RunConfig) -> dict:
         res = stage("online", lambda: online(ocfg))
         summary["online"] = {k: res[k] for k in ("success_start", "success_end", "env_steps", "updates", "history")}
         final_policy = out / "online" / "policy.pt"
-        _export_online_policy(out / "online" / "checkpoint.pt", final_policy)
     ev = stage("evaluate", lambda: evaluate(final_policy, planner if method.use_flows else None,
                                             b["eval_episodes"], 0, out / "eval", videos=2))
     summary["eval"] = ev
@@ -152,16 +151,3 @@ def run(cfg: RunConfig) -> dict:
     summary["wall_s"] = sum(times.values())
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
-
-
-def _export_online_policy(online_ckpt: Path, dest: Path) -> None:
-    """Write the online-trained weights as an ordinary policy checkpoint (for `hinflow eval`)."""
-    from hinflow.runlog import load_checkpoint, save_checkpoint
-
-    ck = load_checkpoint(online_ckpt, "online")
-    save_checkpoint(dest, {"kind": "policy", "method": ck["method"], "config": ck["policy_config"],
-                           "state_dict": ck["policy"], "task": ck["task"], "task_id": ck["task_id"],
-                           "env_image_size": ck["env_image_size"], "planner": ck["planner"]})
-
-
-
