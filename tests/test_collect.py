@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from hinflow.data.hdf5 import TMP_SUFFIX, episode_files, read_episode
@@ -46,3 +47,22 @@ def test_killed_collection_resumes_to_requested_count(tmp_path):
     assert all(e.actions is not None and e.success.any() for e in eps)
     m = json.loads((out / "collection.json").read_text())
     assert m["written"] == 4 and m["attempts"] >= 4
+
+
+def test_parallel_collection_writes_the_same_episodes(tmp_path):
+    """Two expert processes write the same seeds, in the same order, with the same manifest as one, and the same
+    episodes up to simulator noise: each attempt draws only from its own seed, but PhysX's state after earlier
+    episodes in the same env shifts poses by ~1e-5 m, which can flip a few edge pixels."""
+    from hinflow.data.collect import collect
+
+    for w in (1, 2):
+        collect("maniskill/place-sphere", 3, "videos", tmp_path / f"w{w}", image_size=64, progress=False, workers=w)
+    one, two = ([read_episode(p) for p in episode_files(tmp_path / f"w{w}")] for w in (1, 2))
+    assert [e.seed for e in one] == [e.seed for e in two] and len(one) == 3
+    for a, b in zip(one, two):
+        np.testing.assert_allclose(a.proprio, b.proprio, atol=1e-4)
+        for view in a.views:
+            assert (a.views[view].video != b.views[view].video).mean() < 0.02
+            np.testing.assert_allclose(a.views[view].tracks, b.views[view].tracks, atol=0.01)  # 0.6 px at 64 px
+    m1, m2 = (json.loads((tmp_path / f"w{w}" / "collection.json").read_text()) for w in (1, 2))
+    assert m1 == m2

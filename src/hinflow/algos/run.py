@@ -37,6 +37,7 @@ class RunConfig:
     tracker_checkpoint: Path | None = None
     flow_len: int | None = None  # future flow steps the policy reads (default: the method's)
     env_workers: int = 0  # HinFlow online: episodes stepped in worker processes while the learner updates
+    collect_workers: int = 2  # expert processes collecting a task's videos and demos (one per core here)
     tag: str = ""  # appended to the run folder name (sweeps over config fields)
     threads: int = 2
     policy: PolicyConfig = field(default_factory=PolicyConfig)
@@ -86,7 +87,8 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     for kind, n in (("videos", b["videos"]), ("demos", b["demos"])):
         have = len(episode_files(data / kind)) if (data / kind).is_dir() else 0
         if have < n:
-            stage(f"collect {kind}", lambda kind=kind, n=n, have=have: collect(spec.name, n, kind, data / kind, resume=have > 0))
+            stage(f"collect {kind}", lambda kind=kind, n=n, have=have: collect(spec.name, n, kind, data / kind, resume=have > 0,
+                                                                                     workers=cfg.collect_workers))
     planner = planner_dir / "planner.pt"
     if get_method(cfg.method).use_flows and not planner.exists():
         stage("train planner", lambda: train_planner(TrainPlannerConfig(

@@ -53,17 +53,104 @@ def _write_manifest(out: Path, manifest: dict) -> None:
     os.replace(tmp, out / MANIFEST)
 
 
-def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | None = None, resume: bool = False,
-            image_size: int = 128, action_noise: float = 0.0, keep_failures: bool = False,
-            progress: bool = True) -> dict:
-    from tqdm import tqdm
+_WORKER: dict = {}  # per collection worker process: its env
 
-    from hinflow.envs import make_env
+
+def _attempt(env, spec, kind: str, ep_seed: int, image_size: int, action_noise: float, keep_failures: bool):
+    """One expert episode from env seed `ep_seed` -> (succeeded, its on-disk record or None). Everything random in it
+    draws from a generator seeded by `ep_seed`, so the result does not depend on which process ran it."""
     from hinflow.envs.rollout import run_episode
     from hinflow.experts import make_expert
-    from hinflow.tasks import get_task
     from hinflow.tracking import GroundTruthTracker
     from hinflow.tracking.label import default_samplers, label_episode
+
+    rng = np.random.default_rng(ep_seed)
+    holder = {"done_for": 0}
+
+    def on_reset(_obs):
+        holder["expert"] = make_expert(spec.name, env, rng, diverse=(kind == "videos"))
+
+    def act(_obs):
+        a = holder["expert"].act()
+        if action_noise > 0:
+            a[:3] = np.clip(a[:3] + rng.normal(0, action_noise, 3), -1, 1)
+        return a
+
+    def stop(_ep):
+        holder["done_for"] += holder["expert"].done
+        return holder["done_for"] > SETTLE_STEPS
+
+    ep = run_episode(env, act, ep_seed, on_reset=on_reset, stop_when=stop)
+    if not (ep.succeeded or keep_failures):
+        return ep.succeeded, None
+    flows = label_episode(ep.observations, default_samplers(spec, env.body_names, image_size), GroundTruthTracker(), rng)
+    return ep.succeeded, episode_data(ep, spec, env.body_names, flows, kind, image_size)
+
+
+def _init_worker(task: str, image_size: int) -> None:
+    import torch
+
+    from hinflow.envs import make_env
+
+    torch.set_num_threads(1)
+    _WORKER["env"] = make_env(task, image_size=image_size)
+
+
+def _worker_attempt(task: str, *args):
+    from hinflow.tasks import get_task
+
+    return _attempt(_WORKER["env"], get_task(task), *args)
+
+
+class _Attempts:
+    """Expert attempts for seeds base, base+1, ... returned strictly in seed order. With workers > 1 they run in
+    spawned processes (each with its own env), `workers + 1` seeds ahead of the one being written."""
+
+    def __init__(self, spec, kind, image_size, action_noise, keep_failures, workers: int):
+        self.spec, self.args, self.workers = spec, (kind, image_size, action_noise, keep_failures), workers
+        if workers > 1:
+            import multiprocessing as mp
+            from collections import deque
+            from concurrent.futures import ProcessPoolExecutor
+
+            self.pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
+                                            initargs=(spec.name, image_size))
+            self.pending, self.next_seed = deque(), None
+        else:
+            from hinflow.envs import make_env
+
+            self.env = make_env(spec.name, image_size=image_size)
+
+    def run(self, ep_seed: int):
+        kind, image_size, action_noise, keep_failures = self.args
+        if self.workers <= 1:
+            return _attempt(self.env, self.spec, kind, ep_seed, image_size, action_noise, keep_failures)
+        if self.next_seed is None:
+            self.next_seed = ep_seed
+        while len(self.pending) < self.workers + 1:
+            self.pending.append((self.next_seed, self.pool.submit(_worker_attempt, self.spec.name, kind, self.next_seed,
+                                                                   image_size, action_noise, keep_failures)))
+            self.next_seed += 1
+        seed, fut = self.pending.popleft()
+        assert seed == ep_seed, (seed, ep_seed)  # seeds are consumed in the order they were submitted
+        return fut.result()
+
+    def close(self) -> None:
+        if self.workers > 1:  # attempts still in flight are dropped: a resumed collection redoes them
+            self.pool.shutdown(wait=True, cancel_futures=True)
+        else:
+            self.env.close()
+
+
+def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | None = None, resume: bool = False,
+            image_size: int = 128, action_noise: float = 0.0, keep_failures: bool = False,
+            progress: bool = True, workers: int = 1) -> dict:
+    """`workers` > 1 runs the expert in that many processes. The seeds, their order and the manifest are the same
+    as with one; the episodes too, up to simulator noise (an env's state after earlier episodes shifts PhysX's
+    poses by ~1e-5 m, so the same seed can differ in a few edge pixels between two env instances)."""
+    from tqdm import tqdm
+
+    from hinflow.tasks import get_task
 
     if kind not in DEFAULT_BASE_SEED:
         raise HinflowError(f"unknown --kind {kind!r}; valid kinds: videos, demos")
@@ -90,39 +177,20 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
                 "attempts": attempts, "successes": max(manifest.get("successes", 0), len(existing)),
                 "written": len(existing),
                 "image_size": image_size, "action_noise": action_noise, "keep_failures": keep_failures}
+    manifest["expert_success_rate"] = manifest["successes"] / manifest["attempts"] if manifest["attempts"] else 0.0
 
-    env = make_env(spec.name, image_size=image_size)
-    tracker = GroundTruthTracker()
-    samplers = None
     written = len(existing)
+    if written >= episodes:
+        return manifest
+    attempts_runner = _Attempts(spec, kind, image_size, action_noise, keep_failures, workers)
     bar = tqdm(total=episodes, initial=written, desc=f"collect {kind} {spec.name}", unit="ep", disable=not progress)
     try:
         while written < episodes:
-            ep_seed = manifest["base_seed"] + manifest["attempts"]
-            rng = np.random.default_rng(ep_seed)
-            holder = {"done_for": 0}
-
-            def on_reset(_obs):
-                holder["expert"] = make_expert(spec.name, env, rng, diverse=(kind == "videos"))
-
-            def act(_obs):
-                a = holder["expert"].act()
-                if action_noise > 0:
-                    a[:3] = np.clip(a[:3] + rng.normal(0, action_noise, 3), -1, 1)
-                return a
-
-            def stop(_ep):
-                holder["done_for"] += holder["expert"].done
-                return holder["done_for"] > SETTLE_STEPS
-
-            ep = run_episode(env, act, ep_seed, on_reset=on_reset, stop_when=stop)
+            succeeded, data = attempts_runner.run(manifest["base_seed"] + manifest["attempts"])
             manifest["attempts"] += 1
-            manifest["successes"] += ep.succeeded
-            if ep.succeeded or keep_failures:
-                if samplers is None:
-                    samplers = default_samplers(spec, env.body_names, image_size)
-                flows = label_episode(ep.observations, samplers, tracker, rng)
-                write_episode(out / f"episode_{written:05d}.h5", episode_data(ep, spec, env.body_names, flows, kind, image_size))
+            manifest["successes"] += succeeded
+            if data is not None:
+                write_episode(out / f"episode_{written:05d}.h5", data)
                 written += 1
                 bar.update(1)
             manifest["written"] = written
@@ -130,6 +198,5 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
             _write_manifest(out, manifest)
     finally:
         bar.close()
-        env.close()
+        attempts_runner.close()
     return manifest
-
