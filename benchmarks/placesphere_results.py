@@ -128,6 +128,13 @@ EXT_CMD = ("cp -r runs/s3sweep/runs/place-sphere/hinflow_seed{s}/online runs/s5/
            "--episodes 50 --out runs/s5/ext/seed{s}/eval{steps}")
 
 
+def _ext_cmd(seed: int, steps: int) -> str:
+    cmd = EXT_CMD.format(s=seed, steps=steps)
+    if steps > 20000:  # later extensions resumed the same folder, continuing from the previous one's checkpoint
+        cmd = "(continuing runs/s5/ext/seed{s}/online after the 20000-step extension) ".format(s=seed) + cmd.split(" && ", 1)[1]
+    return cmd
+
+
 def _extended_runs() -> list[dict]:
     """Session 5: the sweep's three HinFlow online runs resumed from their 10k-step checkpoints and continued at
     utd 1; each extension's final policy evaluated on the 50 evaluation seeds (eval<steps>/)."""
@@ -142,7 +149,7 @@ def _extended_runs() -> list[dict]:
                         "seed": seed, "success_start": hist[0]["success_rate"], "success_end": hist[-1]["success_rate"],
                         "eval_episodes": 10, "final_eval": final["success_rate"], "final_eval_episodes": final["episodes"],
                         "env_steps": hist[-1]["env_steps"], "updates": hist[-1]["updates"], "history": hist,
-                        "wall_s": None, "command": EXT_CMD.format(s=seed, steps=steps)})
+                        "wall_s": None, "command": _ext_cmd(seed, steps)})
     return out
 
 

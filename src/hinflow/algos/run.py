@@ -87,8 +87,8 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     for kind, n in (("videos", b["videos"]), ("demos", b["demos"])):
         have = len(episode_files(data / kind)) if (data / kind).is_dir() else 0
         if have < n:
-            stage(f"collect {kind}", lambda kind=kind, n=n, have=have: collect(spec.name, n, kind, data / kind, resume=have > 0,
-                                                                                     workers=cfg.collect_workers))
+            stage(f"collect {kind}", lambda kind=kind, n=n, have=have: collect(
+                spec.name, n, kind, data / kind, resume=have > 0, workers=cfg.collect_workers))
     planner = planner_dir / "planner.pt"
     if get_method(cfg.method).use_flows and not planner.exists():
         stage("train planner", lambda: train_planner(TrainPlannerConfig(
