@@ -111,6 +111,12 @@ def main() -> None:
             e["setup"] = label
             new.append(e)
     new += _extended_runs()
+    f = RUNS / "s5" / "fresh" / "runs" / "place-sphere" / "hinflow_seed0" / "summary.json"
+    if f.exists():  # session 5: the CPU default from nothing (videos and planner collected and trained afresh)
+        e = _run_folder(f, "--root runs/s5/fresh (from nothing, git 3cada6e, alone on the machine until CI started "
+                           "during its final evaluation)")
+        e["method"] = "hinflow, hinflow run from nothing"
+        new.append(e)
     for r in new:
         if "setup" not in r:
             r["setup"] = "planner 12k updates, positions encoding" if "positions" in r["method"] else NEW
