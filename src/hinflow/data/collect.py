@@ -106,7 +106,7 @@ class _Attempts:
     """Expert attempts for seeds base, base+1, ... returned strictly in seed order. With workers > 1 they run in
     spawned processes (each with its own env), `workers + 1` seeds ahead of the one being written."""
 
-    def __init__(self, spec, kind, image_size, action_noise, keep_failures, workers: int):
+    def __init__(self, spec, kind, image_size, action_noise, keep_failures, workers: int, first_seed: int):
         self.spec, self.args, self.workers = spec, (kind, image_size, action_noise, keep_failures), workers
         if workers > 1:
             import multiprocessing as mp
@@ -115,7 +115,7 @@ class _Attempts:
 
             self.pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
                                             initargs=(spec.name, image_size))
-            self.pending, self.next_seed = deque(), None
+            self.pending, self.next_seed = deque(), first_seed
         else:
             from hinflow.envs import make_env
 
@@ -125,8 +125,6 @@ class _Attempts:
         kind, image_size, action_noise, keep_failures = self.args
         if self.workers <= 1:
             return _attempt(self.env, self.spec, kind, ep_seed, image_size, action_noise, keep_failures)
-        if self.next_seed is None:
-            self.next_seed = ep_seed
         while len(self.pending) < self.workers + 1:
             self.pending.append((self.next_seed, self.pool.submit(_worker_attempt, self.spec.name, kind, self.next_seed,
                                                                    image_size, action_noise, keep_failures)))
@@ -182,7 +180,8 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
     written = len(existing)
     if written >= episodes:
         return manifest
-    attempts_runner = _Attempts(spec, kind, image_size, action_noise, keep_failures, workers)
+    attempts_runner = _Attempts(spec, kind, image_size, action_noise, keep_failures, workers,
+                                first_seed=manifest["base_seed"] + manifest["attempts"])
     bar = tqdm(total=episodes, initial=written, desc=f"collect {kind} {spec.name}", unit="ep", disable=not progress)
     try:
         while written < episodes:
