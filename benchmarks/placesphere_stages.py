@@ -1,7 +1,7 @@
 """Where PlaceSphere evaluations fail: the furthest stage each episode reached, from the simulator's body poses.
 
-Runs each policy like `hinflow eval` (planner flows, no exploration noise, evaluation seeds 0..N-1, stopping at
-success) and classifies every episode by the furthest of: TCP within 2 cm of the sphere ("reached"), sphere
+Runs each policy through `hinflow eval`'s evaluation (planner flows, no exploration noise, evaluation seeds
+0..N-1, stopping at success) and classifies every episode by the furthest of: TCP within 2 cm of the sphere ("reached"), sphere
 lifted 3 cm above where it started ("lifted"), lifted sphere within 4 cm (xy) of the bin's centre ("over the
 bin"), success. Read only to diagnose; nothing here feeds training.
 Usage: python benchmarks/placesphere_stages.py --policies P [P ...] [--planner Q] [--episodes 20]
@@ -36,8 +36,7 @@ def furthest_stage(ep, body_names) -> tuple[str, dict]:
 def main() -> None:
     from hinflow.algos.bc import load_policy
     from hinflow.envs import make_env
-    from hinflow.envs.rollout import run_episode
-    from hinflow.eval.rollouts import build_actor
+    from hinflow.eval.rollouts import evaluate
 
     p = argparse.ArgumentParser()
     p.add_argument("--policies", type=Path, nargs="+", required=True)
@@ -48,18 +47,17 @@ def main() -> None:
     torch.set_num_threads(1)
     env, results = None, []
     for path in args.policies:
-        policy, ck = load_policy(path)
+        _, ck = load_policy(path)
         if ck["task"] != "maniskill/place-sphere":
             raise SystemExit(f"{path}: a {ck['task']} policy; this diagnosis reads PlaceSphere's bodies")
         env = env or make_env(ck["task"], image_size=ck["env_image_size"])
-        actor = build_actor(path, args.planner, env, np.random.default_rng(0), policy=policy, ckpt=ck)
         rows = []
-        for s in range(args.episodes):
-            actor.reset()
-            actor.rng = np.random.default_rng(s)
-            ep = run_episode(env, actor, s, stop_when=lambda e: e.success[-1])
+
+        def record(seed, ep, rows=rows):
             stage, extra = furthest_stage(ep, env.body_names)
-            rows.append({"seed": s, "stage": stage, "steps": len(ep), **extra})
+            rows.append({"seed": seed, "stage": stage, "steps": len(ep), **extra})
+
+        evaluate(path, args.planner, args.episodes, 0, None, videos=0, progress=False, env=env, on_episode=record)
         counts = {st: sum(r["stage"] == st for r in rows) for st in STAGES}
         print(path, counts)
         results.append({"policy": str(path), "episodes": args.episodes, "counts": counts, "per_episode": rows})

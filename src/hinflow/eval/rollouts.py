@@ -53,7 +53,10 @@ def flow_frames(observations, flows, scale: int = 4) -> list[np.ndarray]:
 
 
 def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, episodes: int = 50, seed: int = 0,
-             out: str | Path | None = None, videos: int = 2, progress: bool = True, env=None, actor=None) -> dict:
+             out: str | Path | None = None, videos: int = 2, progress: bool = True, env=None, actor=None,
+             on_episode=None) -> dict:
+    """Success over `episodes` seeds from `seed`, acting on planner flows without exploration noise and stopping at
+    success. `on_episode(seed, episode)`, if given, sees every finished episode (for diagnostics)."""
     from tqdm import tqdm
 
     from hinflow.envs import make_env
@@ -82,6 +85,8 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
         ep = run_episode(env, act, s, stop_when=lambda e: e.success[-1])
         first = int(np.argmax(ep.success)) + 1 if ep.succeeded else None
         rows.append({"seed": s, "success": int(ep.succeeded), "steps": len(ep), "first_success_step": first})
+        if on_episode is not None:
+            on_episode(s, ep)
         if out is not None and i < videos:
             write_video(out / f"rollout_seed{s}.mp4", flow_frames(ep.observations[: len(flows)], flows))
     if own_env:
