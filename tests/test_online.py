@@ -146,3 +146,26 @@ def test_sigkill_then_resume_restores_checkpoint_state(tiny_pipeline, tmp_path):
     exported, _ = load_policy(out / "policy.pt")
     for k, v in exported.state_dict().items():
         torch.testing.assert_close(v, after["policy"][k], rtol=0, atol=0)
+
+
+@pytest.mark.sim
+def test_weight_average_acts_is_exported_and_resumes(tiny_pipeline, tmp_path):
+    """With --ema-decay the averaged weights are what the run saves as its policy, and resuming keeps them."""
+    from hinflow.algos.bc import load_policy
+    from hinflow.algos.hinflow import online
+
+    out = tmp_path / "run"
+    online(_online_cfg(tiny_pipeline, out, ema_decay=0.9))
+    ck = torch.load(out / "checkpoint.pt", weights_only=False)
+    assert ck["state"]["updates"] == 20 and int(ck["ema"]["n_averaged"]) == 20
+    raw, avg = ck["policy"], ck["acting_policy"]
+    assert any(not torch.equal(raw[k], avg[k]) for k in raw if raw[k].is_floating_point())
+    exported, _ = load_policy(out / "policy.pt")
+    for k, v in exported.state_dict().items():
+        torch.testing.assert_close(v, avg[k], rtol=0, atol=0)
+
+    cfg = _online_cfg(tiny_pipeline, out, ema_decay=0.9, resume=True)  # nothing left to run: state as saved
+    online(cfg)
+    after = torch.load(out / "checkpoint.pt", weights_only=False)
+    for k, v in avg.items():
+        torch.testing.assert_close(after["acting_policy"][k], v, rtol=0, atol=0)

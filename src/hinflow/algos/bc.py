@@ -75,8 +75,10 @@ def augment_policy_batch(batch: dict, cfg: AugmentConfig, gen: torch.Generator) 
     return dict(batch, images=torch.stack(views, 1), flows=flows)
 
 
-def train_steps(policy, opt, sched, batches, cfg_aug, gen, grad_clip, log=None, log_every=50, step0=0, bar=None):
-    """The update loop shared by pretraining and the online phase. Returns the last loss."""
+def train_steps(policy, opt, sched, batches, cfg_aug, gen, grad_clip, log=None, log_every=50, step0=0, bar=None,
+                ema=None):
+    """The update loop shared by pretraining and the online phase. Returns the last loss.
+    `ema`: a torch.optim.swa_utils.AveragedModel of `policy`, updated after every optimizer step."""
     loss = None
     for i, batch in enumerate(batches, start=1):
         batch = augment_policy_batch(batch, cfg_aug, gen)
@@ -85,6 +87,8 @@ def train_steps(policy, opt, sched, batches, cfg_aug, gen, grad_clip, log=None, 
         loss.backward()
         torch.nn.utils.clip_grad_norm_(policy.parameters(), grad_clip)
         opt.step()
+        if ema is not None:
+            ema.update_parameters(policy)
         if sched is not None:
             sched.step()
         step = step0 + i

@@ -7,7 +7,8 @@
 No reward and no success value reaches the learner: episodes run to the task horizon, the rollout files carry
 no success, and success is read only by the evaluation every `eval_every` env steps.
 
-The online-trained policy is written to <out>/policy.pt at the end (an ordinary policy checkpoint).
+The online-trained policy is written to <out>/policy.pt at the end (an ordinary policy checkpoint); with
+`ema_decay` > 0 that is the weight average, which is also the policy that acts and is evaluated.
 Resumable: every finished episode is written to <out>/buffer/ as an episode file, and a checkpoint (policy,
 optimizer, counters, RNG states, the list of buffer files) is written atomically every `checkpoint_every`
 episodes. `resume=True` restores the checkpoint and drops episodes written after it.
@@ -36,6 +37,10 @@ class OnlineConfig:
     utd: float = 0.5  # policy updates per env step (paper: 1)
     batch_size: int = 32  # paper: 64
     lr: float = 2e-4
+    # Exponential moving average of the weights (decay per update; 0 = off). The averaged policy is the one that
+    # acts online, is evaluated and is exported, so a single update's swing does not decide what is measured.
+    # Not in the paper.
+    ema_decay: float = 0.0
     weight_decay: float = 1e-4
     grad_clip: float = 100.0
     noise_std: float = 0.1  # Gaussian exploration noise on every action dimension (paper: 0.1)
@@ -123,7 +128,7 @@ def export_policy(online_ckpt: Path, dest: Path) -> Path:
 
     ck = load_checkpoint(online_ckpt, "online")
     return save_checkpoint(dest, {"kind": "policy", "method": ck["method"], "config": ck["policy_config"],
-                                  "state_dict": ck["policy"], "task": ck["task"], "task_id": ck["task_id"],
+                                  "state_dict": ck.get("acting_policy") or ck["policy"], "task": ck["task"], "task_id": ck["task_id"],
                                   "env_image_size": ck["env_image_size"], "planner": ck["planner"]})
 
 
@@ -153,6 +158,12 @@ def online(cfg: OnlineConfig) -> dict:
     # -- setup: pretrained policy, frozen planner, env, relabelling, buffer with the demos -----------
     policy, pre = load_policy(cfg.policy)
     pcfg = policy.cfg
+    ema = None
+    if cfg.ema_decay > 0:
+        from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+
+        ema = AveragedModel(policy, multi_avg_fn=get_ema_multi_avg_fn(cfg.ema_decay), use_buffers=True)
+    acting = policy if ema is None else ema.module  # the weights that act, are evaluated and exported
     spec = get_task(pre["task"])
     sticky = spec.sticky_gripper if cfg.sticky_gripper is None else cfg.sticky_gripper
     env = make_env(spec.name, image_size=pre["env_image_size"])
@@ -161,10 +172,10 @@ def online(cfg: OnlineConfig) -> dict:
     torch.manual_seed(cfg.seed)
     actor = None  # acts here only without env workers (they build their own)
     if cfg.env_workers == 0:
-        actor = build_actor(cfg.policy, cfg.planner, env, rng, cfg.noise_std, policy=policy, ckpt=pre,
+        actor = build_actor(cfg.policy, cfg.planner, env, rng, cfg.noise_std, policy=acting, ckpt=pre,
                             gripper_flip_prob=cfg.gripper_flip_prob, gripper_hold=cfg.gripper_hold,
                             sticky_gripper=sticky)
-    eval_actor = build_actor(cfg.policy, cfg.planner, env, np.random.default_rng(0), 0.0, policy=policy, ckpt=pre)
+    eval_actor = build_actor(cfg.policy, cfg.planner, env, np.random.default_rng(0), 0.0, policy=acting, ckpt=pre)
     workers = None
     if cfg.env_workers > 0:
         from hinflow.algos.rollout_workers import RolloutWorkers
@@ -186,6 +197,8 @@ def online(cfg: OnlineConfig) -> dict:
         ck = load_checkpoint(ckpt_path, "online")
         policy.load_state_dict(ck["policy"])
         opt.load_state_dict(ck["optimizer"])
+        if ema is not None:
+            ema.load_state_dict(ck["ema"])
         state = ck["state"]
         _set_rng_state(ck["rng"], rng, gen)
         buffer.rng.bit_generator.state = ck["buffer_rng"]
@@ -198,13 +211,15 @@ def online(cfg: OnlineConfig) -> dict:
 
     def save():
         save_checkpoint(ckpt_path, {"kind": "online", "policy": policy.state_dict(), "optimizer": opt.state_dict(),
+                                    "ema": None if ema is None else ema.state_dict(),
+                                    "acting_policy": None if ema is None else ema.module.state_dict(),
                                     "state": state, "rng": _rng_state(rng, gen), "buffer_rng": buffer.rng.bit_generator.state,
                                     "policy_config": asdict(pcfg), "method": pre["method"], "task": spec.name,
                                     "task_id": pre["task_id"], "env_image_size": pre["env_image_size"],
                                     "planner": str(cfg.planner or pre.get("planner")), "config": json.loads(json.dumps(asdict(cfg), default=str))})
 
     def run_eval():
-        policy.eval()
+        acting.eval()
         res = evaluate(None, None, cfg.eval_episodes, EVAL_SEED0, None, 0, progress=False, env=env, actor=eval_actor)
         policy.train()
         state["history"].append({"env_steps": state["env_steps"], "updates": state["updates"], **res})
@@ -228,12 +243,12 @@ def online(cfg: OnlineConfig) -> dict:
             # 1. roll out the hierarchical policy with exploration noise, to the horizon (here or in a worker)
             t = time.perf_counter()
             if workers is None:
-                policy.eval()
+                acting.eval()
                 actor.reset()
                 ep = run_episode(env, actor, online_seed(cfg.seed, state["episodes"]), cfg.episode_steps)
                 policy.train()
             else:
-                ep = workers.next(state["episodes"], policy)
+                ep = workers.next(state["episodes"], acting)
             timing["act_env_s"] += time.perf_counter() - t
 
             # 2. hindsight relabelling: the flows this episode actually achieved
@@ -254,7 +269,8 @@ def online(cfg: OnlineConfig) -> dict:
             t = time.perf_counter()
             if state["env_steps"] >= cfg.seed_steps:
                 n = int(round(cfg.utd * len(ep)))
-                loss = train_steps(policy, opt, None, buffer.batches(n, cfg.batch_size), cfg.augment, gen, cfg.grad_clip)
+                loss = train_steps(policy, opt, None, buffer.batches(n, cfg.batch_size), cfg.augment, gen, cfg.grad_clip,
+                                   ema=ema)
                 state["updates"] += n
                 if loss is not None:
                     log.scalars({"action_mse": loss.item()}, state["env_steps"], "losses/")
