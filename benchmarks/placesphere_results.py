@@ -117,6 +117,7 @@ def main() -> None:
                            "during its final evaluation)")
         e["method"] = "hinflow, hinflow run from nothing"
         new.append(e)
+    new += _session6_variants()
     for r in new:
         if "setup" not in r:
             r["setup"] = "planner 12k updates, positions encoding" if "positions" in r["method"] else NEW
@@ -156,6 +157,37 @@ def _extended_runs() -> list[dict]:
                         "eval_episodes": 10, "final_eval": final["success_rate"], "final_eval_episodes": final["episodes"],
                         "env_steps": hist[-1]["env_steps"], "updates": hist[-1]["updates"], "history": hist,
                         "wall_s": None, "command": _ext_cmd(seed, steps)})
+    return out
+
+
+S6_VARIANTS = {  # folder under runs/s6 -> the flags runs/s6/variant.sh added to the CPU-default online phase
+    "ema_lr5e-4": "--lr 5e-4 --ema-decay 0.999",
+    "ema_lr2e-4": "--lr 2e-4 --ema-decay 0.999",
+    "ema_lr5e-4_seed4000": "--lr 5e-4 --ema-decay 0.999 --seed-steps 4000 --utd 0.84",
+}
+S6_CMD = ("hinflow online --policy runs/s3sweep/runs/place-sphere/hinflow_seed{s}/pretrain/policy.pt --planner "
+          "runs/s3/planner_12k/planner.pt --demos runs/data/place-sphere/demos --out runs/s6/{v}/seed{s} --env-steps 10000 "
+          "--utd 0.5 --eval-every 5000 --eval-episodes 10 --seed {s} --threads 1 {flags} && hinflow eval --policy "
+          "runs/s6/{v}/seed{s}/policy.pt --planner runs/s3/planner_12k/planner.pt --episodes 50 --out runs/s6/{v}/seed{s}/eval50")
+
+
+def _session6_variants() -> list[dict]:
+    """Session 6: the CPU-default online phase (10k env steps) from the sweep's pretrained policies, with a weight
+    EMA and other learning rates / seed steps; three runs at a time on the 2 cores (runs/s6/variant.sh)."""
+    out = []
+    for v, flags in S6_VARIANTS.items():
+        for seed in range(3):
+            d = RUNS / "s6" / v / f"seed{seed}"
+            if not (d / "eval50" / "summary.json").exists():
+                continue
+            on = json.loads((d / "summary.json").read_text())
+            final = json.loads((d / "eval50" / "summary.json").read_text())
+            hist = on["history"]
+            out.append({"method": f"hinflow, online {flags}", "seed": seed, "success_start": hist[0]["success_rate"],
+                        "success_end": hist[-1]["success_rate"], "eval_episodes": 10, "final_eval": final["success_rate"],
+                        "final_eval_episodes": final["episodes"], "env_steps": on["env_steps"], "updates": on["updates"],
+                        "history": hist, "wall_s": None, "timing": on["timing"],
+                        "command": S6_CMD.format(s=seed, v=v, flags=flags)})
     return out
 
 
