@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from hinflow.data.replay import ReplayBuffer
+from hinflow.errors import HinflowError
 from test_data_format import _episode
 
 
@@ -169,3 +170,13 @@ def test_weight_average_acts_is_exported_and_resumes(tiny_pipeline, tmp_path):
     after = torch.load(out / "checkpoint.pt", weights_only=False)
     for k, v in avg.items():
         torch.testing.assert_close(after["acting_policy"][k], v, rtol=0, atol=0)
+
+    # a run started without the average, resumed with it: the average starts from the resumed weights
+    plain = tmp_path / "plain"
+    online(_online_cfg(tiny_pipeline, plain))
+    online(_online_cfg(tiny_pipeline, plain, ema_decay=0.9, resume=True))
+    ck = torch.load(plain / "checkpoint.pt", weights_only=False)
+    for k, v in ck["policy"].items():
+        torch.testing.assert_close(ck["acting_policy"][k], v, rtol=0, atol=0)
+    with pytest.raises(HinflowError, match="ema-decay"):
+        online(_online_cfg(tiny_pipeline, tmp_path / "bad", ema_decay=1.0))

@@ -158,6 +158,8 @@ def online(cfg: OnlineConfig) -> dict:
     # -- setup: pretrained policy, frozen planner, env, relabelling, buffer with the demos -----------
     policy, pre = load_policy(cfg.policy)
     pcfg = policy.cfg
+    if not 0 <= cfg.ema_decay < 1:
+        raise HinflowError(f"--ema-decay must be in [0, 1) (0 = off), not {cfg.ema_decay}")
     ema = None
     if cfg.ema_decay > 0:
         from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
@@ -197,8 +199,10 @@ def online(cfg: OnlineConfig) -> dict:
         ck = load_checkpoint(ckpt_path, "online")
         policy.load_state_dict(ck["policy"])
         opt.load_state_dict(ck["optimizer"])
-        if ema is not None:
+        if ema is not None and ck.get("ema") is not None:
             ema.load_state_dict(ck["ema"])
+        elif ema is not None:  # a run started without --ema-decay: average from the resumed weights on
+            ema.module.load_state_dict(ck["policy"])
         state = ck["state"]
         _set_rng_state(ck["rng"], rng, gen)
         buffer.rng.bit_generator.state = ck["buffer_rng"]
