@@ -173,7 +173,7 @@ S6_CMD = ("hinflow online --policy runs/s3sweep/runs/place-sphere/hinflow_seed{s
 
 def _session6_variants() -> list[dict]:
     """Session 6: the CPU-default online phase (10k env steps) from the sweep's pretrained policies, with a weight
-    EMA and other learning rates / seed steps; three runs at a time on the 2 cores (runs/s6/variant.sh)."""
+    EMA and other learning rates / seed steps; three or six runs at a time on the 2 cores (runs/s6/ema.sh, variant.sh)."""
     out = []
     for v, flags in S6_VARIANTS.items():
         for seed in range(3):
