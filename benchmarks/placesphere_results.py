@@ -164,11 +164,20 @@ S6_VARIANTS = {  # folder under runs/s6 -> the flags runs/s6/variant.sh added to
     "ema_lr5e-4": "--lr 5e-4 --ema-decay 0.999",
     "ema_lr2e-4": "--lr 2e-4 --ema-decay 0.999",
     "ema_lr5e-4_seed4000": "--lr 5e-4 --ema-decay 0.999 --seed-steps 4000 --utd 0.84",
+    "ema_lr2e-4_20k": "--lr 2e-4 --ema-decay 0.999, continued to 20000 env steps",
 }
 S6_CMD = ("hinflow online --policy runs/s3sweep/runs/place-sphere/hinflow_seed{s}/pretrain/policy.pt --planner "
           "runs/s3/planner_12k/planner.pt --demos runs/data/place-sphere/demos --out runs/s6/{v}/seed{s} --env-steps 10000 "
           "--utd 0.5 --eval-every 5000 --eval-episodes 10 --seed {s} --threads 1 {flags} && hinflow eval --policy "
           "runs/s6/{v}/seed{s}/policy.pt --planner runs/s3/planner_12k/planner.pt --episodes 50 --out runs/s6/{v}/seed{s}/eval50")
+
+
+def _s6_cmd(v: str, seed: int, flags: str) -> str:
+    if v.endswith("_20k"):  # runs/s6/extend20k.sh: a copy of the 10k run, resumed
+        return (f"cp -r runs/s6/ema_lr2e-4/seed{seed} runs/s6/{v}/seed{seed} && rm -rf runs/s6/{v}/seed{seed}/eval50 && "
+                + S6_CMD.format(s=seed, v=v, flags="--lr 2e-4 --ema-decay 0.999 --resume").replace(
+                    "--env-steps 10000", "--env-steps 20000"))
+    return S6_CMD.format(s=seed, v=v, flags=flags)
 
 
 def _session6_variants() -> list[dict]:
@@ -187,7 +196,7 @@ def _session6_variants() -> list[dict]:
                         "success_end": hist[-1]["success_rate"], "eval_episodes": 10, "final_eval": final["success_rate"],
                         "final_eval_episodes": final["episodes"], "env_steps": on["env_steps"], "updates": on["updates"],
                         "history": hist, "wall_s": None, "timing": on["timing"],
-                        "command": S6_CMD.format(s=seed, v=v, flags=flags)})
+                        "command": _s6_cmd(v, seed, flags)})
     return out
 
 
