@@ -160,31 +160,36 @@ def _extended_runs() -> list[dict]:
     return out
 
 
-S6_VARIANTS = {  # folder under runs/s6 -> the flags runs/s6/variant.sh added to the CPU-default online phase
-    "ema_lr5e-4": "--lr 5e-4 --ema-decay 0.999",
-    "ema_lr2e-4": "--lr 2e-4 --ema-decay 0.999",
-    "ema_lr5e-4_seed4000": "--lr 5e-4 --ema-decay 0.999 --seed-steps 4000 --utd 0.84",
-    "ema_lr2e-4_20k": "--lr 2e-4 --ema-decay 0.999, continued to 20000 env steps",
+# folder under runs/s6 -> (method label's suffix, flags added to the CPU-default online phase, env steps,
+# the 10k folder it was copied from and resumed, or None)
+S6_VARIANTS = {
+    "ema_lr5e-4": ("--lr 5e-4 --ema-decay 0.999", "--lr 5e-4 --ema-decay 0.999", 10000, None),
+    "ema_lr2e-4": ("--lr 2e-4 --ema-decay 0.999", "--lr 2e-4 --ema-decay 0.999", 10000, None),
+    "ema_lr5e-4_seed4000": ("--lr 5e-4 --ema-decay 0.999 --seed-steps 4000 --utd 0.84",
+                            "--lr 5e-4 --ema-decay 0.999 --seed-steps 4000 --utd 0.84", 10000, None),
+    "ema_lr2e-4_20k": ("--lr 2e-4 --ema-decay 0.999, continued to 20000 env steps",
+                       "--lr 2e-4 --ema-decay 0.999 --resume", 20000, "ema_lr2e-4"),  # runs/s6/extend20k.sh
 }
 S6_CMD = ("hinflow online --policy runs/s3sweep/runs/place-sphere/hinflow_seed{s}/pretrain/policy.pt --planner "
-          "runs/s3/planner_12k/planner.pt --demos runs/data/place-sphere/demos --out runs/s6/{v}/seed{s} --env-steps 10000 "
+          "runs/s3/planner_12k/planner.pt --demos runs/data/place-sphere/demos --out runs/s6/{v}/seed{s} --env-steps {steps} "
           "--utd 0.5 --eval-every 5000 --eval-episodes 10 --seed {s} --threads 1 {flags} && hinflow eval --policy "
           "runs/s6/{v}/seed{s}/policy.pt --planner runs/s3/planner_12k/planner.pt --episodes 50 --out runs/s6/{v}/seed{s}/eval50")
 
 
-def _s6_cmd(v: str, seed: int, flags: str) -> str:
-    if v.endswith("_20k"):  # runs/s6/extend20k.sh: a copy of the 10k run, resumed
-        return (f"cp -r runs/s6/ema_lr2e-4/seed{seed} runs/s6/{v}/seed{seed} && rm -rf runs/s6/{v}/seed{seed}/eval50 && "
-                + S6_CMD.format(s=seed, v=v, flags="--lr 2e-4 --ema-decay 0.999 --resume").replace(
-                    "--env-steps 10000", "--env-steps 20000"))
-    return S6_CMD.format(s=seed, v=v, flags=flags)
+def _s6_cmd(v: str, seed: int) -> str:
+    _, flags, steps, copied_from = S6_VARIANTS[v]
+    cmd = S6_CMD.format(s=seed, v=v, flags=flags, steps=steps)
+    if copied_from is None:
+        return cmd
+    return (f"cp -r runs/s6/{copied_from}/seed{seed} runs/s6/{v}/seed{seed} && rm -rf runs/s6/{v}/seed{seed}/eval50 && "
+            + cmd)
 
 
 def _session6_variants() -> list[dict]:
     """Session 6: the CPU-default online phase (10k env steps) from the sweep's pretrained policies, with a weight
     EMA and other learning rates / seed steps; three or six runs at a time on the 2 cores (runs/s6/ema.sh, variant.sh)."""
     out = []
-    for v, flags in S6_VARIANTS.items():
+    for v, (label, *_) in S6_VARIANTS.items():
         for seed in range(3):
             d = RUNS / "s6" / v / f"seed{seed}"
             if not (d / "eval50" / "summary.json").exists():
@@ -192,11 +197,11 @@ def _session6_variants() -> list[dict]:
             on = json.loads((d / "summary.json").read_text())
             final = json.loads((d / "eval50" / "summary.json").read_text())
             hist = on["history"]
-            out.append({"method": f"hinflow, online {flags}", "seed": seed, "success_start": hist[0]["success_rate"],
+            out.append({"method": f"hinflow, online {label}", "seed": seed, "success_start": hist[0]["success_rate"],
                         "success_end": hist[-1]["success_rate"], "eval_episodes": 10, "final_eval": final["success_rate"],
                         "final_eval_episodes": final["episodes"], "env_steps": on["env_steps"], "updates": on["updates"],
                         "history": hist, "wall_s": None, "timing": on["timing"],
-                        "command": _s6_cmd(v, seed, flags)})
+                        "command": _s6_cmd(v, seed)})
     return out
 
 
