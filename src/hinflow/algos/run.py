@@ -36,7 +36,9 @@ class RunConfig:
     tracker: TrackerName = "gt"  # relabels online rollouts (the planner's videos are labelled in simulation)
     tracker_checkpoint: Path | None = None
     flow_len: int | None = None  # future flow steps the policy reads (default: the method's)
-    env_workers: int = 0  # HinFlow online: episodes stepped in worker processes while the learner updates
+    ema_decay: float | None = None  # HinFlow online: weight average that acts, is evaluated and exported
+    env_workers: int | None = None  # HinFlow online: episodes stepped in worker processes while the learner updates
+    eval_workers: int = 2  # processes for the final evaluation (one per core here)
     collect_workers: int = 2  # expert processes collecting a task's videos and demos (one per core here)
     tag: str = ""  # appended to the run folder name (sweeps over config fields)
     threads: int = 2
@@ -45,12 +47,14 @@ class RunConfig:
 
 PRESETS = {
     # CPU default, sized by measurement for this 2-core machine (see README "Budgets").
-    "default": dict(videos=300, demos=5, planner_steps=12_000, pretrain_steps=3000, online_steps=10_000, utd=0.5,
-                    eval_episodes=50, online_eval_every=2500),
+    # 20,000 online steps with the EMA are what ends clearly above the pretrained start (README, session 6);
+    # one env worker process makes them fit the hour.
+    "default": dict(videos=300, demos=5, planner_steps=12_000, pretrain_steps=3000, online_steps=20_000, utd=0.5,
+                    ema_decay=0.999, env_workers=1, eval_episodes=50, online_eval_every=5000),
     "demo": dict(videos=20, demos=5, planner_steps=300, pretrain_steps=600, online_steps=1500, utd=0.5,
-                 eval_episodes=10, online_eval_every=750),
+                 ema_decay=0.999, env_workers=1, eval_episodes=10, online_eval_every=750),
     "tiny": dict(videos=2, demos=2, planner_steps=5, pretrain_steps=5, online_steps=40, utd=0.5,
-                 eval_episodes=1, online_eval_every=20),
+                 ema_decay=0.0, env_workers=0, eval_episodes=1, online_eval_every=20),
 }
 
 
@@ -140,14 +144,17 @@ def run(cfg: RunConfig) -> dict:
     if method.pipeline == "hinflow":
         ocfg = OnlineConfig(policy=policy, planner=planner, demos=data / "demos", out=out / "online",
                             env_steps=b["online_steps"], utd=b["utd"], eval_every=b["online_eval_every"],
-                            seed=cfg.seed, threads=cfg.threads, tracker=cfg.tracker,
-                            tracker_checkpoint=cfg.tracker_checkpoint, env_workers=cfg.env_workers,
+                            seed=cfg.seed, threads=max(1, cfg.threads - b["env_workers"]),  # a worker takes a core
+                            tracker=cfg.tracker,
+                            tracker_checkpoint=cfg.tracker_checkpoint, env_workers=b["env_workers"],
+                            ema_decay=b["ema_decay"],
                             resume=(out / "online" / "checkpoint.pt").exists())
         res = stage("online", lambda: online(ocfg))
         summary["online"] = {k: res[k] for k in ("success_start", "success_end", "env_steps", "updates", "history")}
         final_policy = out / "online" / "policy.pt"
     ev = stage("evaluate", lambda: evaluate(final_policy, planner if method.use_flows else None,
-                                            b["eval_episodes"], 0, out / "eval", videos=2))
+                                            b["eval_episodes"], 0, out / "eval", videos=2,
+                                            workers=cfg.eval_workers))
     summary["eval"] = ev
     summary["stage_s"] = times
     summary["wall_s"] = sum(times.values())

@@ -82,6 +82,7 @@ def sweep_configs(cfg: SweepConfig, threads: int) -> list[RunConfig]:
     runs = []
     for task, method, seed, point in itertools.product(cfg.tasks, cfg.methods, cfg.seeds, parse_grid(cfg.grid)):
         rc = RunConfig(task=task, method=method, seed=seed, root=cfg.root, preset=cfg.preset, threads=threads,
+                       eval_workers=threads,  # runs already share the cores
                        tag="_".join(f"{k.split('.')[-1]}={v}" for k, v in point.items()))
         for k, v in point.items():
             rc = set_field(rc, k, v)

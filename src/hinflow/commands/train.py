@@ -49,11 +49,13 @@ class Eval:
     seed: int = 0
     out: Path = Path("runs/eval")
     videos: int = 2
+    workers: int = 0  # >1: episodes spread over this many processes (one per core)
 
     def run(self) -> None:
         from hinflow.eval.rollouts import evaluate
 
-        print(json.dumps(evaluate(self.policy, self.planner, self.episodes, self.seed, self.out, self.videos), indent=2))
+        print(json.dumps(evaluate(self.policy, self.planner, self.episodes, self.seed, self.out, self.videos,
+                                  workers=self.workers), indent=2))
 
 
 @dataclass

@@ -52,50 +52,89 @@ def flow_frames(observations, flows, scale: int = 4) -> list[np.ndarray]:
     return frames
 
 
-def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, episodes: int = 50, seed: int = 0,
-             out: str | Path | None = None, videos: int = 2, progress: bool = True, env=None, actor=None,
-             on_episode=None) -> dict:
-    """Success over `episodes` seeds from `seed`, acting on planner flows without exploration noise and stopping at
-    success. `on_episode(seed, episode)`, if given, sees every finished episode (for diagnostics)."""
-    from tqdm import tqdm
-
-    from hinflow.envs import make_env
+def _eval_episode(env, actor, s: int, out: Path | None, video: bool, on_episode=None) -> dict:
+    """One evaluation episode on seed `s` (its own query sampling stream, so it does not depend on the others)."""
     from hinflow.envs.rollout import run_episode
     from hinflow.viz import write_video
 
-    own_env = env is None
-    if actor is None:
-        policy, ckpt = load_policy(policy_path)
-        if env is None:
-            env = make_env(ckpt["task"], image_size=ckpt["env_image_size"])
-        actor = build_actor(policy_path, planner_path, env, np.random.default_rng(seed), policy=policy, ckpt=ckpt)
+    actor.reset()
+    actor.rng = np.random.default_rng(s)
+    flows = []
+
+    def act(obs):
+        a = actor(obs)
+        flows.append(actor.last_flows)
+        return a
+
+    ep = run_episode(env, act, s, stop_when=lambda e: e.success[-1])
+    first = int(np.argmax(ep.success)) + 1 if ep.succeeded else None
+    if on_episode is not None:
+        on_episode(s, ep)
+    if out is not None and video:
+        write_video(out / f"rollout_seed{s}.mp4", flow_frames(ep.observations[: len(flows)], flows))
+    return {"seed": s, "success": int(ep.succeeded), "steps": len(ep), "first_success_step": first}
+
+
+_EVAL_WORKER: dict = {}  # per evaluation worker process: env, actor
+
+
+def _init_eval_worker(policy_path: str, planner_path: str | None) -> None:
+    import torch
+
+    from hinflow.envs import make_env
+
+    torch.set_num_threads(1)
+    policy, ckpt = load_policy(policy_path)
+    env = make_env(ckpt["task"], image_size=ckpt["env_image_size"])
+    _EVAL_WORKER.update(env=env, actor=build_actor(policy_path, planner_path, env, np.random.default_rng(0),
+                                                   policy=policy, ckpt=ckpt))
+
+
+def _eval_in_worker(s: int, out: str | None, video: bool) -> dict:
+    return _eval_episode(_EVAL_WORKER["env"], _EVAL_WORKER["actor"], s, out and Path(out), video)
+
+
+def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, episodes: int = 50, seed: int = 0,
+             out: str | Path | None = None, videos: int = 2, progress: bool = True, env=None, actor=None,
+             on_episode=None, workers: int = 0) -> dict:
+    """Success over `episodes` seeds from `seed`, acting on planner flows without exploration noise and stopping at
+    success. `on_episode(seed, episode)`, if given, sees every finished episode (for diagnostics). `workers` > 1
+    spreads the episodes over that many processes (each episode depends only on its seed, so the rows are the
+    same up to float rounding of the other process's thread count)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from tqdm import tqdm
+
+    from hinflow.envs import make_env
+
     out = Path(out) if out else None
-    rows = []
-    for i in tqdm(range(episodes), desc="eval", unit="ep", disable=not progress):
-        s = seed + i
-        actor.reset()
-        actor.rng = np.random.default_rng(s)
-        flows = []
-
-        def act(obs):
-            a = actor(obs)
-            flows.append(actor.last_flows)
-            return a
-
-        ep = run_episode(env, act, s, stop_when=lambda e: e.success[-1])
-        first = int(np.argmax(ep.success)) + 1 if ep.succeeded else None
-        rows.append({"seed": s, "success": int(ep.succeeded), "steps": len(ep), "first_success_step": first})
-        if on_episode is not None:
-            on_episode(s, ep)
-        if out is not None and i < videos:
-            write_video(out / f"rollout_seed{s}.mp4", flow_frames(ep.observations[: len(flows)], flows))
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    seeds = [seed + i for i in range(episodes)]
+    own_env = False
+    if workers > 1 and env is None and actor is None and on_episode is None:
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_eval_worker,
+                                 initargs=(str(policy_path), planner_path and str(planner_path))) as pool:
+            futs = [pool.submit(_eval_in_worker, s, out and str(out), i < videos) for i, s in enumerate(seeds)]
+            for f in tqdm(as_completed(futs), total=episodes, desc="eval", unit="ep", disable=not progress):
+                f.result()  # a failed episode stops the evaluation here, with its error
+            rows = [f.result() for f in futs]
+    else:
+        own_env = env is None
+        if actor is None:
+            policy, ckpt = load_policy(policy_path)
+            if env is None:
+                env = make_env(ckpt["task"], image_size=ckpt["env_image_size"])
+            actor = build_actor(policy_path, planner_path, env, np.random.default_rng(seed), policy=policy, ckpt=ckpt)
+        rows = [_eval_episode(env, actor, s, out, i < videos, on_episode)
+                for i, s in enumerate(tqdm(seeds, desc="eval", unit="ep", disable=not progress))]
     if own_env:
         env.close()
     summary = {"episodes": episodes, "seeds": f"{seed}..{seed + episodes - 1}",
                "success_rate": float(np.mean([r["success"] for r in rows])),
                "mean_steps": float(np.mean([r["steps"] for r in rows]))}
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
         with open(out / "episodes.csv", "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
             w.writeheader()
