@@ -118,6 +118,7 @@ def main() -> None:
         e["method"] = "hinflow, hinflow run from nothing"
         new.append(e)
     new += _session6_variants()
+    new += _session7_default()
     for r in new:
         if "setup" not in r:
             r["setup"] = "planner 12k updates, positions encoding" if "positions" in r["method"] else NEW
@@ -202,6 +203,26 @@ def _session6_variants() -> list[dict]:
                         "final_eval_episodes": final["episodes"], "env_steps": on["env_steps"], "updates": on["updates"],
                         "history": hist, "wall_s": None, "timing": on["timing"],
                         "command": _s6_cmd(v, seed)})
+    return out
+
+
+def _session7_default() -> list[dict]:
+    """Session 7: `hinflow run` with the new CPU default (20k online steps, EMA 0.999, one env worker): seed 0 from
+    nothing, alone on the machine (runs/s7/fresh.sh); seeds 1 and 2 two at a time with the task's videos, demos
+    and 12k planner linked in (runs/s7/shared.sh)."""
+    out = []
+    f = RUNS / "s7" / "fresh" / "runs" / "place-sphere" / "hinflow_seed0" / "summary.json"
+    if f.exists():
+        e = _run_folder(f, "--root runs/s7/fresh (from nothing, git 947bffc, alone on the machine)")
+        e["method"] = "hinflow, CPU default (session 7), hinflow run from nothing"
+        out.append(e)
+    for seed in (1, 2):
+        f = RUNS / "s7" / "shared" / "runs" / "place-sphere" / f"hinflow_seed{seed}" / "summary.json"
+        if f.exists():
+            e = _run_folder(f, "--root runs/s7/shared --threads 1 --eval-workers 1 (videos, demos and 12k planner "
+                               "linked in; two seeds at a time, git 947bffc)")
+            e["method"] = "hinflow, CPU default (session 7)"
+            out.append(e)
     return out
 
 

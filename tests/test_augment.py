@@ -70,3 +70,16 @@ def test_flow_noise_leaves_query_points_and_has_the_requested_spread():
     batch = {"images": torch.zeros(64, 2, 2, 3, 16, 16, dtype=torch.uint8), "flows": flows}
     off = augment_policy_batch(batch, AugmentConfig(augment=False, flow_noise_px=4.0), torch.Generator())
     torch.testing.assert_close(off["flows"], flows)
+
+
+def test_colour_jitter_equals_the_three_steps_applied_one_by_one():
+    """The fused channel mix is brightness, then contrast about the frame's mean, then saturation about grey."""
+    x = torch.rand(5, 2, 3, 8, 8)
+    f = 1 + (torch.rand(5, 3) * 2 - 1) * 0.3
+    shape = (5, 1, 1, 1, 1)
+    ref = x * f[:, 0].reshape(shape)
+    mean = ref.mean(dim=(-1, -2, -3), keepdim=True)
+    ref = (ref - mean) * f[:, 1].reshape(shape) + mean
+    grey = 0.299 * ref[..., 0:1, :, :] + 0.587 * ref[..., 1:2, :, :] + 0.114 * ref[..., 2:3, :, :]
+    ref = ((ref - grey) * f[:, 2].reshape(shape) + grey).clamp(0, 1)
+    torch.testing.assert_close(colour_jitter(x, f), ref, rtol=0, atol=1e-6)

@@ -153,13 +153,14 @@ def test_sigkill_then_resume_restores_checkpoint_state(tiny_pipeline, tmp_path):
 def test_weight_average_acts_is_exported_and_resumes(tiny_pipeline, tmp_path):
     """With --ema-decay the averaged weights are what the run saves as its policy, and resuming keeps them."""
     from hinflow.algos.bc import load_policy
-    from hinflow.algos.hinflow import online
+    from hinflow.algos.hinflow import acting_weights, online
 
     out = tmp_path / "run"
     online(_online_cfg(tiny_pipeline, out, ema_decay=0.9))
     ck = torch.load(out / "checkpoint.pt", weights_only=False)
     assert ck["state"]["updates"] == 20 and int(ck["ema"]["n_averaged"]) == 20
-    raw, avg = ck["policy"], ck["acting_policy"]
+    raw, avg = ck["policy"], acting_weights(ck)
+    assert set(avg) == set(raw)
     assert any(not torch.equal(raw[k], avg[k]) for k in raw if raw[k].is_floating_point())
     exported, _ = load_policy(out / "policy.pt")
     for k, v in exported.state_dict().items():
@@ -169,7 +170,7 @@ def test_weight_average_acts_is_exported_and_resumes(tiny_pipeline, tmp_path):
     online(cfg)
     after = torch.load(out / "checkpoint.pt", weights_only=False)
     for k, v in avg.items():
-        torch.testing.assert_close(after["acting_policy"][k], v, rtol=0, atol=0)
+        torch.testing.assert_close(acting_weights(after)[k], v, rtol=0, atol=0)
 
     # a run started without the average, resumed with it: the average starts from the resumed weights
     plain = tmp_path / "plain"
@@ -177,6 +178,6 @@ def test_weight_average_acts_is_exported_and_resumes(tiny_pipeline, tmp_path):
     online(_online_cfg(tiny_pipeline, plain, ema_decay=0.9, resume=True))
     ck = torch.load(plain / "checkpoint.pt", weights_only=False)
     for k, v in ck["policy"].items():
-        torch.testing.assert_close(ck["acting_policy"][k], v, rtol=0, atol=0)
+        torch.testing.assert_close(acting_weights(ck)[k], v, rtol=0, atol=0)
     with pytest.raises(HinflowError, match="ema-decay"):
         online(_online_cfg(tiny_pipeline, tmp_path / "bad", ema_decay=1.0))

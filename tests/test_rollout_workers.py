@@ -58,6 +58,14 @@ def test_online_with_an_env_worker_runs_and_keeps_every_episode(tiny_pipeline, t
     p = tiny_pipeline
     summary = online(OnlineConfig(policy=p["policy"], planner=p["planner"], demos=p["demos"], out=tmp_path / "run",
                                   env_steps=60, episode_steps=20, utd=0.5, batch_size=4, eval_every=10_000,
-                                  eval_episodes=1, threads=1, progress=False, env_workers=1))
+                                  eval_episodes=2, threads=1, progress=False, env_workers=1))
     assert summary["episodes"] == 3 and summary["env_steps"] == 60 and summary["updates"] == 30
+    # evaluations split their seeds with a helper process; the first one (pretrained weights) matches evaluating
+    # the pretrained policy in one process
+    from hinflow.eval.rollouts import evaluate
+
+    assert (tmp_path / "run" / "eval.csv").read_text().count("\n") == 3  # header + start + end
+    alone = evaluate(p["policy"], p["planner"], 2, 0, None, 0, progress=False)
+    start = summary["history"][0]
+    assert start["env_steps"] == 0 and start["success_rate"] == alone["success_rate"]
     assert len(list((tmp_path / "run" / "buffer").glob("*.h5"))) == 3

@@ -122,13 +122,21 @@ def relabel_in_hindsight(ep, spec, body_names, samplers, tracker, rng, env_image
     return load_episodes([data], image_size)[0]
 
 
+def acting_weights(ck: dict) -> dict:
+    """The weights an online checkpoint acts with: the weight average's (its module's state) if the run keeps one,
+    else the trained policy's. Checkpoints of session 6 also stored them as "acting_policy"."""
+    if ck.get("ema") is not None:
+        return {k[len("module."):]: v for k, v in ck["ema"].items() if k.startswith("module.")}
+    return ck.get("acting_policy") or ck["policy"]
+
+
 def export_policy(online_ckpt: Path, dest: Path) -> Path:
     """Write an online checkpoint's current weights as an ordinary policy checkpoint (for `hinflow eval`)."""
     from hinflow.runlog import load_checkpoint, save_checkpoint
 
     ck = load_checkpoint(online_ckpt, "online")
     return save_checkpoint(dest, {"kind": "policy", "method": ck["method"], "config": ck["policy_config"],
-                                  "state_dict": ck.get("acting_policy") or ck["policy"], "task": ck["task"], "task_id": ck["task_id"],
+                                  "state_dict": acting_weights(ck), "task": ck["task"], "task_id": ck["task_id"],
                                   "env_image_size": ck["env_image_size"], "planner": ck["planner"]})
 
 
@@ -178,7 +186,7 @@ def online(cfg: OnlineConfig) -> dict:
                             gripper_flip_prob=cfg.gripper_flip_prob, gripper_hold=cfg.gripper_hold,
                             sticky_gripper=sticky)
     eval_actor = build_actor(cfg.policy, cfg.planner, env, np.random.default_rng(0), 0.0, policy=acting, ckpt=pre)
-    workers = None
+    workers = eval_helpers = None
     if cfg.env_workers > 0:
         from hinflow.algos.rollout_workers import RolloutWorkers
 
@@ -187,6 +195,9 @@ def online(cfg: OnlineConfig) -> dict:
                                       gripper_hold=cfg.gripper_hold, sticky_gripper=sticky),
                                  env_seed=lambda k: online_seed(cfg.seed, k), noise_seed=lambda k: [cfg.seed, k],
                                  max_steps=cfg.episode_steps)
+        from hinflow.eval.rollouts import EvalWorkers
+
+        eval_helpers = EvalWorkers(1, cfg.policy, cfg.planner)  # half of each evaluation, beside this process
     relabel_samplers = default_samplers(spec, env.body_names, env.image_size)
     tracker = make_tracker(cfg.tracker, cfg.tracker_checkpoint)
     buffer = ReplayBuffer(cfg.capacity, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk, seed=cfg.seed)
@@ -216,7 +227,6 @@ def online(cfg: OnlineConfig) -> dict:
     def save():
         save_checkpoint(ckpt_path, {"kind": "online", "policy": policy.state_dict(), "optimizer": opt.state_dict(),
                                     "ema": None if ema is None else ema.state_dict(),
-                                    "acting_policy": None if ema is None else ema.module.state_dict(),
                                     "state": state, "rng": _rng_state(rng, gen), "buffer_rng": buffer.rng.bit_generator.state,
                                     "policy_config": asdict(pcfg), "method": pre["method"], "task": spec.name,
                                     "task_id": pre["task_id"], "env_image_size": pre["env_image_size"],
@@ -224,7 +234,8 @@ def online(cfg: OnlineConfig) -> dict:
 
     def run_eval():
         acting.eval()
-        res = evaluate(None, None, cfg.eval_episodes, EVAL_SEED0, None, 0, progress=False, env=env, actor=eval_actor)
+        res = evaluate(None, None, cfg.eval_episodes, EVAL_SEED0, None, 0, progress=False, env=env, actor=eval_actor,
+                       helpers=eval_helpers, weights=None if eval_helpers is None else acting.state_dict())
         policy.train()
         state["history"].append({"env_steps": state["env_steps"], "updates": state["updates"], **res})
         log.scalars({"success_rate": res["success_rate"], "episode_steps": res["mean_steps"]}, state["env_steps"], "eval/")
@@ -283,13 +294,18 @@ def online(cfg: OnlineConfig) -> dict:
                         state["env_steps"], "charts/")
             if state["episodes"] % cfg.checkpoint_every == 0:
                 save()
+        if workers is not None:  # its in-flight episodes are past the budget: free the core for the evaluation
+            workers.close()
+            workers = None
+        t = time.perf_counter()
+        run_eval()
+        timing["eval_s"] += time.perf_counter() - t
     finally:  # also on errors: stop the workers and drop their in-flight episodes
         if workers is not None:
             workers.close()
+        if eval_helpers is not None:
+            eval_helpers.close()
     bar.close()
-    t = time.perf_counter()
-    run_eval()
-    timing["eval_s"] += time.perf_counter() - t
     save()
     export_policy(ckpt_path, out / "policy.pt")
     log.close()

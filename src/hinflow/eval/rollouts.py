@@ -75,7 +75,7 @@ def _eval_episode(env, actor, s: int, out: Path | None, video: bool, on_episode=
     return {"seed": s, "success": int(ep.succeeded), "steps": len(ep), "first_success_step": first}
 
 
-_EVAL_WORKER: dict = {}  # per evaluation worker process: env, actor
+_EVAL_WORKER: dict = {}  # per evaluation worker process: env, actor, policy
 
 
 def _init_eval_worker(policy_path: str, planner_path: str | None) -> None:
@@ -86,24 +86,43 @@ def _init_eval_worker(policy_path: str, planner_path: str | None) -> None:
     torch.set_num_threads(1)
     policy, ckpt = load_policy(policy_path)
     env = make_env(ckpt["task"], image_size=ckpt["env_image_size"])
-    _EVAL_WORKER.update(env=env, actor=build_actor(policy_path, planner_path, env, np.random.default_rng(0),
-                                                   policy=policy, ckpt=ckpt))
+    _EVAL_WORKER.update(env=env, policy=policy, actor=build_actor(policy_path, planner_path, env,
+                                                                  np.random.default_rng(0), policy=policy, ckpt=ckpt))
 
 
-def _eval_in_worker(s: int, out: str | None, video: bool) -> dict:
+def _eval_in_worker(s: int, out: str | None, video: bool, state_dict: dict | None) -> dict:
+    if state_dict is not None:  # an online run's current weights
+        _EVAL_WORKER["policy"].load_state_dict(state_dict)
+    _EVAL_WORKER["policy"].eval()
     return _eval_episode(_EVAL_WORKER["env"], _EVAL_WORKER["actor"], s, out and Path(out), video)
+
+
+class EvalWorkers:
+    """Processes that run evaluation episodes, kept alive across calls (an online run evaluates every K steps)."""
+
+    def __init__(self, n: int, policy_path, planner_path=None):
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.pool = ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_eval_worker,
+                                        initargs=(str(policy_path), planner_path and str(planner_path)))
+
+    def submit(self, seeds: list[int], out: Path | None, video_seeds: set[int], state_dict: dict | None = None):
+        """Start these seeds' episodes; returns their futures in seed order."""
+        return [self.pool.submit(_eval_in_worker, s, out and str(out), s in video_seeds, state_dict) for s in seeds]
+
+    def close(self) -> None:
+        self.pool.shutdown(cancel_futures=True)
 
 
 def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, episodes: int = 50, seed: int = 0,
              out: str | Path | None = None, videos: int = 2, progress: bool = True, env=None, actor=None,
-             on_episode=None, workers: int = 0) -> dict:
+             on_episode=None, workers: int = 0, helpers: EvalWorkers | None = None, weights: dict | None = None) -> dict:
     """Success over `episodes` seeds from `seed`, acting on planner flows without exploration noise and stopping at
-    success. `on_episode(seed, episode)`, if given, sees every finished episode (for diagnostics). `workers` > 1
-    spreads the episodes over that many processes (each episode depends only on its seed, so the rows are the
-    same up to float rounding of the other process's thread count)."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
+    success. `on_episode(seed, episode)`, if given, sees every finished episode (for diagnostics).
+    Each episode depends only on its seed, so episodes can run elsewhere with the same rows (up to float
+    rounding): `workers` > 1 spreads them over that many new processes; `helpers` (EvalWorkers, with `weights`
+    loaded first) runs every other seed while this process runs the rest."""
     from tqdm import tqdm
 
     from hinflow.envs import make_env
@@ -111,15 +130,18 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
     out = Path(out) if out else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
+    if helpers is not None and on_episode is not None:
+        raise ValueError("on_episode sees only this process's episodes: do not combine it with helpers")
     seeds = [seed + i for i in range(episodes)]
+    video_seeds = set(seeds[:videos])
     own_env = False
     if workers > 1 and env is None and actor is None and on_episode is None:
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_eval_worker,
-                                 initargs=(str(policy_path), planner_path and str(planner_path))) as pool:
-            futs = [pool.submit(_eval_in_worker, s, out and str(out), i < videos) for i, s in enumerate(seeds)]
-            for f in tqdm(as_completed(futs), total=episodes, desc="eval", unit="ep", disable=not progress):
-                f.result()  # a failed episode stops the evaluation here, with its error
-            rows = [f.result() for f in futs]
+        pool = EvalWorkers(workers, policy_path, planner_path)
+        try:
+            futs = pool.submit(seeds, out, video_seeds)
+            rows = [f.result() for f in tqdm(futs, desc="eval", unit="ep", disable=not progress)]
+        finally:
+            pool.close()
     else:
         own_env = env is None
         if actor is None:
@@ -127,8 +149,11 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
             if env is None:
                 env = make_env(ckpt["task"], image_size=ckpt["env_image_size"])
             actor = build_actor(policy_path, planner_path, env, np.random.default_rng(seed), policy=policy, ckpt=ckpt)
-        rows = [_eval_episode(env, actor, s, out, i < videos, on_episode)
-                for i, s in enumerate(tqdm(seeds, desc="eval", unit="ep", disable=not progress))]
+        remote = helpers.submit(seeds[1::2], out, video_seeds, weights) if helpers is not None else []
+        local = seeds[0::2] if helpers is not None else seeds
+        rows = [_eval_episode(env, actor, s, out, s in video_seeds, on_episode)
+                for s in tqdm(local, desc="eval", unit="ep", disable=not progress)]
+        rows = sorted(rows + [f.result() for f in remote], key=lambda r: r["seed"])
     if own_env:
         env.close()
     summary = {"episodes": episodes, "seeds": f"{seed}..{seed + episodes - 1}",
