@@ -213,14 +213,14 @@ def _session7_default() -> list[dict]:
     out = []
     f = RUNS / "s7" / "fresh" / "runs" / "place-sphere" / "hinflow_seed0" / "summary.json"
     if f.exists():
-        e = _run_folder(f, "--root runs/s7/fresh (from nothing, git 947bffc, alone on the machine)")
+        e = _run_folder(f, "--root runs/s7/fresh (from nothing, git 8c40aeb, alone on the machine)")
         e["method"] = "hinflow, CPU default (session 7), hinflow run from nothing"
         out.append(e)
     for seed in (1, 2):
         f = RUNS / "s7" / "shared" / "runs" / "place-sphere" / f"hinflow_seed{seed}" / "summary.json"
         if f.exists():
             e = _run_folder(f, "--root runs/s7/shared --threads 1 --eval-workers 1 (videos, demos and 12k planner "
-                               "linked in; two seeds at a time, git 947bffc)")
+                               "linked in; two seeds at a time, git 8c40aeb)")
             e["method"] = "hinflow, CPU default (session 7)"
             out.append(e)
     return out
