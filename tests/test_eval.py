@@ -25,3 +25,11 @@ def test_parallel_evaluation_matches_sequential(tiny_pipeline, tmp_path):
     assert [r["seed"] for r in rows] == ["7", "8", "9"]  # in seed order, whichever worker finished first
     assert rows == _rows(tmp_path / "seq" / "episodes.csv")
     assert (tmp_path / "par" / "rollout_seed7.mp4").exists() and not (tmp_path / "par" / "rollout_seed8.mp4").exists()
+
+
+def test_parallel_evaluation_of_a_missing_checkpoint_is_one_clear_error(tmp_path):
+    from hinflow.errors import HinflowError
+    from hinflow.eval.rollouts import evaluate
+
+    with pytest.raises(HinflowError, match="nope.pt"):
+        evaluate(tmp_path / "nope.pt", None, 2, 0, tmp_path / "ev", workers=2, progress=False)

@@ -136,6 +136,11 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
     video_seeds = set(seeds[:videos])
     own_env = False
     if workers > 1 and env is None and actor is None and on_episode is None:
+        from hinflow.planner.train import load_planner
+
+        load_policy(policy_path)  # a bad checkpoint stops here with its one-line error, not inside a worker
+        if planner_path is not None:
+            load_planner(planner_path)
         pool = EvalWorkers(workers, policy_path, planner_path)
         try:
             futs = pool.submit(seeds, out, video_seeds)
