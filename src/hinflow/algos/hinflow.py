@@ -180,6 +180,11 @@ def online(cfg: OnlineConfig) -> dict:
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     torch.manual_seed(cfg.seed)
+    # Episode k acts with its own noise stream (query sampling, exploration noise), here or in a worker, so the
+    # two ways of acting differ only by the worker's one-episode weight lag.
+    def noise_seed(k: int) -> list[int]:
+        return [cfg.seed, k]
+
     actor = None  # acts here only without env workers (they build their own)
     if cfg.env_workers == 0:
         actor = build_actor(cfg.policy, cfg.planner, env, rng, cfg.noise_std, policy=acting, ckpt=pre,
@@ -193,7 +198,7 @@ def online(cfg: OnlineConfig) -> dict:
         workers = RolloutWorkers(cfg.env_workers, cfg.policy, cfg.planner,
                                  dict(noise_std=cfg.noise_std, gripper_flip_prob=cfg.gripper_flip_prob,
                                       gripper_hold=cfg.gripper_hold, sticky_gripper=sticky),
-                                 env_seed=lambda k: online_seed(cfg.seed, k), noise_seed=lambda k: [cfg.seed, k],
+                                 env_seed=lambda k: online_seed(cfg.seed, k), noise_seed=noise_seed,
                                  max_steps=cfg.episode_steps)
         from hinflow.eval.rollouts import EvalWorkers
 
@@ -259,6 +264,7 @@ def online(cfg: OnlineConfig) -> dict:
             t = time.perf_counter()
             if workers is None:
                 acting.eval()
+                actor.rng = np.random.default_rng(noise_seed(state["episodes"]))
                 actor.reset()
                 ep = run_episode(env, actor, online_seed(cfg.seed, state["episodes"]), cfg.episode_steps)
                 policy.train()
