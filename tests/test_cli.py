@@ -24,3 +24,47 @@ def test_unknown_task_is_one_clear_error(tmp_path):
     assert "unknown task 'nope'; valid tasks: " in r.stderr
     assert "maniskill/place-sphere" in r.stderr and "libero/place-butter" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+
+def _option_help(text: str) -> dict[str, str]:
+    """--option -> its help text, from tyro's help output: an option line (name, metavar, two spaces, help), then
+    deeply indented continuation lines; box borders, if the terminal has them, are ignored."""
+    import re
+
+    helps, current = {}, None
+    for line in text.splitlines():
+        body = line.replace("│", " ").rstrip()
+        m = re.match(r" {1,4}(--[a-z][\w.-]*)(.*)", body)
+        if m:
+            current = m.group(1)
+            parts = re.split(r"\s{2,}", m.group(2).strip(), maxsplit=1)
+            helps[current] = parts[1] if len(parts) == 2 else ""
+        elif current and re.match(r" {10,}\S", body):
+            helps[current] += " " + body.strip()
+        else:
+            current = None
+    return {opt: re.sub(r"\(default:.*", "", re.sub(r"\s+", " ", h)).strip() for opt, h in helps.items()}
+
+
+def test_every_option_has_its_own_help_text(capsys):
+    """tyro takes an option's help from the comment above its field when the field has none of its own, so a
+    field without a comment can silently inherit its neighbour's text; that once gave --grad-clip the EMA's help."""
+    from collections import defaultdict
+
+    import tyro
+
+    from hinflow.cli import COMMANDS
+
+    checked = 0
+    for name, command in COMMANDS.items():
+        with pytest.raises(SystemExit):
+            tyro.cli(command, args=["--help"], prog=f"hinflow {name}")
+        owners = defaultdict(list)
+        for opt, text in _option_help(capsys.readouterr().out).items():
+            if len(text) > 25:  # short texts ("episodes", "paper: 64") may repeat on purpose
+                owners[text].append(opt)
+                checked += 1
+        shared = {text[:60]: opts for text, opts in owners.items() if len(opts) > 1}
+        assert not shared, f"hinflow {name}: options share one help text: {shared}"
+    assert checked > 50  # the parser really read the option lines

@@ -15,13 +15,15 @@ from hinflow.commands.sweep import Report, Sweep
 from hinflow.commands.train import Eval, Online, OnlineVPT, Pretrain, Run, TrainPlanner
 
 
+COMMANDS = {
+    "collect": Collect, "import-videos": ImportVideos, "dataset-info": DatasetInfo, "show-flows": ShowFlows,
+    "train-planner": TrainPlanner, "pretrain": Pretrain, "online": Online, "online-vpt": OnlineVPT, "eval": Eval, "run": Run,
+    "sweep": Sweep, "report": Report,
+}
+
+
 def main() -> None:
-    commands = {
-        "collect": Collect, "import-videos": ImportVideos, "dataset-info": DatasetInfo, "show-flows": ShowFlows,
-        "train-planner": TrainPlanner, "pretrain": Pretrain, "online": Online, "online-vpt": OnlineVPT, "eval": Eval, "run": Run,
-        "sweep": Sweep, "report": Report,
-    }
-    cmd = tyro.extras.subcommand_cli_from_dict(commands, prog="hinflow", description=__doc__)
+    cmd = tyro.extras.subcommand_cli_from_dict(COMMANDS, prog="hinflow", description=__doc__)
     try:
         cmd.run()
     except HinflowError as e:

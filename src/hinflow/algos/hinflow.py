@@ -41,8 +41,8 @@ class OnlineConfig:
     # acts online, is evaluated and is exported, so a single update's swing does not decide what is measured.
     # Not in the paper.
     ema_decay: float = 0.0
-    weight_decay: float = 1e-4
-    grad_clip: float = 100.0
+    weight_decay: float = 1e-4  # AdamW, as in pretraining
+    grad_clip: float = 100.0  # max gradient norm, as in pretraining
     noise_std: float = 0.1  # Gaussian exploration noise on every action dimension (paper: 0.1)
     gripper_flip_prob: float = 0.0  # per step, flip the gripper command and hold it (extra gripper exploration)
     # Sticky gripper: after the noisy gripper command changes sign, hold it this many steps. None = the task's
