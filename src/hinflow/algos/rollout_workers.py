@@ -23,16 +23,9 @@ _WORKER: dict = {}  # per worker process: env, actor, policy
 
 
 def _init_worker(policy_path: str, planner_path: str | None, actor_kwargs: dict) -> None:
-    from hinflow.algos.bc import load_policy
-    from hinflow.envs import make_env
-    from hinflow.eval.rollouts import build_actor
+    from hinflow.eval.rollouts import worker_actor
 
-    torch.set_num_threads(1)
-    policy, ckpt = load_policy(policy_path)
-    env = make_env(ckpt["task"], image_size=ckpt["env_image_size"])
-    actor = build_actor(policy_path, planner_path, env, np.random.default_rng(0), policy=policy, ckpt=ckpt,
-                        **actor_kwargs)
-    _WORKER.update(env=env, actor=actor, policy=policy)
+    _WORKER.update(worker_actor(policy_path, planner_path, **actor_kwargs))
 
 
 def _rollout(state_dict: dict, env_seed: int, noise_seed: list[int], max_steps: int | None):

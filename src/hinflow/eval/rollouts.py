@@ -75,19 +75,26 @@ def _eval_episode(env, actor, s: int, out: Path | None, video: bool, on_episode=
     return {"seed": s, "success": int(ep.succeeded), "steps": len(ep), "first_success_step": first}
 
 
-_EVAL_WORKER: dict = {}  # per evaluation worker process: env, actor, policy
-
-
-def _init_eval_worker(policy_path: str, planner_path: str | None) -> None:
+def worker_actor(policy_path: str, planner_path: str | None, **actor_kwargs) -> dict:
+    """What a worker process needs to act on its own (its env, the policy and an actor over them), built once per
+    process by a pool initializer; the parent's weights arrive later, with each task."""
     import torch
 
     from hinflow.envs import make_env
 
-    torch.set_num_threads(1)
+    torch.set_num_threads(1)  # one core per worker: the learner or the other workers have the rest
     policy, ckpt = load_policy(policy_path)
     env = make_env(ckpt["task"], image_size=ckpt["env_image_size"])
-    _EVAL_WORKER.update(env=env, policy=policy, actor=build_actor(policy_path, planner_path, env,
-                                                                  np.random.default_rng(0), policy=policy, ckpt=ckpt))
+    actor = build_actor(policy_path, planner_path, env, np.random.default_rng(0), policy=policy, ckpt=ckpt,
+                        **actor_kwargs)
+    return {"env": env, "policy": policy, "actor": actor}
+
+
+_EVAL_WORKER: dict = {}  # per evaluation worker process: env, actor, policy
+
+
+def _init_eval_worker(policy_path: str, planner_path: str | None) -> None:
+    _EVAL_WORKER.update(worker_actor(policy_path, planner_path))
 
 
 def _eval_in_worker(s: int, out: str | None, video: bool, state_dict: dict | None) -> dict:
