@@ -49,7 +49,8 @@ def fit_to_data(pcfg: PolicyConfig, demos) -> PolicyConfig:
     """Sizes the data decides: query points per view, proprio width (ManiSkill 8, LIBERO 9), action width
     (translation + the task's rotation DoFs + gripper)."""
     ep = demos[0]
-    return replace(pcfg, points_per_view=ep.views["third"].tracks.shape[2], proprio_dim=ep.proprio.shape[-1],
+    third = ep.views["third"]
+    return replace(pcfg, points_per_view=third.tracks.shape[2] // third.point_sets, proprio_dim=ep.proprio.shape[-1],
                    action_dim=ep.actions.shape[-1] if ep.actions is not None else pcfg.action_dim)
 
 

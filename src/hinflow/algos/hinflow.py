@@ -108,14 +108,16 @@ def record_eval(out: Path, history: list[dict], title: str) -> None:
     plot_curve(history, out / "success_curve.png", title)
 
 
-def relabel_in_hindsight(ep, spec, body_names, samplers, tracker, rng, env_image_size: int, image_size: int):
+def relabel_in_hindsight(ep, spec, body_names, samplers, tracker, rng, env_image_size: int, image_size: int,
+                         point_sets: int = 1):
     """A finished rollout -> an episode record whose flows are the ones it achieved (tracker), at the policy's
-    resolution, with its success flags erased so nothing downstream can learn from them."""
+    resolution, with its success flags erased so nothing downstream can learn from them. `point_sets` query-point
+    draws per step, like the demos (label_clip)."""
     from hinflow.data.collect import episode_data
     from hinflow.data.datasets import load_episodes
     from hinflow.tracking.label import label_episode
 
-    flows = label_episode(ep.observations, samplers, tracker, rng)
+    flows = label_episode(ep.observations, samplers, tracker, rng, sets=point_sets)
     data = episode_data(ep, spec, body_names, flows, "rollouts", env_image_size)
     data.success = np.zeros_like(data.success)
     data.success_recorded = False
@@ -208,6 +210,7 @@ def online(cfg: OnlineConfig) -> dict:
     buffer = ReplayBuffer(cfg.capacity, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk, seed=cfg.seed)
     for demo in load_episodes(cfg.demos, pcfg.image_size):
         buffer.add_demo(demo)
+    point_sets = max(d.views["third"].point_sets for d in buffer.demos)  # rollouts are labelled like the demos
     opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     state = {"env_steps": 0, "episodes": 0, "updates": 0, "history": [], "buffer_files": [], "next_eval": 0}
 
@@ -275,7 +278,7 @@ def online(cfg: OnlineConfig) -> dict:
             # 2. hindsight relabelling: the flows this episode actually achieved
             t = time.perf_counter()
             data = relabel_in_hindsight(ep, spec, env.body_names, relabel_samplers, tracker, rng, env.image_size,
-                                        pcfg.image_size)
+                                        pcfg.image_size, point_sets)
             name = f"rollout_{state['episodes']:05d}.h5"
             write_episode(buf_dir / name, data)
             state["buffer_files"].append(name)

@@ -33,6 +33,7 @@ def with_planner_flows(episodes, planner, grid_views=("third", "wrist"), batch: 
             vd.tracks = np.concatenate([q.numpy()[:, None], np.concatenate(preds)], 1).astype(np.float32)
             vd.vis = np.ones(vd.tracks.shape[:3], bool)
             vd.points = q.numpy()
+            vd.point_sets = 1
             ep.views[view] = vd
         out.append(ep)
     return out

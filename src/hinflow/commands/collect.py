@@ -20,11 +20,14 @@ class Collect:
     action_noise: float = 0.0  # Gaussian noise on the expert's translation actions (videos only, for diversity)
     keep_failures: bool = False  # also store episodes where the expert failed
     workers: int = 1  # expert processes, each with its own env (same seeds and order for any number)
+    # Independent draws of query points stored per step; training picks one per sample (demos: more flows from
+    # the same few episodes; the authors' code keeps 16)
+    point_sets: int = 1
 
     def run(self) -> None:
         from hinflow.data.collect import collect
 
         m = collect(self.task, self.episodes, self.kind, self.out, self.seed, self.resume, self.image_size,
-                    self.action_noise, self.keep_failures, workers=self.workers)
+                    self.action_noise, self.keep_failures, workers=self.workers, point_sets=self.point_sets)
         print(f"{self.out}: {m['written']} {self.kind} episodes of {m['task']}; expert success "
               f"{m['successes']}/{m['attempts']} = {m['expert_success_rate']:.1%}")

@@ -46,9 +46,9 @@ class DatasetInfo:
         print(f"success (evaluation only): {rate}; size on disk {size / 2**20:.1f} MiB")
         pick = files[np.random.default_rng(self.seed).integers(len(files))]
         ep = read_episode(pick)
-        views = {view: (v.video, v.tracks * v.video.shape[1], v.vis,
+        views = {view: (v.video, v.tracks[:, :, v.point_set(0)] * v.video.shape[1], v.vis[:, :, v.point_set(0)],
                         [c for _, c in ep.point_groups] if view == "third" else [v.points.shape[1]])
-                 for view, v in ep.views.items()}
+                 for view, v in ep.views.items()}  # of several query-point sets per step, the first
         frames = side_by_side_overlays(views, every=ep.flow_horizon)
         out = self.out or Path(self.path) / f"flows_{pick.stem}.png"
         write_strip(out, frames)

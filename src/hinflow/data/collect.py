@@ -36,6 +36,7 @@ def episode_data(ep, spec, body_names, flows, kind: str, image_size: int) -> Epi
             vis=fl.visible[:T],
             past=fl.past[:T] / image_size,
             past_vis=fl.past_visible[:T],
+            point_sets=fl.sets,
             seg=np.stack([o["seg"][view] for o in obs]).astype(np.uint8) if view == "third" else None,
         )
     return EpisodeData(
@@ -56,7 +57,8 @@ def _write_manifest(out: Path, manifest: dict) -> None:
 _WORKER: dict = {}  # per collection worker process: its env
 
 
-def _attempt(env, spec, kind: str, ep_seed: int, image_size: int, action_noise: float, keep_failures: bool):
+def _attempt(env, spec, kind: str, ep_seed: int, image_size: int, action_noise: float, keep_failures: bool,
+             point_sets: int = 1):
     """One expert episode from env seed `ep_seed` -> (succeeded, its on-disk record or None). Everything random in it
     draws from a generator seeded by `ep_seed`, so the result does not depend on which process ran it."""
     from hinflow.envs.rollout import run_episode
@@ -83,7 +85,8 @@ def _attempt(env, spec, kind: str, ep_seed: int, image_size: int, action_noise: 
     ep = run_episode(env, act, ep_seed, on_reset=on_reset, stop_when=stop)
     if not (ep.succeeded or keep_failures):
         return ep.succeeded, None
-    flows = label_episode(ep.observations, default_samplers(spec, env.body_names, image_size), GroundTruthTracker(), rng)
+    flows = label_episode(ep.observations, default_samplers(spec, env.body_names, image_size), GroundTruthTracker(), rng,
+                          sets=point_sets)
     return ep.succeeded, episode_data(ep, spec, env.body_names, flows, kind, image_size)
 
 
@@ -106,8 +109,8 @@ class _Attempts:
     """Expert attempts for seeds base, base+1, ... returned strictly in seed order. With workers > 1 they run in
     spawned processes (each with its own env), `workers + 1` seeds ahead of the one being written."""
 
-    def __init__(self, spec, kind, image_size, action_noise, keep_failures, workers: int, first_seed: int):
-        self.spec, self.args, self.workers = spec, (kind, image_size, action_noise, keep_failures), workers
+    def __init__(self, spec, kind, image_size, action_noise, keep_failures, point_sets, workers: int, first_seed: int):
+        self.spec, self.args, self.workers = spec, (kind, image_size, action_noise, keep_failures, point_sets), workers
         if workers > 1:
             import multiprocessing as mp
             from collections import deque
@@ -122,12 +125,12 @@ class _Attempts:
             self.env = make_env(spec.name, image_size=image_size)
 
     def run(self, ep_seed: int):
-        kind, image_size, action_noise, keep_failures = self.args
+        kind, *rest = self.args
         if self.workers <= 1:
-            return _attempt(self.env, self.spec, kind, ep_seed, image_size, action_noise, keep_failures)
+            return _attempt(self.env, self.spec, kind, ep_seed, *rest)
         while len(self.pending) < self.workers + 1:
             self.pending.append((self.next_seed, self.pool.submit(_worker_attempt, self.spec.name, kind, self.next_seed,
-                                                                   image_size, action_noise, keep_failures)))
+                                                                   *rest)))
             self.next_seed += 1
         seed, fut = self.pending.popleft()
         assert seed == ep_seed, (seed, ep_seed)  # seeds are consumed in the order they were submitted
@@ -142,8 +145,9 @@ class _Attempts:
 
 def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | None = None, resume: bool = False,
             image_size: int = 128, action_noise: float = 0.0, keep_failures: bool = False,
-            progress: bool = True, workers: int = 1) -> dict:
-    """`workers` > 1 runs the expert in that many processes. The seeds, their order and the manifest are the same
+            progress: bool = True, workers: int = 1, point_sets: int = 1) -> dict:
+    """`point_sets` > 1 labels every step with that many independent draws of query points (label_clip).
+    `workers` > 1 runs the expert in that many processes. The seeds, their order and the manifest are the same
     as with one; the episodes too, up to simulator noise (an env's state after earlier episodes shifts PhysX's
     poses by ~1e-5 m, so the same seed can differ in a few edge pixels between two env instances)."""
     from tqdm import tqdm
@@ -164,6 +168,9 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     if manifest and (manifest.get("task"), manifest.get("kind")) != (spec.name, kind):
         raise HinflowError(f"{out} holds {manifest.get('kind')} of {manifest.get('task')}, not {kind} of {spec.name}")
+    if manifest and manifest.get("point_sets", 1) != point_sets:
+        raise HinflowError(f"{out} holds episodes with {manifest.get('point_sets', 1)} query-point sets per step, "
+                           f"not {point_sets}; pass --point-sets {manifest.get('point_sets', 1)} or choose another --out")
     seeds = []
     for p in existing:  # a damaged final-named file cannot come from our atomic writer: stop and say so
         with open_episode(p) as f:
@@ -174,13 +181,14 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
     manifest = {"task": spec.name, "kind": kind, "base_seed": base,
                 "attempts": attempts, "successes": max(manifest.get("successes", 0), len(existing)),
                 "written": len(existing),
-                "image_size": image_size, "action_noise": action_noise, "keep_failures": keep_failures}
+                "image_size": image_size, "action_noise": action_noise, "keep_failures": keep_failures,
+                "point_sets": point_sets}
     manifest["expert_success_rate"] = manifest["successes"] / manifest["attempts"] if manifest["attempts"] else 0.0
 
     written = len(existing)
     if written >= episodes:
         return manifest
-    attempts_runner = _Attempts(spec, kind, image_size, action_noise, keep_failures, workers,
+    attempts_runner = _Attempts(spec, kind, image_size, action_noise, keep_failures, point_sets, workers,
                                 first_seed=manifest["base_seed"] + manifest["attempts"])
     bar = tqdm(total=episodes, initial=written, desc=f"collect {kind} {spec.name}", unit="ep", disable=not progress)
     try:

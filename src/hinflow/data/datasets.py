@@ -55,7 +55,8 @@ class PlannerDataset(Dataset):
     """Items: one view of one step.
 
     image (3, H, W) uint8; points (N, 2) query points in [0, 1]; tracks (H_f, N, 2) their next H_f positions;
-    vis (H_f, N) bool; task_id () long; view_id () long (0 third, 1 wrist).
+    vis (H_f, N) bool; task_id () long; view_id () long (0 third, 1 wrist). Of several query-point sets per step
+    (ViewData.point_sets) the planner reads the first.
     """
 
     def __init__(self, episodes: list[EpisodeData], views: Sequence[str] = VIEW_ORDER):
@@ -71,11 +72,12 @@ class PlannerDataset(Dataset):
         e, t, v = self.index[i]
         ep = self.episodes[e]
         vd = ep.views[self.views[v]]
+        c = vd.point_set(0)
         return {
             "image": torch.from_numpy(vd.video[t].transpose(2, 0, 1).copy()),
-            "points": torch.from_numpy(vd.tracks[t, 0].astype(np.float32)),
-            "tracks": torch.from_numpy(vd.tracks[t, 1:].astype(np.float32)),
-            "vis": torch.from_numpy(vd.vis[t, 1:].copy()),
+            "points": torch.from_numpy(vd.tracks[t, 0, c].astype(np.float32)),
+            "tracks": torch.from_numpy(vd.tracks[t, 1:, c].astype(np.float32)),
+            "vis": torch.from_numpy(vd.vis[t, 1:, c].copy()),
             "task_id": torch.tensor(ep.task_id, dtype=torch.long),
             "view_id": torch.tensor(VIEW_ORDER.index(self.views[v]), dtype=torch.long),
         }
@@ -88,6 +90,9 @@ class PolicyDataset(Dataset):
     proprio (F, P); flows (V, L + 1, N, 2) in [0, 1]: the query points at t and their next L positions
     (L = flow_len, paper: 8 of the 16); flow_vis (V, L + 1, N); actions (K, A) for t..t+K-1 (K = chunk,
     paper: 5), padded past the end with the last action, which is where the robot stays; action_mask (K,).
+    A view stored with several query-point sets per step (ViewData.point_sets) gives one item per step and set
+    (N = the points of one set); every step has as many items as the most sets any episode has (set r of a view
+    with fewer is r mod its count), so uniform sampling stays uniform over steps.
     """
 
     def __init__(self, episodes: list[EpisodeData], frame_stack: int = 2, flow_len: int = 8, chunk: int = 5,
@@ -99,13 +104,14 @@ class PolicyDataset(Dataset):
                 raise ValueError(f"flow_len {flow_len} exceeds the stored flow horizon {ep.flow_horizon}")
         self.episodes, self.frame_stack, self.flow_len, self.chunk = episodes, frame_stack, flow_len, chunk
         self.views = list(views)
-        self.index = [(e, t) for e, ep in enumerate(episodes) for t in range(ep.num_steps)]
+        self.sets = max([ep.views[v].point_sets for ep in episodes for v in self.views], default=1)
+        self.index = [(e, t, r) for e, ep in enumerate(episodes) for t in range(ep.num_steps) for r in range(self.sets)]
 
     def __len__(self) -> int:
         return len(self.index)
 
     def __getitem__(self, i: int) -> dict:
-        e, t = self.index[i]
+        e, t, r = self.index[i]
         ep = self.episodes[e]
         T = ep.num_steps
         frames = np.clip(np.arange(t - self.frame_stack + 1, t + 1), 0, None)
@@ -114,10 +120,11 @@ class PolicyDataset(Dataset):
         steps = np.minimum(steps, T - 1)
         L = self.flow_len + 1
         vds = [ep.views[v] for v in self.views]
+        cols = [vd.point_set(r % vd.point_sets) for vd in vds]
         return {
             **frame_inputs(ep, self.views, frames),
-            "flows": torch.from_numpy(np.stack([vd.tracks[t, :L] for vd in vds]).astype(np.float32)),
-            "flow_vis": torch.from_numpy(np.stack([vd.vis[t, :L] for vd in vds])),
+            "flows": torch.from_numpy(np.stack([vd.tracks[t, :L, c] for vd, c in zip(vds, cols)]).astype(np.float32)),
+            "flow_vis": torch.from_numpy(np.stack([vd.vis[t, :L, c] for vd, c in zip(vds, cols)])),
             "actions": torch.from_numpy(ep.actions[steps].astype(np.float32)),
             "action_mask": torch.from_numpy(mask),
             "task_id": torch.tensor(ep.task_id, dtype=torch.long),

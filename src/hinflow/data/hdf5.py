@@ -33,6 +33,12 @@ class ViewData:
     seg: np.ndarray | None = None  # (T, H, W)
     past: np.ndarray | None = None  # (T, N, 2) [0, 1]: positions at t - 1 of the points queried at t
     past_vis: np.ndarray | None = None  # (T, N) bool
+    point_sets: int = 1  # N = point_sets x points per set, side by side (hinflow.tracking.label.label_clip)
+
+    def point_set(self, r: int) -> slice:
+        """The columns (N axis) of query-point set r."""
+        n = self.points.shape[1] // self.point_sets
+        return slice(r * n, (r + 1) * n)
 
 
 @dataclass
@@ -88,6 +94,7 @@ def write_episode(path: str | Path, ep: EpisodeData) -> Path:
             root.create_dataset("task_emb", data=np.asarray(ep.task_emb, np.float32))
         for view, v in ep.views.items():
             g = root.create_group(view)
+            g.attrs["point_sets"] = int(v.point_sets)
             g.create_dataset("video", data=np.ascontiguousarray(v.video.transpose(0, 3, 1, 2)), chunks=(1, 3) + v.video.shape[1:3], **comp)
             g.create_dataset("points", data=np.asarray(v.points, np.float32), **comp)
             g.create_dataset("tracks", data=np.asarray(v.tracks, np.float32), **comp)
@@ -158,7 +165,8 @@ def read_episode(path: str | Path) -> EpisodeData:
             try:
                 views[view] = ViewData(video=g["video"][()].transpose(0, 2, 3, 1), points=g["points"][()],
                                        tracks=g["tracks"][()], vis=g["vis"][()], seg=_opt(g, "seg"),
-                                       past=_opt(g, "past"), past_vis=_opt(g, "past_vis"))
+                                       past=_opt(g, "past"), past_vis=_opt(g, "past_vis"),
+                                       point_sets=int(g.attrs.get("point_sets", 1)))
             except OSError as e:  # a chunk that cannot be decompressed: truncated or damaged file
                 raise DatasetError(f"{path}: cannot read '/root/{view}' ({e}); the file is damaged") from None
         return EpisodeData(

@@ -11,6 +11,7 @@
     /root/success              (T,) bool                 per step, for evaluation only
     /root/task_emb             (E,) float32              one-hot task id over the task registry
     /root/<view>/video         (T, 3, H, W) uint8        view in {"third", "wrist"}
+    /root/<view>               attrs: point_sets (absent = 1): N is point_sets independent draws side by side
     /root/<view>/points        (T, N, 2) float32         query points sampled at t, in [0, 1] (x / W, y / H)
     /root/<view>/tracks        (T, H_f + 1, N, 2) float32  their positions at t, t+1, ..., t+H_f, in [0, 1]
     /root/<view>/vis           (T, H_f + 1, N) bool      visibility of each position

@@ -51,6 +51,7 @@ def _past_positions(dataset) -> tuple[np.ndarray, np.ndarray]:
         vd = dataset.episodes[e].views[dataset.views[v]]
         if vd.past is None:
             raise ValueError("the constant-velocity reference needs '/root/<view>/past' in the episodes")
-        past.append(vd.past[t])
-        ok.append(vd.past_vis[t] & vd.vis[t, 0])
+        c = vd.point_set(0)  # the set PlannerDataset reads
+        past.append(vd.past[t, c])
+        ok.append(vd.past_vis[t, c] & vd.vis[t, 0, c])
     return np.stack(past), np.stack(ok)

@@ -18,6 +18,7 @@ class ViewFlows:
     visible: np.ndarray  # (T, H + 1, N) bool
     past: np.ndarray  # (T, N, 2) pixels: where the points queried at t were at t - 1 (for velocity baselines)
     past_visible: np.ndarray  # (T, N) bool
+    sets: int = 1  # N = sets x the sampler's count: independent draws side by side (see label_clip)
 
 
 def default_samplers(spec, body_names, image_size: int) -> dict[str, PointSampler]:
@@ -26,15 +27,21 @@ def default_samplers(spec, body_names, image_size: int) -> dict[str, PointSample
 
 
 def label_clip(clip: Clip, sampler: PointSampler, tracker: Tracker, rng: np.random.Generator,
-               horizon: int = FLOW_HORIZON) -> ViewFlows:
+               horizon: int = FLOW_HORIZON, sets: int = 1) -> ViewFlows:
+    """Flows of every step. With `sets` > 1 the query points of each step are drawn `sets` times independently and
+    stored side by side (set r is points[:, r*n:(r+1)*n]); training picks one set per sample, so a handful of
+    demos teach the policy flows from many different query points (the authors' code keeps 16 sets per step,
+    `track_repeat`; the paper does not mention it). Set 0 is what `sets=1` draws."""
     T = len(clip)
-    points = sample_frames(sampler, clip.seg, T, rng)
+    if isinstance(sampler, GridSampler):  # fixed points: every set would be the same
+        sets = 1
+    points = np.concatenate([sample_frames(sampler, clip.seg, T, rng) for _ in range(sets)], axis=1)
     tracks, visible = tracker.track(clip, np.arange(T), points, horizon)
     past, past_visible = tracker.track(clip, np.arange(T), points, 1, offsets=np.array([-1]))
-    return ViewFlows(points, tracks, visible, past[:, 0], past_visible[:, 0])
+    return ViewFlows(points, tracks, visible, past[:, 0], past_visible[:, 0], sets)
 
 
 def label_episode(observations, samplers: dict[str, PointSampler], tracker: Tracker, rng: np.random.Generator,
-                  horizon: int = FLOW_HORIZON) -> dict[str, ViewFlows]:
-    return {view: label_clip(Clip.from_observations(observations, view), s, tracker, rng, horizon)
+                  horizon: int = FLOW_HORIZON, sets: int = 1) -> dict[str, ViewFlows]:
+    return {view: label_clip(Clip.from_observations(observations, view), s, tracker, rng, horizon, sets)
             for view, s in samplers.items()}
