@@ -37,6 +37,11 @@ def test_killed_collection_resumes_to_requested_count(tmp_path):
     r = subprocess.run(_collect(out), capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "pass --resume" in r.stderr
 
+    # Nor is it extended with episodes labelled differently (the policy dataset weighs steps by point sets).
+    r = subprocess.run(_collect(out, "--resume", "--point-sets", "4"), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "1 query-point sets per step, not 4" in r.stderr
+    assert len(episode_files(out)) == len(before)
+
     r = subprocess.run(_collect(out, "--resume"), capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     files = episode_files(out)

@@ -88,3 +88,15 @@ def test_write_is_atomic_no_partial_final_file(tmp_path, monkeypatch):
         write_episode(tmp_path / "e.h5", ep)
     assert not (tmp_path / "e.h5").exists()
     assert episode_files(tmp_path) == []
+
+
+def test_point_sets_round_trip_and_old_files_have_one(tmp_path):
+    ep = _episode()
+    ep.views["third"].point_sets = 5  # N = 5 points: five sets of one
+    path = write_episode(tmp_path / "a.h5", ep)
+    back = read_episode(path)
+    assert back.views["third"].point_sets == 5 and back.views["wrist"].point_sets == 1
+    assert back.views["third"].point_set(2) == slice(2, 3)
+    with h5py.File(path, "a") as f:  # a file written before point sets existed
+        del f["root/third"].attrs["point_sets"]
+    assert read_episode(path).views["third"].point_sets == 1

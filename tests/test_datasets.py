@@ -35,3 +35,32 @@ def test_policy_items_stack_flows_and_chunk_padding():
 def test_policy_refuses_action_free_videos():
     with pytest.raises(ValueError, match="no actions"):
         PolicyDataset([_episode(kind="videos")])
+
+
+def _with_point_sets(ep, view, sets):
+    """The episode with `view` holding `sets` query-point sets side by side (set r = the original + r)."""
+    vd = ep.views[view]
+    vd.points = np.concatenate([vd.points + r for r in range(sets)], 1)
+    vd.tracks = np.concatenate([vd.tracks + r for r in range(sets)], 2)
+    vd.vis = np.concatenate([vd.vis] * sets, 2)
+    vd.past, vd.past_vis = np.concatenate([vd.past] * sets, 1), np.concatenate([vd.past_vis] * sets, 1)
+    vd.point_sets = sets
+    return ep
+
+
+def test_policy_items_cover_every_point_set_and_keep_steps_uniform():
+    from hinflow.algos.bc import fit_to_data
+    from hinflow.policy.configuration import PolicyConfig
+
+    plain = _episode(T=6, N=5, H=32, seed=1)
+    multi = _with_point_sets(_episode(T=6, N=5, H=32, seed=1), "third", 3)
+    ds = PolicyDataset(load_episodes([multi, _episode(T=4, N=5, H=32, seed=2)]), frame_stack=2, flow_len=8, chunk=5)
+    assert len(ds) == (6 + 4) * 3  # every step of either episode has 3 items: sampling stays uniform over steps
+    for r in range(3):
+        it = ds[2 * 3 + r]  # step 2, set r
+        assert it["flows"].shape == (2, 9, 5, 2)
+        np.testing.assert_allclose(it["flows"][0].numpy(), plain.views["third"].tracks[2, :9] + r)
+        np.testing.assert_array_equal(it["flows"][1].numpy(), plain.views["wrist"].tracks[2, :9])  # wrist: one set
+    assert fit_to_data(PolicyConfig(), [multi]).points_per_view == 5
+    planner_item = PlannerDataset([multi])[2]  # the planner reads set 0
+    np.testing.assert_array_equal(planner_item["points"].numpy(), plain.views["third"].tracks[2, 0])

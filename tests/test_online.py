@@ -29,7 +29,8 @@ def test_demos_are_never_evicted():
 
 
 @pytest.mark.sim
-def test_relabelled_flows_equal_tracker_ground_truth(place_sphere_env, expert_episode):
+@pytest.mark.parametrize("point_sets", [1, 3])
+def test_relabelled_flows_equal_tracker_ground_truth(place_sphere_env, expert_episode, point_sets):
     from hinflow.algos.hinflow import relabel_in_hindsight
     from hinflow.tracking import Clip, GroundTruthTracker
     from hinflow.tracking.label import default_samplers
@@ -37,8 +38,14 @@ def test_relabelled_flows_equal_tracker_ground_truth(place_sphere_env, expert_ep
     env, ep = place_sphere_env, expert_episode
     samplers = default_samplers(env.spec_, env.body_names, env.image_size)
     data = relabel_in_hindsight(ep, env.spec_, env.body_names, samplers, GroundTruthTracker(), np.random.default_rng(4),
-                                env.image_size, env.image_size)
+                                env.image_size, env.image_size, point_sets)
     assert not data.success.any() and not data.success_recorded and data.kind == "rollouts"
+    n = samplers["third"].num_points
+    third, wrist = data.views["third"], data.views["wrist"]
+    assert third.point_sets == point_sets and third.points.shape[1] == point_sets * n
+    assert wrist.point_sets == 1 and wrist.points.shape[1] == 32  # the fixed grid: one set is all there is
+    if point_sets > 1:  # independent draws, not copies
+        assert np.abs(third.points[:, third.point_set(0)] - third.points[:, third.point_set(1)]).mean() > 0.01
     np.testing.assert_array_equal(data.actions, np.stack(ep.actions))
     for view in ("third", "wrist"):
         clip = Clip.from_observations(ep.observations, view)

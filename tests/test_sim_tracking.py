@@ -91,3 +91,23 @@ def test_relabel_from_recording_needs_no_simulator(expert_episode):
     b = GroundTruthTracker().track(clip, np.arange(len(clip)), q, 16)
     np.testing.assert_array_equal(a[0], b[0])
     np.testing.assert_array_equal(a[1], b[1])
+
+
+def test_several_point_sets_are_independent_draws_tracked_like_one(place_sphere_env, expert_episode):
+    """label_episode(sets=3): set 0 is what one set draws, every set is tracked exactly as it would be alone."""
+    env, ep = place_sphere_env, expert_episode
+    samplers = default_samplers(env.spec_, env.body_names, env.image_size)
+    one = label_episode(ep.observations, samplers, GroundTruthTracker(), np.random.default_rng(5))["third"]
+    three = label_episode(ep.observations, samplers, GroundTruthTracker(), np.random.default_rng(5), sets=3)["third"]
+    n = samplers["third"].num_points
+    T = len(one.points)  # every observation, the last one included
+    assert three.sets == 3 and three.points.shape == (T, 3 * n, 2)
+    np.testing.assert_array_equal(three.points[:, :n], one.points)
+    np.testing.assert_allclose(three.tracks[:, :, :n], one.tracks, atol=1e-4)
+    clip = Clip.from_observations(ep.observations, "third")
+    for r in (1, 2):
+        cols = slice(r * n, (r + 1) * n)
+        alone, vis = GroundTruthTracker().track(clip, np.arange(T), three.points[:, cols], 16)
+        np.testing.assert_allclose(three.tracks[:, :, cols], alone, atol=1e-4)
+        np.testing.assert_array_equal(three.visible[:, :, cols], vis)
+        assert np.abs(three.points[:, cols] - one.points).mean() > 1.0  # pixels: really another draw
