@@ -8,14 +8,17 @@ import pytest
 pytestmark = pytest.mark.sim
 
 TINY = ["--videos", "3", "--demos", "2", "--planner-steps", "5", "--pretrain-steps", "5", "--online-steps", "150",
-        "--online-eval-every", "1000", "--eval-episodes", "1", "--threads", "1"]
+        "--online-eval-every", "1000", "--eval-episodes", "1", "--threads", "1", "--point-sets", "2"]
+
+
+def _run(root, method: str, *extra) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "hinflow.cli", "run", "--task", "maniskill/place-sphere", "--method",
+                           method, "--root", str(root), *TINY, *extra], capture_output=True, text=True, timeout=900)
 
 
 def run_tiny(root, method: str) -> tuple:
     """`hinflow run` on the tiny budget; returns the run folder and its summary."""
-    cmd = [sys.executable, "-m", "hinflow.cli", "run", "--task", "maniskill/place-sphere", "--method", method,
-           "--root", str(root), *TINY]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    r = _run(root, method)
     assert r.returncode == 0, r.stderr[-3000:]
     run_dir = root / "runs" / "place-sphere" / f"{method}_seed0"
     return run_dir, json.loads((run_dir / "summary.json").read_text())
@@ -31,6 +34,10 @@ def test_run_hinflow_end_to_end_then_reuse(tmp_path):
     # BC reuses the collected data and needs no planner; nothing is collected twice
     _, s = run_tiny(tmp_path, "bc")
     assert set(s["stage_s"]) == {"pretrain", "evaluate"}
+    # demos labelled with 2 query-point sets are not silently reused by a run that wants another count
+    r = _run(tmp_path, "bc", "--point-sets", "1", "--seed", "1")
+    assert r.returncode == 2 and "holds demos with 2 query-point sets per step, not 1" in r.stderr
+    assert not (tmp_path / "runs" / "place-sphere" / "bc_seed1").exists()
 
 
 def test_run_online_vpt_end_to_end(tmp_path):

@@ -38,6 +38,7 @@ class RunConfig:
     flow_len: int | None = None  # future flow steps the policy reads (default: the method's)
     ema_decay: float | None = None  # HinFlow online: weight average that acts, is evaluated and exported
     env_workers: int | None = None  # HinFlow online: episodes stepped in worker processes while the learner updates
+    point_sets: int | None = None  # query-point draws stored per demo step (collect --point-sets); rollouts follow
     eval_workers: int = 2  # processes for the final evaluation (one per core here)
     collect_workers: int = 2  # expert processes collecting a task's videos and demos (one per core here)
     tag: str = ""  # appended to the run folder name (sweeps over config fields)
@@ -50,11 +51,11 @@ PRESETS = {
     # 20,000 online steps with the EMA ended clearly above the pretrained start in the learner's process (README,
     # session 6); one env worker makes them fit the hour, but with it 3 seeds did not gain (session 7).
     "default": dict(videos=300, demos=5, planner_steps=12_000, pretrain_steps=3000, online_steps=20_000, utd=0.5,
-                    ema_decay=0.999, env_workers=1, eval_episodes=50, online_eval_every=5000),
+                    ema_decay=0.999, env_workers=1, eval_episodes=50, online_eval_every=5000, point_sets=1),
     "demo": dict(videos=20, demos=5, planner_steps=300, pretrain_steps=600, online_steps=1500, utd=0.5,
-                 ema_decay=0.999, env_workers=1, eval_episodes=10, online_eval_every=750),
+                 ema_decay=0.999, env_workers=1, eval_episodes=10, online_eval_every=750, point_sets=1),
     "tiny": dict(videos=2, demos=2, planner_steps=5, pretrain_steps=5, online_steps=40, utd=0.5,
-                 ema_decay=0.0, env_workers=0, eval_episodes=1, online_eval_every=20),
+                 ema_decay=0.0, env_workers=0, eval_episodes=1, online_eval_every=20, point_sets=1),
 }
 
 
@@ -77,8 +78,9 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     """The data and planner a task's runs share: collect videos + demos if missing, train the planner if missing
     (sweeps call this once per task before starting runs in parallel). Returns (data folder, planner path)."""
     from hinflow.algos.methods import get_method
-    from hinflow.data.collect import collect
+    from hinflow.data.collect import MANIFEST, collect
     from hinflow.data.hdf5 import episode_files
+    from hinflow.errors import HinflowError
     from hinflow.planner.train import TrainPlannerConfig, train_planner
     from hinflow.tasks import get_task
 
@@ -88,11 +90,16 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     short = spec.name.split("/")[-1]
     data = cfg.root / "data" / short
     planner_dir = cfg.root / "planner" / short
-    for kind, n in (("videos", b["videos"]), ("demos", b["demos"])):
+    for kind, n, sets in (("videos", b["videos"], 1), ("demos", b["demos"], b["point_sets"])):
         have = len(episode_files(data / kind)) if (data / kind).is_dir() else 0
+        manifest = data / kind / MANIFEST
+        stored = json.loads(manifest.read_text()).get("point_sets", 1) if manifest.exists() else sets
+        if stored != sets:  # mixing them would weigh steps unevenly; re-labelling needs the simulator
+            raise HinflowError(f"{data / kind} holds {kind} with {stored} query-point sets per step, not {sets}: "
+                               f"pass --point-sets {stored}, or another --root to collect them anew")
         if have < n:
-            stage(f"collect {kind}", lambda kind=kind, n=n, have=have: collect(
-                spec.name, n, kind, data / kind, resume=have > 0, workers=cfg.collect_workers))
+            stage(f"collect {kind}", lambda kind=kind, n=n, have=have, sets=sets: collect(
+                spec.name, n, kind, data / kind, resume=have > 0, workers=cfg.collect_workers, point_sets=sets))
     planner = planner_dir / "planner.pt"
     if get_method(cfg.method).use_flows and not planner.exists():
         stage("train planner", lambda: train_planner(TrainPlannerConfig(
