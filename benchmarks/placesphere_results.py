@@ -119,6 +119,7 @@ def main() -> None:
         new.append(e)
     new += _session6_variants()
     new += _session7_default()
+    new += _session8()
     for r in new:
         if "setup" not in r:
             r["setup"] = "planner 12k updates, positions encoding" if "positions" in r["method"] else NEW
@@ -223,6 +224,40 @@ def _session7_default() -> list[dict]:
                                "linked in; two seeds at a time, git 8c40aeb)")
             e["method"] = "hinflow, CPU default (session 7)"
             out.append(e)
+    return out
+
+
+INPROC_CMD = ("hinflow online --policy runs/s7/shared/runs/place-sphere/hinflow_seed{s}/pretrain/policy.pt --planner "
+              "runs/s3/planner_12k/planner.pt --demos runs/data/place-sphere/demos --out runs/s8/inproc/seed{s} "
+              "--env-steps 20000 --utd 0.5 --lr 2e-4 --ema-decay 0.999 --eval-every 5000 --eval-episodes 10 --seed {s} "
+              "--threads 1 --env-workers 0 && hinflow eval --policy runs/s8/inproc/seed{s}/policy.pt --planner "
+              "runs/s3/planner_12k/planner.pt --episodes 50 --out runs/s8/inproc/seed{s}/eval50 (runs/s8/inproc.sh, "
+              "git 40dd1ba, two seeds at a time)")
+
+
+def _session8() -> list[dict]:
+    """Session 8: (a) the session-7 default's online phase acted in-process, on the same per-episode noise streams
+    as the env-worker runs (runs/s8/inproc.sh); (b) `hinflow run` with 16 query-point sets per demo and rollout
+    step (runs/s8/sets16.sh and runs/s8/sets16_default.sh)."""
+    out = []
+    for seed in (1, 2):
+        d = RUNS / "s8" / "inproc" / f"seed{seed}"
+        if (d / "eval50" / "summary.json").exists():
+            s = json.loads((d / "summary.json").read_text())
+            final = json.loads((d / "eval50" / "summary.json").read_text())
+            out.append({"method": "hinflow, session-7 default's online phase in-process (--env-workers 0)",
+                        "seed": seed, "success_start": s["success_start"], "success_end": s["success_end"],
+                        "eval_episodes": 10, "final_eval": final["success_rate"], "final_eval_episodes": final["episodes"],
+                        "env_steps": s["env_steps"], "updates": s["updates"], "history": s["history"],
+                        "wall_s": sum(s["timing"].values()), "timing": s["timing"], "command": INPROC_CMD.format(s=seed)})
+    for f in sorted((RUNS / "s8" / "sets16" / "runs" / "place-sphere").glob("*/summary.json")):
+        s = json.loads(f.read_text())
+        workers = s["budget"].get("env_workers", 1)
+        e = _run_folder(f, f"--root runs/s8/sets16 --threads 1 --eval-workers 1 --env-workers {workers} (runs/s8/sets16*.sh: "
+                           "videos and 12k planner linked in, demos collected beforehand with `hinflow collect --point-sets "
+                           "16`; today's code also wants --point-sets 16 here; two runs at a time)")
+        e["method"] = f"{s['method']}, 16 query-point sets per step" + (", in-process" if workers == 0 else "")
+        out.append(e)
     return out
 
 

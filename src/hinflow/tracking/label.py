@@ -35,7 +35,7 @@ def label_clip(clip: Clip, sampler: PointSampler, tracker: Tracker, rng: np.rand
     T = len(clip)
     if isinstance(sampler, GridSampler):  # fixed points: every set would be the same
         sets = 1
-    points = np.concatenate([sample_frames(sampler, clip.seg, T, rng) for _ in range(sets)], axis=1)
+    points = sample_frames(sampler, clip.seg, T, rng, sets)
     tracks, visible = tracker.track(clip, np.arange(T), points, horizon)
     past, past_visible = tracker.track(clip, np.arange(T), points, 1, offsets=np.array([-1]))
     return ViewFlows(points, tracks, visible, past[:, 0], past_visible[:, 0], sets)

@@ -24,10 +24,18 @@ class PointSampler(Protocol):
     def sample(self, seg: np.ndarray | None, rng: np.random.Generator) -> np.ndarray: ...
 
 
-def sample_frames(sampler: PointSampler, seg: np.ndarray | None, length: int, rng: np.random.Generator) -> np.ndarray:
-    """(T, N, 2) query points for every frame of an episode, sampled in time order (history matters)."""
-    sampler.reset()
-    return np.stack([sampler.sample(None if seg is None else seg[t], rng) for t in range(length)])
+def sample_frames(sampler: PointSampler, seg: np.ndarray | None, length: int, rng: np.random.Generator,
+                  sets: int = 1) -> np.ndarray:
+    """(T, sets x N, 2) query points for every frame of an episode, sampled in time order (history matters);
+    `sets` independent passes side by side, drawn one after another (so the first is what sets=1 draws)."""
+    frames = [None if seg is None else seg[t] for t in range(length)]
+    if isinstance(sampler, TaskCentricSampler) and seg is not None and sets > 1:  # find the mask pixels once
+        frames = [sampler.pixels(f) for f in frames]
+    out = []
+    for _ in range(sets):
+        sampler.reset()
+        out.append(np.stack([sampler.sample(f, rng) for f in frames]))
+    return np.concatenate(out, axis=1)
 
 
 @dataclass
@@ -57,28 +65,40 @@ class TaskCentricSampler:
     def reset(self) -> None:
         self._last.clear()
 
+    def pixels(self, seg: np.ndarray) -> "GroupPixels":
+        """Each group's mask pixels in a segmentation image; `sample` accepts these instead of the image."""
+        masks = [np.isin(seg, g.ids) for g in self.groups]
+        return GroupPixels([np.nonzero(m) for m in masks], np.nonzero(np.logical_or.reduce(masks)), seg.shape)
+
     @staticmethod
-    def _draw(mask: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
-        rows, cols = np.nonzero(mask)
+    def _draw(rows: np.ndarray, cols: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
         pick = rng.choice(len(rows), size=count, replace=len(rows) < count)
         return np.stack([cols[pick] + 0.5, rows[pick] + 0.5], -1).astype(np.float32)
 
-    def sample(self, seg: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def sample(self, seg: "np.ndarray | GroupPixels", rng: np.random.Generator) -> np.ndarray:
         if seg is None:
             raise ValueError("the task-centric sampler needs a segmentation (or mask label) image")
-        masks = [np.isin(seg, g.ids) for g in self.groups]
+        px = seg if isinstance(seg, GroupPixels) else self.pixels(seg)
         out = []
-        for g, mask in zip(self.groups, masks):
-            if mask.any():
-                pts = self._draw(mask, g.count, rng)
+        for g, (rows, cols) in zip(self.groups, px.groups):
+            if len(rows):
+                pts = self._draw(rows, cols, g.count, rng)
                 self._last[g.name] = pts
             elif g.name in self._last:
                 pts = self._last[g.name]
             else:
-                anything = np.logical_or.reduce(masks)
-                pts = self._draw(anything if anything.any() else np.ones_like(mask), g.count, rng)
+                rows, cols = px.anything if len(px.anything[0]) else np.nonzero(np.ones(px.shape, bool))
+                pts = self._draw(rows, cols, g.count, rng)
             out.append(pts)
         return np.concatenate(out)
+
+
+@dataclass
+class GroupPixels:
+    """(rows, cols) of each group's mask, and of their union, in one segmentation image."""
+    groups: list[tuple[np.ndarray, np.ndarray]]
+    anything: tuple[np.ndarray, np.ndarray]
+    shape: tuple[int, int]
 
 
 class GridSampler:
