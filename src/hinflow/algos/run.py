@@ -49,7 +49,8 @@ class RunConfig:
 PRESETS = {
     # CPU default, sized by measurement for this 2-core machine (see README "Budgets").
     # 20,000 online steps with the EMA ended clearly above the pretrained start in the learner's process (README,
-    # session 6); one env worker makes them fit the hour, but with it 3 seeds did not gain (session 7).
+    # session 6); one env worker makes them fit the hour. With it 3 seeds did not gain (session 7), and neither did
+    # the in-process loop on the same exploration-noise streams (session 8): the outcome is luck at this budget.
     "default": dict(videos=300, demos=5, planner_steps=12_000, pretrain_steps=3000, online_steps=20_000, utd=0.5,
                     ema_decay=0.999, env_workers=1, eval_episodes=50, online_eval_every=5000, point_sets=1),
     "demo": dict(videos=20, demos=5, planner_steps=300, pretrain_steps=600, online_steps=1500, utd=0.5,
