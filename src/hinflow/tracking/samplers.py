@@ -68,7 +68,7 @@ class TaskCentricSampler:
     def pixels(self, seg: np.ndarray) -> "GroupPixels":
         """Each group's mask pixels in a segmentation image; `sample` accepts these instead of the image."""
         masks = [np.isin(seg, g.ids) for g in self.groups]
-        return GroupPixels([np.nonzero(m) for m in masks], np.nonzero(np.logical_or.reduce(masks)), seg.shape)
+        return GroupPixels([np.nonzero(m) for m in masks], np.logical_or.reduce(masks))
 
     @staticmethod
     def _draw(rows: np.ndarray, cols: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
@@ -87,7 +87,7 @@ class TaskCentricSampler:
             elif g.name in self._last:
                 pts = self._last[g.name]
             else:
-                rows, cols = px.anything if len(px.anything[0]) else np.nonzero(np.ones(px.shape, bool))
+                rows, cols = np.nonzero(px.union if px.union.any() else np.ones_like(px.union))
                 pts = self._draw(rows, cols, g.count, rng)
             out.append(pts)
         return np.concatenate(out)
@@ -95,10 +95,10 @@ class TaskCentricSampler:
 
 @dataclass
 class GroupPixels:
-    """(rows, cols) of each group's mask, and of their union, in one segmentation image."""
+    """(rows, cols) of each group's mask in one segmentation image, and the union mask (read only when a group
+    has never been seen, so its pixels are not looked up on every frame)."""
     groups: list[tuple[np.ndarray, np.ndarray]]
-    anything: tuple[np.ndarray, np.ndarray]
-    shape: tuple[int, int]
+    union: np.ndarray
 
 
 class GridSampler:
