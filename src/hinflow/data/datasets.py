@@ -105,13 +105,13 @@ class PolicyDataset(Dataset):
         self.episodes, self.frame_stack, self.flow_len, self.chunk = episodes, frame_stack, flow_len, chunk
         self.views = list(views)
         self.sets = max([ep.views[v].point_sets for ep in episodes for v in self.views], default=1)
-        self.index = [(e, t, r) for e, ep in enumerate(episodes) for t in range(ep.num_steps) for r in range(self.sets)]
+        self.index = [(e, t) for e, ep in enumerate(episodes) for t in range(ep.num_steps)]  # item i: step i // sets
 
     def __len__(self) -> int:
-        return len(self.index)
+        return len(self.index) * self.sets
 
     def __getitem__(self, i: int) -> dict:
-        e, t, r = self.index[i]
+        (e, t), r = self.index[i // self.sets], i % self.sets
         ep = self.episodes[e]
         T = ep.num_steps
         frames = np.clip(np.arange(t - self.frame_stack + 1, t + 1), 0, None)
