@@ -79,9 +79,8 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     """The data and planner a task's runs share: collect videos + demos if missing, train the planner if missing
     (sweeps call this once per task before starting runs in parallel). Returns (data folder, planner path)."""
     from hinflow.algos.methods import get_method
-    from hinflow.data.collect import MANIFEST, collect
+    from hinflow.data.collect import check_point_sets, collect
     from hinflow.data.hdf5 import episode_files
-    from hinflow.errors import HinflowError
     from hinflow.planner.train import TrainPlannerConfig, train_planner
     from hinflow.tasks import get_task
 
@@ -93,11 +92,7 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     planner_dir = cfg.root / "planner" / short
     for kind, n, sets in (("videos", b["videos"], 1), ("demos", b["demos"], b["point_sets"])):
         have = len(episode_files(data / kind)) if (data / kind).is_dir() else 0
-        manifest = data / kind / MANIFEST
-        stored = json.loads(manifest.read_text()).get("point_sets", 1) if manifest.exists() else sets
-        if stored != sets:  # mixing them would weigh steps unevenly; re-labelling needs the simulator
-            raise HinflowError(f"{data / kind} holds {kind} with {stored} query-point sets per step, not {sets}: "
-                               f"pass --point-sets {stored}, or another --root to collect them anew")
+        check_point_sets(data / kind, kind, sets)  # also when nothing is collected: no silent reuse
         if have < n:
             stage(f"collect {kind}", lambda kind=kind, n=n, have=have, sets=sets: collect(
                 spec.name, n, kind, data / kind, resume=have > 0, workers=cfg.collect_workers, point_sets=sets))

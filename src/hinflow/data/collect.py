@@ -143,6 +143,16 @@ class _Attempts:
             self.env.close()
 
 
+def check_point_sets(folder: Path, kind: str, point_sets: int) -> None:
+    """Refuse to add to (or reuse) a collection labelled with another number of query-point sets per step: the
+    policy dataset would weigh its steps unevenly, and relabelling needs the simulator."""
+    manifest = Path(folder) / MANIFEST
+    stored = json.loads(manifest.read_text()).get("point_sets", 1) if manifest.exists() else point_sets
+    if stored != point_sets:
+        raise HinflowError(f"{folder} holds {kind} with {stored} query-point sets per step, not {point_sets}: pass "
+                           f"--point-sets {stored}, or collect them anew into another folder")
+
+
 def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | None = None, resume: bool = False,
             image_size: int = 128, action_noise: float = 0.0, keep_failures: bool = False,
             progress: bool = True, workers: int = 1, point_sets: int = 1) -> dict:
@@ -168,9 +178,7 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     if manifest and (manifest.get("task"), manifest.get("kind")) != (spec.name, kind):
         raise HinflowError(f"{out} holds {manifest.get('kind')} of {manifest.get('task')}, not {kind} of {spec.name}")
-    if manifest and manifest.get("point_sets", 1) != point_sets:
-        raise HinflowError(f"{out} holds episodes with {manifest.get('point_sets', 1)} query-point sets per step, "
-                           f"not {point_sets}; pass --point-sets {manifest.get('point_sets', 1)} or choose another --out")
+    check_point_sets(out, kind, point_sets)
     seeds = []
     for p in existing:  # a damaged final-named file cannot come from our atomic writer: stop and say so
         with open_episode(p) as f:
