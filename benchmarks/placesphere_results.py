@@ -257,6 +257,9 @@ def _session8() -> list[dict]:
                            "videos and 12k planner linked in, demos collected beforehand with `hinflow collect --point-sets "
                            "16`; today's code also wants --point-sets 16 here; two runs at a time)")
         e["method"] = f"{s['method']}, 16 query-point sets per step" + (", in-process" if workers == 0 else "")
+        online = f.parent / "online" / "summary.json"
+        if online.exists():  # where the online phase's time went (relabelling 16 sets)
+            e["online_timing_s"] = json.loads(online.read_text())["timing"]
         out.append(e)
     return out
 
