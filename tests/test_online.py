@@ -28,6 +28,23 @@ def test_demos_are_never_evicted():
     assert batch["actions"].shape == (16, 5, 4) and "success" not in batch
 
 
+@pytest.mark.parametrize("fraction", [None, 0.25, 1.0])
+def test_demo_fraction_fixes_the_demos_share_of_each_batch(fraction):
+    buf = ReplayBuffer(capacity=1000, frame_stack=2, flow_len=8, chunk=5, seed=1, demo_fraction=fraction)
+    demo = _episode(T=10, seed=100)
+    demo.actions[:] = -1.0  # marks demo items; online actions are in [0, 1)
+    buf.add_demo(demo)
+    for s in range(9):  # 90 online steps against 10 demo steps
+        buf.add(_episode(T=10, seed=s))
+    from_demos = np.array([(buf.sample(32)["actions"][:, 0, 0] < 0).sum().item() for _ in range(200)])
+    if fraction is None:  # uniform over steps: binomial around 10 % of 32
+        assert 2.0 < from_demos.mean() < 4.5 and from_demos.std() > 0.5
+    else:
+        assert (from_demos == round(fraction * 32)).all()
+    with pytest.raises(ValueError, match="demo_fraction"):
+        ReplayBuffer(capacity=10, frame_stack=2, flow_len=8, chunk=5, demo_fraction=1.5)
+
+
 @pytest.mark.sim
 @pytest.mark.parametrize("point_sets", [1, 3])
 def test_relabelled_flows_equal_tracker_ground_truth(place_sphere_env, expert_episode, point_sets):

@@ -54,6 +54,9 @@ class OnlineConfig:
     env_workers: int = 0  # >0: episodes run in worker processes while the learner updates (hinflow.algos.rollout_workers)
     seed_steps: int = 0  # env steps collected before the first update
     capacity: int = 80_000  # online steps kept (demos are extra and permanent)
+    # Share of each batch drawn from the demos (the rest from the online episodes). None = uniform over all
+    # steps, as in the paper, where the demos' share shrinks as online episodes arrive. Not in the paper.
+    demo_fraction: float | None = None
     episode_steps: int | None = None  # default: the task's horizon (shorter only for tests and demos)
     eval_every: int = 2500
     eval_episodes: int = 10
@@ -207,7 +210,10 @@ def online(cfg: OnlineConfig) -> dict:
         eval_helpers = EvalWorkers(1, cfg.policy, cfg.planner)  # half of each evaluation, beside this process
     relabel_samplers = default_samplers(spec, env.body_names, env.image_size)
     tracker = make_tracker(cfg.tracker, cfg.tracker_checkpoint)
-    buffer = ReplayBuffer(cfg.capacity, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk, seed=cfg.seed)
+    if cfg.demo_fraction is not None and not 0 <= cfg.demo_fraction <= 1:
+        raise HinflowError(f"--demo-fraction must be in [0, 1] (omit it for uniform sampling), not {cfg.demo_fraction}")
+    buffer = ReplayBuffer(cfg.capacity, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk, seed=cfg.seed,
+                          demo_fraction=cfg.demo_fraction)
     for demo in load_episodes(cfg.demos, pcfg.image_size):
         buffer.add_demo(demo)
     point_sets = max(d.views["third"].point_sets for d in buffer.demos)  # rollouts are labelled like the demos
