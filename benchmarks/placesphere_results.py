@@ -120,6 +120,7 @@ def main() -> None:
     new += _session6_variants()
     new += _session7_default()
     new += _session8()
+    new += _session9()
     for r in new:
         if "setup" not in r:
             r["setup"] = "planner 12k updates, positions encoding" if "positions" in r["method"] else NEW
@@ -261,6 +262,35 @@ def _session8() -> list[dict]:
         if online.exists():  # where the online phase's time went (relabelling 16 sets)
             e["online_timing_s"] = json.loads(online.read_text())["timing"]
         out.append(e)
+    return out
+
+
+DEMOFRAC_CMD = "runs/s9/demofrac.sh {s} {f} (git {git}: {cmd}; three seeds at a time, 1 thread each)"
+
+
+def _session9() -> list[dict]:
+    """Session 9: the CPU default's online phase with a fixed share of every batch from the demos (runs/s9/demofrac.sh
+    SEED FRACTION), in-process, from the session-7 pretrained policies."""
+    import torch
+
+    out = []
+    for d in sorted((RUNS / "s9").glob("demofrac*/seed*")):
+        if not (d / "eval50" / "summary.json").exists():
+            continue
+        s = json.loads((d / "summary.json").read_text())
+        final = json.loads((d / "eval50" / "summary.json").read_text())
+        cfg = torch.load(d / "checkpoint.pt", weights_only=False, map_location="cpu")["config"]
+        seed, frac = cfg["seed"], cfg["demo_fraction"]
+        cmd = (f"hinflow online --policy {cfg['policy']} --planner {cfg['planner']} --demos {cfg['demos']} --out {d.relative_to(RUNS.parent)} "
+               f"--env-steps 20000 --utd 0.5 --lr 2e-4 --ema-decay 0.999 --demo-fraction {frac} --eval-every 5000 "
+               f"--eval-episodes 10 --seed {seed} --threads 1 --env-workers 0 && hinflow eval --policy .../policy.pt "
+               f"--planner {cfg['planner']} --episodes 50 --out .../eval50")
+        out.append({"method": f"hinflow, CPU default's online phase with --demo-fraction {frac}, in-process",
+                    "seed": seed, "success_start": s["success_start"], "success_end": s["success_end"],
+                    "eval_episodes": 10, "final_eval": final["success_rate"], "final_eval_episodes": final["episodes"],
+                    "env_steps": s["env_steps"], "updates": s["updates"], "history": s["history"],
+                    "wall_s": sum(s["timing"].values()), "timing": s["timing"],
+                    "command": DEMOFRAC_CMD.format(s=seed, f=frac, git="21777a8", cmd=cmd)})
     return out
 
 

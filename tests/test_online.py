@@ -28,7 +28,7 @@ def test_demos_are_never_evicted():
     assert batch["actions"].shape == (16, 5, 4) and "success" not in batch
 
 
-@pytest.mark.parametrize("fraction", [None, 0.25, 1.0])
+@pytest.mark.parametrize("fraction", [0.0, 0.25, 1.0])
 def test_demo_fraction_fixes_the_demos_share_of_each_batch(fraction):
     buf = ReplayBuffer(capacity=1000, frame_stack=2, flow_len=8, chunk=5, seed=1, demo_fraction=fraction)
     demo = _episode(T=10, seed=100)
@@ -37,7 +37,7 @@ def test_demo_fraction_fixes_the_demos_share_of_each_batch(fraction):
     for s in range(9):  # 90 online steps against 10 demo steps
         buf.add(_episode(T=10, seed=s))
     from_demos = np.array([(buf.sample(32)["actions"][:, 0, 0] < 0).sum().item() for _ in range(200)])
-    if fraction is None:  # uniform over steps: binomial around 10 % of 32
+    if fraction == 0:  # uniform over steps: binomial around 10 % of 32
         assert 2.0 < from_demos.mean() < 4.5 and from_demos.std() > 0.5
     else:
         assert (from_demos == round(fraction * 32)).all()
@@ -122,7 +122,11 @@ def test_no_success_signal_reaches_the_learner(tiny_pipeline, tmp_path, monkeypa
         params[forced] = torch.load(out / "checkpoint.pt", weights_only=False)["policy"]
     for k in params[False]:
         torch.testing.assert_close(params[False][k], params[True][k], rtol=0, atol=0)
-    # and the evaluation did see the difference (it is the only reader of success)
+    # and the evaluation and the rollout chart did see the difference (the only readers of success)
+    for forced in (False, True):
+        rows = [r.split(",") for r in (tmp_path / f"forced_{forced}" / "metrics.csv").read_text().splitlines()]
+        logged = [float(r[2]) for r in rows if r[1] == "charts/rollout_success"]
+        assert len(logged) == 2 and set(logged) == {float(forced)}  # 40 steps = 2 episodes of 20
     hist_false = json.loads((tmp_path / "forced_False" / "summary.json").read_text())["history"]
     hist_true = json.loads((tmp_path / "forced_True" / "summary.json").read_text())["history"]
     assert hist_false[-1]["success_rate"] == 0.0 and hist_true[-1]["success_rate"] == 1.0

@@ -4,11 +4,13 @@ import subprocess
 import sys
 
 import pytest
+import torch
 
 pytestmark = pytest.mark.sim
 
 TINY = ["--videos", "3", "--demos", "2", "--planner-steps", "5", "--pretrain-steps", "5", "--online-steps", "150",
-        "--online-eval-every", "1000", "--eval-episodes", "1", "--threads", "1", "--point-sets", "2"]
+        "--online-eval-every", "1000", "--eval-episodes", "1", "--threads", "1", "--point-sets", "2",
+        "--demo-fraction", "0.5"]
 
 
 def _run(root, method: str, *extra) -> subprocess.CompletedProcess:
@@ -31,6 +33,8 @@ def test_run_hinflow_end_to_end_then_reuse(tmp_path):
     for f in ("online/success_curve.png", "online/eval.csv", "online/metrics.csv", "eval/episodes.csv",
               "eval/rollout_seed0.mp4", "pretrain/policy.pt", "online/policy.pt"):
         assert (run_dir / f).exists(), f
+    online_ck = torch.load(run_dir / "online" / "checkpoint.pt", weights_only=False)
+    assert s["budget"]["demo_fraction"] == 0.5 and online_ck["config"]["demo_fraction"] == 0.5  # the override arrives
     # BC reuses the collected data and needs no planner; nothing is collected twice
     _, s = run_tiny(tmp_path, "bc")
     assert set(s["stage_s"]) == {"pretrain", "evaluate"}

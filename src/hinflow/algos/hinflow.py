@@ -54,9 +54,9 @@ class OnlineConfig:
     env_workers: int = 0  # >0: episodes run in worker processes while the learner updates (hinflow.algos.rollout_workers)
     seed_steps: int = 0  # env steps collected before the first update
     capacity: int = 80_000  # online steps kept (demos are extra and permanent)
-    # Share of each batch drawn from the demos (the rest from the online episodes). None = uniform over all
-    # steps, as in the paper, where the demos' share shrinks as online episodes arrive. Not in the paper.
-    demo_fraction: float | None = None
+    # Share of each batch drawn from the demos, the rest from the online episodes (not in the paper). 0 = uniform
+    # over all steps, as in the paper, where the demos' share shrinks as online episodes arrive.
+    demo_fraction: float = 0.0
     episode_steps: int | None = None  # default: the task's horizon (shorter only for tests and demos)
     eval_every: int = 2500
     eval_episodes: int = 10
@@ -210,8 +210,8 @@ def online(cfg: OnlineConfig) -> dict:
         eval_helpers = EvalWorkers(1, cfg.policy, cfg.planner)  # half of each evaluation, beside this process
     relabel_samplers = default_samplers(spec, env.body_names, env.image_size)
     tracker = make_tracker(cfg.tracker, cfg.tracker_checkpoint)
-    if cfg.demo_fraction is not None and not 0 <= cfg.demo_fraction <= 1:
-        raise HinflowError(f"--demo-fraction must be in [0, 1] (omit it for uniform sampling), not {cfg.demo_fraction}")
+    if not 0 <= cfg.demo_fraction <= 1:
+        raise HinflowError(f"--demo-fraction must be in [0, 1] (0 = uniform over all steps), not {cfg.demo_fraction}")
     buffer = ReplayBuffer(cfg.capacity, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk, seed=cfg.seed,
                           demo_fraction=cfg.demo_fraction)
     for demo in load_episodes(cfg.demos, pcfg.image_size):
@@ -305,8 +305,10 @@ def online(cfg: OnlineConfig) -> dict:
                 if loss is not None:
                     log.scalars({"action_mse": loss.item()}, state["env_steps"], "losses/")
             timing["update_s"] += time.perf_counter() - t
-            log.scalars({"buffer_steps": len(buffer), "updates": state["updates"], "episodes": state["episodes"]},
-                        state["env_steps"], "charts/")
+            # rollout_success (the noisy training episode's, read from the simulator) is only logged, like
+            # CleanRL's episodic return: the relabelled episode the learner sees carries no success flag
+            log.scalars({"buffer_steps": len(buffer), "updates": state["updates"], "episodes": state["episodes"],
+                         "rollout_success": float(ep.succeeded)}, state["env_steps"], "charts/")
             if state["episodes"] % cfg.checkpoint_every == 0:
                 save()
         if workers is not None:  # its in-flight episodes are past the budget: free the core for the evaluation

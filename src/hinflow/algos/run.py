@@ -37,6 +37,7 @@ class RunConfig:
     tracker_checkpoint: Path | None = None
     flow_len: int | None = None  # future flow steps the policy reads (default: the method's)
     ema_decay: float | None = None  # HinFlow online: weight average that acts, is evaluated and exported
+    demo_fraction: float | None = None  # HinFlow online: share of each batch from the demos (0 = uniform)
     env_workers: int | None = None  # HinFlow online: episodes stepped in worker processes while the learner updates
     point_sets: int | None = None  # query-point draws stored per demo step (collect --point-sets); rollouts follow
     eval_workers: int = 2  # processes for the final evaluation (one per core here)
@@ -52,11 +53,14 @@ PRESETS = {
     # session 6); one env worker makes them fit the hour. With it 3 seeds did not gain (session 7), and neither did
     # the in-process loop on the same exploration-noise streams (session 8): the outcome is luck at this budget.
     "default": dict(videos=300, demos=5, planner_steps=12_000, pretrain_steps=3000, online_steps=20_000, utd=0.5,
-                    ema_decay=0.999, env_workers=1, eval_episodes=50, online_eval_every=5000, point_sets=1),
+                    ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=50, online_eval_every=5000,
+                    point_sets=1),
     "demo": dict(videos=20, demos=5, planner_steps=300, pretrain_steps=600, online_steps=1500, utd=0.5,
-                 ema_decay=0.999, env_workers=1, eval_episodes=10, online_eval_every=750, point_sets=1),
+                 ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=10, online_eval_every=750,
+                 point_sets=1),
     "tiny": dict(videos=2, demos=2, planner_steps=5, pretrain_steps=5, online_steps=40, utd=0.5,
-                 ema_decay=0.0, env_workers=0, eval_episodes=1, online_eval_every=20, point_sets=1),
+                 ema_decay=0.0, demo_fraction=0.0, env_workers=0, eval_episodes=1, online_eval_every=20,
+                 point_sets=1),
 }
 
 
@@ -150,7 +154,7 @@ def run(cfg: RunConfig) -> dict:
                             seed=cfg.seed, threads=max(1, cfg.threads - b["env_workers"]),  # a worker takes a core
                             tracker=cfg.tracker,
                             tracker_checkpoint=cfg.tracker_checkpoint, env_workers=b["env_workers"],
-                            ema_decay=b["ema_decay"],
+                            ema_decay=b["ema_decay"], demo_fraction=b["demo_fraction"],
                             resume=(out / "online" / "checkpoint.pt").exists())
         res = stage("online", lambda: online(ocfg))
         summary["online"] = {k: res[k] for k in ("success_start", "success_end", "env_steps", "updates", "history")}

@@ -1,7 +1,7 @@
 """Replay buffer of the online phase: the demos (kept forever) plus the policy's own relabelled episodes.
 
-Uniform over steps by default (the paper, the authors' code). With `demo_fraction` f, each batch instead takes a
-fixed round(f * batch) items from the demos and the rest from the online episodes (RLPD-style symmetric sampling),
+Uniform over steps by default (the paper, the authors' code). With `demo_fraction` f > 0, each batch instead takes
+a fixed round(f * batch) items from the demos and the rest from the online episodes (RLPD-style symmetric sampling),
 so the demos' share of the gradient does not shrink as the buffer grows. When the online episodes exceed
 `capacity` steps the oldest online episode goes; demos never do. Samples are built with PolicyDataset's item logic, so the learner sees exactly what pretraining saw.
 """
@@ -15,9 +15,9 @@ from hinflow.data.hdf5 import EpisodeData
 
 class ReplayBuffer:
     def __init__(self, capacity: int, frame_stack: int, flow_len: int, chunk: int, seed: int = 0,
-                 demo_fraction: float | None = None):
-        if demo_fraction is not None and not 0 <= demo_fraction <= 1:
-            raise ValueError(f"demo_fraction must be in [0, 1] (or None for uniform sampling), not {demo_fraction}")
+                 demo_fraction: float = 0.0):
+        if not 0 <= demo_fraction <= 1:
+            raise ValueError(f"demo_fraction must be in [0, 1] (0 = uniform over all steps), not {demo_fraction}")
         self.capacity, self.demo_fraction = capacity, demo_fraction
         self.frame_stack, self.flow_len, self.chunk = frame_stack, flow_len, chunk
         self.demos: list[EpisodeData] = []
@@ -57,7 +57,7 @@ class ReplayBuffer:
         return self._ds[group]
 
     def sample(self, batch_size: int) -> dict:
-        if self.demo_fraction is None or not self.online or not self.demos:
+        if self.demo_fraction == 0 or not self.online or not self.demos:
             return random_batch(self._dataset("all"), batch_size, self.rng)
         n_demo = round(self.demo_fraction * batch_size)
         parts = [random_batch(self._dataset(g), n, self.rng)
