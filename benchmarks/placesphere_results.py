@@ -265,32 +265,38 @@ def _session8() -> list[dict]:
     return out
 
 
-DEMOFRAC_CMD = "runs/s9/demofrac.sh {s} {f} (git {git}: {cmd}; three seeds at a time, 1 thread each)"
+S9_CMD = "{script} (git {git}: {cmd}; three seeds at a time, 1 thread each)"
+# folder prefix under runs/s9 -> (script, git of its worktree, the option it varies, OnlineConfig field, other options)
+S9_VARIANTS = {"demofrac": ("runs/s9/demofrac.sh {s} {v}", "21777a8", "--demo-fraction", "demo_fraction", ""),
+               "gripper": ("runs/s9/gripper.sh {s} {v}", "d86b03c", "--gripper-flip-prob", "gripper_flip_prob",
+                           " --gripper-hold 10")}
 
 
 def _session9() -> list[dict]:
-    """Session 9: the CPU default's online phase with a fixed share of every batch from the demos (runs/s9/demofrac.sh
-    SEED FRACTION), in-process, from the session-7 pretrained policies."""
+    """Session 9: the CPU default's online phase (20k steps, EMA 0.999, lr 2e-4, utd 0.5), in-process, from the
+    session-7 pretrained policies, with one option changed: a fixed share of every batch from the demos
+    (runs/s9/demofrac.sh SEED FRACTION) or gripper exploration (runs/s9/gripper.sh SEED FLIP_PROB)."""
     import torch
 
     out = []
-    for d in sorted((RUNS / "s9").glob("demofrac*/seed*")):
-        if not (d / "eval50" / "summary.json").exists():
-            continue
-        s = json.loads((d / "summary.json").read_text())
-        final = json.loads((d / "eval50" / "summary.json").read_text())
-        cfg = torch.load(d / "checkpoint.pt", weights_only=False, map_location="cpu")["config"]
-        seed, frac = cfg["seed"], cfg["demo_fraction"]
-        cmd = (f"hinflow online --policy {cfg['policy']} --planner {cfg['planner']} --demos {cfg['demos']} --out {d.relative_to(RUNS.parent)} "
-               f"--env-steps 20000 --utd 0.5 --lr 2e-4 --ema-decay 0.999 --demo-fraction {frac} --eval-every 5000 "
-               f"--eval-episodes 10 --seed {seed} --threads 1 --env-workers 0 && hinflow eval --policy .../policy.pt "
-               f"--planner {cfg['planner']} --episodes 50 --out .../eval50")
-        out.append({"method": f"hinflow, CPU default's online phase with --demo-fraction {frac}, in-process",
-                    "seed": seed, "success_start": s["success_start"], "success_end": s["success_end"],
-                    "eval_episodes": 10, "final_eval": final["success_rate"], "final_eval_episodes": final["episodes"],
-                    "env_steps": s["env_steps"], "updates": s["updates"], "history": s["history"],
-                    "wall_s": sum(s["timing"].values()), "timing": s["timing"],
-                    "command": DEMOFRAC_CMD.format(s=seed, f=frac, git="21777a8", cmd=cmd)})
+    for prefix, (script, git, option, field, extra) in S9_VARIANTS.items():
+        for d in sorted((RUNS / "s9").glob(f"{prefix}*/seed*")):
+            if not (d / "eval50" / "summary.json").exists():
+                continue
+            s = json.loads((d / "summary.json").read_text())
+            final = json.loads((d / "eval50" / "summary.json").read_text())
+            cfg = torch.load(d / "checkpoint.pt", weights_only=False, map_location="cpu")["config"]
+            seed, value = cfg["seed"], cfg[field]
+            cmd = (f"hinflow online --policy {cfg['policy']} --planner {cfg['planner']} --demos {cfg['demos']} "
+                   f"--out {d.relative_to(RUNS.parent)} --env-steps 20000 --utd 0.5 --lr 2e-4 --ema-decay 0.999 "
+                   f"{option} {value}{extra} --eval-every 5000 --eval-episodes 10 --seed {seed} --threads 1 --env-workers 0 "
+                   f"&& hinflow eval --policy .../policy.pt --planner {cfg['planner']} --episodes 50 --out .../eval50")
+            out.append({"method": f"hinflow, CPU default's online phase with {option} {value}, in-process",
+                        "seed": seed, "success_start": s["success_start"], "success_end": s["success_end"],
+                        "eval_episodes": 10, "final_eval": final["success_rate"],
+                        "final_eval_episodes": final["episodes"], "env_steps": s["env_steps"], "updates": s["updates"],
+                        "history": s["history"], "wall_s": sum(s["timing"].values()), "timing": s["timing"],
+                        "command": S9_CMD.format(script=script.format(s=seed, v=value), git=git, cmd=cmd)})
     return out
 
 

@@ -3,7 +3,8 @@
 Uniform over steps by default (the paper, the authors' code). With `demo_fraction` f > 0, each batch instead takes
 a fixed round(f * batch) items from the demos and the rest from the online episodes (RLPD-style symmetric sampling),
 so the demos' share of the gradient does not shrink as the buffer grows. When the online episodes exceed
-`capacity` steps the oldest online episode goes; demos never do. Samples are built with PolicyDataset's item logic, so the learner sees exactly what pretraining saw.
+`capacity` steps the oldest online episode goes; demos never do. Samples are built with PolicyDataset's item
+logic, so the learner sees exactly what pretraining saw.
 """
 from __future__ import annotations
 
