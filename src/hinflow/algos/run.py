@@ -52,6 +52,7 @@ PRESETS = {
     # 20,000 online steps with the EMA ended clearly above the pretrained start in the learner's process (README,
     # session 6); one env worker makes them fit the hour. With it 3 seeds did not gain (session 7), and neither did
     # the in-process loop on the same exploration-noise streams (session 8): the outcome is luck at this budget.
+    # A fixed demo share did not help; gripper flips gained on one seed of three (session 9, README).
     "default": dict(videos=300, demos=5, planner_steps=12_000, pretrain_steps=3000, online_steps=20_000, utd=0.5,
                     ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=50, online_eval_every=5000,
                     point_sets=1),
