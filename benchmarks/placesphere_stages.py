@@ -4,8 +4,10 @@ Runs each policy through `hinflow eval`'s evaluation (planner flows, no explorat
 0..N-1, stopping at success) and classifies every episode by the furthest of: TCP within 2 cm of the sphere ("reached"), sphere
 lifted 3 cm above where it started ("lifted"), lifted sphere within 4 cm (xy) of the bin's centre ("over the
 bin"), success. Read only to diagnose; nothing here feeds training.
-Usage: python benchmarks/placesphere_stages.py --policies P [P ...] [--planner Q] [--episodes 20]
-       [--name placesphere_stages] -> benchmarks/results/<name>.json
+`--trace` adds, for every episode, the sphere's height and distance (xy) from the bin's centre, the TCP's distance
+from the sphere and the finger opening every 10 steps: when the sphere was where, and when the gripper let go.
+Usage: python benchmarks/placesphere_stages.py --policies P [P ...] [--planner Q] [--episodes 20] [--seed 0]
+       [--trace] [--name placesphere_stages] -> benchmarks/results/<name>.json
 """
 from __future__ import annotations
 
@@ -33,6 +35,19 @@ def furthest_stage(ep, body_names) -> tuple[str, dict]:
                        "max_lift_m": float((s[:, 2] - s[0, 2]).max())}
 
 
+def trace(ep, body_names, every: int = 10) -> list[dict]:
+    sphere, bin_ = body_names.index("sphere"), body_names.index("bin")
+    rows = []
+    for t in range(0, len(ep), every):
+        o = ep.observations[t]
+        s, b = o["body_poses"][sphere, :3, 3], o["body_poses"][bin_, :3, 3]
+        rows.append({"t": t, "sphere_z_m": round(float(s[2]), 4),
+                     "sphere_bin_xy_m": round(float(np.linalg.norm(s[:2] - b[:2])), 4),
+                     "tcp_sphere_m": round(float(np.linalg.norm(o["proprio"][:3] - s)), 4),
+                     "finger_opening_m": round(float(o["proprio"][7]), 4)})  # proprio: TCP pose (7) + opening
+    return rows
+
+
 def main() -> None:
     from hinflow.algos.bc import load_policy
     from hinflow.envs import make_env
@@ -42,6 +57,8 @@ def main() -> None:
     p.add_argument("--policies", type=Path, nargs="+", required=True)
     p.add_argument("--planner", type=Path, default=None, help="default: the one recorded in each policy")
     p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--seed", type=int, default=0, help="first evaluation seed")
+    p.add_argument("--trace", action="store_true", help="record each episode's sphere, TCP and fingers every 10 steps")
     p.add_argument("--name", default="placesphere_stages")
     args = p.parse_args()
     torch.set_num_threads(1)
@@ -55,12 +72,14 @@ def main() -> None:
 
         def record(seed, ep, rows=rows):
             stage, extra = furthest_stage(ep, env.body_names)
-            rows.append({"seed": seed, "stage": stage, "steps": len(ep), **extra})
+            rows.append({"seed": seed, "stage": stage, "steps": len(ep), **extra,
+                         **({"trace": trace(ep, env.body_names)} if args.trace else {})})
 
-        evaluate(path, args.planner, args.episodes, 0, None, videos=0, progress=False, env=env, on_episode=record)
+        evaluate(path, args.planner, args.episodes, args.seed, None, videos=0, progress=False, env=env, on_episode=record)
         counts = {st: sum(r["stage"] == st for r in rows) for st in STAGES}
         print(path, counts)
-        results.append({"policy": str(path), "episodes": args.episodes, "counts": counts, "per_episode": rows})
+        results.append({"policy": str(path), "episodes": args.episodes, "first_seed": args.seed, "counts": counts,
+                        "per_episode": rows})
     if env is not None:
         env.close()
     write(args.name, {"planner": str(args.planner) if args.planner else "recorded in each policy", "stages": list(STAGES),
