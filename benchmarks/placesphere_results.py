@@ -265,17 +265,19 @@ def _session8() -> list[dict]:
     return out
 
 
-S9_CMD = "{script} (git {git}: {cmd}; three seeds at a time, 1 thread each)"
+S9_CMD = "{script} (git {git}: {cmd}; {how})"
 # folder prefix under runs/s9 -> (script, git of its worktree, the option it varies, OnlineConfig field, other options)
 S9_VARIANTS = {"demofrac": ("runs/s9/demofrac.sh {s} {v}", "21777a8", "--demo-fraction", "demo_fraction", ""),
                "gripper": ("runs/s9/gripper.sh {s} {v}", "d86b03c", "--gripper-flip-prob", "gripper_flip_prob",
                            " --gripper-hold 10")}
+S9_WORKER = ("runs/s9/gripper_worker.sh {s} {v}", "ba6e918")  # folders *_worker: the same with one env worker, alone
 
 
 def _session9() -> list[dict]:
     """Session 9: the CPU default's online phase (20k steps, EMA 0.999, lr 2e-4, utd 0.5), in-process, from the
     session-7 pretrained policies, with one option changed: a fixed share of every batch from the demos
-    (runs/s9/demofrac.sh SEED FRACTION) or gripper exploration (runs/s9/gripper.sh SEED FLIP_PROB)."""
+    (runs/s9/demofrac.sh SEED FRACTION) or gripper exploration (runs/s9/gripper.sh SEED FLIP_PROB; with the env
+    worker: runs/s9/gripper_worker.sh)."""
     import torch
 
     out = []
@@ -283,20 +285,27 @@ def _session9() -> list[dict]:
         for d in sorted((RUNS / "s9").glob(f"{prefix}*/seed*")):
             if not (d / "eval50" / "summary.json").exists():
                 continue
+            worker = d.parent.name.endswith("_worker")
             s = json.loads((d / "summary.json").read_text())
             final = json.loads((d / "eval50" / "summary.json").read_text())
             cfg = torch.load(d / "checkpoint.pt", weights_only=False, map_location="cpu")["config"]
             seed, value = cfg["seed"], cfg[field]
             cmd = (f"hinflow online --policy {cfg['policy']} --planner {cfg['planner']} --demos {cfg['demos']} "
                    f"--out {d.relative_to(RUNS.parent)} --env-steps 20000 --utd 0.5 --lr 2e-4 --ema-decay 0.999 "
-                   f"{option} {value}{extra} --eval-every 5000 --eval-episodes 10 --seed {seed} --threads 1 --env-workers 0 "
-                   f"&& hinflow eval --policy .../policy.pt --planner {cfg['planner']} --episodes 50 --out .../eval50")
-            out.append({"method": f"hinflow, CPU default's online phase with {option} {value}, in-process",
+                   f"{option} {value}{extra} --eval-every 5000 --eval-episodes 10 --seed {seed} --threads 1 "
+                   f"--env-workers {cfg['env_workers']} "
+                   f"&& hinflow eval --policy .../policy.pt --planner {cfg['planner']} --episodes 50 --out .../eval50"
+                   + (" --workers 2" if worker else ""))
+            where = "one env worker, alone" if worker else "in-process"
+            out.append({"method": f"hinflow, CPU default's online phase with {option} {value}, {where}",
                         "seed": seed, "success_start": s["success_start"], "success_end": s["success_end"],
                         "eval_episodes": 10, "final_eval": final["success_rate"],
                         "final_eval_episodes": final["episodes"], "env_steps": s["env_steps"], "updates": s["updates"],
                         "history": s["history"], "wall_s": sum(s["timing"].values()), "timing": s["timing"],
-                        "command": S9_CMD.format(script=script.format(s=seed, v=value), git=git, cmd=cmd)})
+                        "command": S9_CMD.format(script=(S9_WORKER[0] if worker else script).format(s=seed, v=value),
+                                                 git=S9_WORKER[1] if worker else git, cmd=cmd,
+                                                 how="alone on the machine" if worker
+                                                 else "three seeds at a time, 1 thread each")})
     return out
 
 
