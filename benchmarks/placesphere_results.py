@@ -244,13 +244,8 @@ def _session8() -> list[dict]:
     for seed in (1, 2):
         d = RUNS / "s8" / "inproc" / f"seed{seed}"
         if (d / "eval50" / "summary.json").exists():
-            s = json.loads((d / "summary.json").read_text())
-            final = json.loads((d / "eval50" / "summary.json").read_text())
-            out.append({"method": "hinflow, session-7 default's online phase in-process (--env-workers 0)",
-                        "seed": seed, "success_start": s["success_start"], "success_end": s["success_end"],
-                        "eval_episodes": 10, "final_eval": final["success_rate"], "final_eval_episodes": final["episodes"],
-                        "env_steps": s["env_steps"], "updates": s["updates"], "history": s["history"],
-                        "wall_s": sum(s["timing"].values()), "timing": s["timing"], "command": INPROC_CMD.format(s=seed)})
+            out.append(_online_dir_entry(d, "hinflow, session-7 default's online phase in-process (--env-workers 0)",
+                                         seed, INPROC_CMD.format(s=seed)))
     for f in sorted((RUNS / "s8" / "sets16" / "runs" / "place-sphere").glob("*/summary.json")):
         s = json.loads(f.read_text())
         workers = s["budget"].get("env_workers", 1)
@@ -286,8 +281,6 @@ def _session9() -> list[dict]:
             if not (d / "eval50" / "summary.json").exists():
                 continue
             worker = d.parent.name.endswith("_worker")
-            s = json.loads((d / "summary.json").read_text())
-            final = json.loads((d / "eval50" / "summary.json").read_text())
             cfg = torch.load(d / "checkpoint.pt", weights_only=False, map_location="cpu")["config"]
             seed, value = cfg["seed"], cfg[field]
             cmd = (f"hinflow online --policy {cfg['policy']} --planner {cfg['planner']} --demos {cfg['demos']} "
@@ -297,16 +290,22 @@ def _session9() -> list[dict]:
                    f"&& hinflow eval --policy .../policy.pt --planner {cfg['planner']} --episodes 50 --out .../eval50"
                    + (" --workers 2" if worker else ""))
             where = "one env worker, alone" if worker else "in-process"
-            out.append({"method": f"hinflow, CPU default's online phase with {option} {value}, {where}",
-                        "seed": seed, "success_start": s["success_start"], "success_end": s["success_end"],
-                        "eval_episodes": 10, "final_eval": final["success_rate"],
-                        "final_eval_episodes": final["episodes"], "env_steps": s["env_steps"], "updates": s["updates"],
-                        "history": s["history"], "wall_s": sum(s["timing"].values()), "timing": s["timing"],
-                        "command": S9_CMD.format(script=(S9_WORKER[0] if worker else script).format(s=seed, v=value),
-                                                 git=S9_WORKER[1] if worker else git, cmd=cmd,
-                                                 how="alone on the machine" if worker
-                                                 else "three seeds at a time, 1 thread each")})
+            out.append(_online_dir_entry(
+                d, f"hinflow, CPU default's online phase with {option} {value}, {where}", seed,
+                S9_CMD.format(script=(S9_WORKER[0] if worker else script).format(s=seed, v=value),
+                              git=S9_WORKER[1] if worker else git, cmd=cmd,
+                              how="alone on the machine" if worker else "three seeds at a time, 1 thread each")))
     return out
+
+
+def _online_dir_entry(d: Path, method: str, seed: int, command: str) -> dict:
+    """A `hinflow online` output folder with a 50-episode `hinflow eval` of its policy in d/eval50."""
+    s = json.loads((d / "summary.json").read_text())
+    final = json.loads((d / "eval50" / "summary.json").read_text())
+    return {"method": method, "seed": seed, "success_start": s["success_start"], "success_end": s["success_end"],
+            "eval_episodes": 10, "final_eval": final["success_rate"], "final_eval_episodes": final["episodes"],
+            "env_steps": s["env_steps"], "updates": s["updates"], "history": s["history"],
+            "wall_s": sum(s["timing"].values()), "timing": s["timing"], "command": command}
 
 
 def _eval_entry(f: Path, method: str, seed: int, command: str) -> dict:

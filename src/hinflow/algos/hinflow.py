@@ -162,6 +162,10 @@ def online(cfg: OnlineConfig) -> dict:
     from hinflow.tracking.label import default_samplers
 
     torch.set_num_threads(cfg.threads)
+    if not 0 <= cfg.ema_decay < 1:
+        raise HinflowError(f"--ema-decay must be in [0, 1) (0 = off), not {cfg.ema_decay}")
+    if not 0 <= cfg.demo_fraction <= 1:  # before any folder, env or worker is made
+        raise HinflowError(f"--demo-fraction must be in [0, 1] (0 = uniform over all steps), not {cfg.demo_fraction}")
     out, buf_dir = Path(cfg.out), Path(cfg.out) / "buffer"
     ckpt_path = out / "checkpoint.pt"
     if ckpt_path.exists() and not cfg.resume:
@@ -171,8 +175,6 @@ def online(cfg: OnlineConfig) -> dict:
     # -- setup: pretrained policy, frozen planner, env, relabelling, buffer with the demos -----------
     policy, pre = load_policy(cfg.policy)
     pcfg = policy.cfg
-    if not 0 <= cfg.ema_decay < 1:
-        raise HinflowError(f"--ema-decay must be in [0, 1) (0 = off), not {cfg.ema_decay}")
     ema = None
     if cfg.ema_decay > 0:
         from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
@@ -210,8 +212,6 @@ def online(cfg: OnlineConfig) -> dict:
         eval_helpers = EvalWorkers(1, cfg.policy, cfg.planner)  # half of each evaluation, beside this process
     relabel_samplers = default_samplers(spec, env.body_names, env.image_size)
     tracker = make_tracker(cfg.tracker, cfg.tracker_checkpoint)
-    if not 0 <= cfg.demo_fraction <= 1:
-        raise HinflowError(f"--demo-fraction must be in [0, 1] (0 = uniform over all steps), not {cfg.demo_fraction}")
     buffer = ReplayBuffer(cfg.capacity, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk, seed=cfg.seed,
                           demo_fraction=cfg.demo_fraction)
     for demo in load_episodes(cfg.demos, pcfg.image_size):
