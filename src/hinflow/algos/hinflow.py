@@ -91,10 +91,12 @@ def plot_curve(history: list[dict], path: Path, title: str) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
     ax.plot([h["env_steps"] for h in history], [h["success_rate"] for h in history], "o-")
     ax.set(xlabel="env steps", ylabel="success rate", ylim=(-0.02, 1.02), title=title)
+    ax.xaxis.set_major_locator(MaxNLocator(5))  # matplotlib's default ran 5-digit tick labels together at this width
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path)
