@@ -53,3 +53,20 @@ def test_sticky_gripper_holds_each_new_state():
         assert (executed[c:c + 4] == executed[c]).all()  # held for 4 steps after the change
     assert (np.diff(changes) >= 4).all()
     assert (executed[changes] == signs[changes]).all()  # a change follows what the noisy policy asked
+
+
+def test_last_inputs_are_what_the_policy_acted_on():
+    """Diagnostics (benchmarks/release_probe.py) re-ask the policy with actor.last_inputs: they must reproduce the
+    step's action chunk, frame stack and all."""
+    rng = np.random.default_rng(3)
+    actor = _actor()
+    seen = []
+    real = actor.policy.predict_chunk
+    actor.policy.predict_chunk = lambda batch: seen.append(batch) or real(batch)
+    for o in [_obs(rng) for _ in range(3)]:
+        actor(o)
+    x = actor.last_inputs
+    assert x["images"].shape[:2] == (2, actor.cfg.frame_stack)
+    for k, v in x.items():
+        assert torch.equal(seen[-1][k][0], torch.as_tensor(v))
+    assert not np.array_equal(x["images"][:, -1], x["images"][:, 0])  # the stack holds two different frames

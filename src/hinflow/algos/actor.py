@@ -49,6 +49,7 @@ class FlowActor:
         self.sticky_gripper = sticky_gripper
         self._sticky_state, self._sticky_left = 0.0, 0
         self.last_flows = None  # (V, L+1, N, 2) in [0, 1], for drawing
+        self.last_inputs = None  # the policy's inputs at the last step (diagnostics ask it counterfactuals)
         self.reset()
 
     def reset(self) -> None:
@@ -83,16 +84,20 @@ class FlowActor:
                                     torch.arange(len(VIEWS))).numpy()
         return np.concatenate([pts[:, None], pred[:, :L]], 1).astype(np.float32)
 
-    def __call__(self, obs) -> np.ndarray:
-        self._push(obs)
-        flows = self.plan(obs)
-        self.last_flows = flows
-        model_obs = {
+    def model_inputs(self, flows: np.ndarray) -> dict:
+        """The policy's inputs for the current step (frame stack, proprio stack) with the given flows."""
+        return {
             "images": np.stack([np.stack(self.frames[v]).transpose(0, 3, 1, 2) for v in VIEWS]),
             "proprio": np.stack(self.proprio).astype(np.float32),
             "flows": flows,
         }
-        a = self.policy.select_action(model_obs)
+
+    def __call__(self, obs) -> np.ndarray:
+        self._push(obs)
+        flows = self.plan(obs)
+        self.last_flows = flows
+        self.last_inputs = self.model_inputs(flows)
+        a = self.policy.select_action(self.last_inputs)
         if self.noise_std > 0:
             a = a + self.rng.normal(0, self.noise_std, a.shape).astype(np.float32)
         if self.gripper_flip_prob > 0:

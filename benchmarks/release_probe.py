@@ -1,0 +1,173 @@
+"""Can flows make the policy let go, and does the planner ask it to? Counterfactual flows at chosen steps.
+
+Rolls the first policy out on one evaluation seed (planner flows, no noise, as `hinflow eval` acts; or, with
+`--expert`, the scripted expert, the policies only watching) and, at each
+chosen step t, replays the episode to t and plays fixed 16-step continuations from that state: "release" (arm
+still, gripper opens), "hold" (arm still, gripper closed) and "lower" (arm down 1 cm per step, gripper closed).
+Each continuation's ground-truth flows from the query points the actor sampled at t are what hindsight
+relabelling would store had the policy done that. Every policy given is then asked for its action chunk at t
+with the planner's flows and with each continuation's flows (same frames and proprio): its gripper command
+(+1 open, -1 closed) says whether flows alone can make it let go; the planner's distance to each continuation's
+flows (pixels at 128 px, mean over points and the policy's flow steps) says which one the planner asked for.
+Read only to diagnose; nothing here feeds training.
+Usage: python benchmarks/release_probe.py --policies P [P ...] [--planner Q] --seed S --steps 60 80 100
+       [--expert --around-release -8 -4 0] [--name release_probe] -> benchmarks/results/<name>.json
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from _common import write
+
+HORIZON = 16
+CONTINUATIONS = {"release": (0.0, 0.0, 0.0, 1.0), "hold": (0.0, 0.0, 0.0, -1.0), "lower": (0.0, 0.0, -0.1, -1.0)}
+
+
+def replay(env, seed: int, actions) -> list[dict]:
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for a in actions:
+        obs, *_ = env.step(a)
+        out.append(obs)
+    return out
+
+
+def continuation_flows(env, seed, actions, queries: np.ndarray, action, n_flow: int) -> tuple[np.ndarray, dict]:
+    """Replay `actions`, then hold `action` for HORIZON steps; ground-truth flows (V, n_flow, N, 2) in [0, 1] of
+    `queries` (V, N, 2) pixels, and the state HORIZON steps later."""
+    from hinflow.envs.base import VIEWS
+    from hinflow.tracking.base import Clip
+    from hinflow.tracking.gt import GroundTruthTracker
+
+    obs = replay(env, seed, actions)
+    start = obs[-1]
+    for _ in range(HORIZON):
+        o, *_ = env.step(np.asarray(action, np.float32))
+        obs.append(o)
+    clip_obs = obs[len(actions):]
+    flows = []
+    for v, view in enumerate(VIEWS):
+        tracks, _ = GroundTruthTracker().track(Clip.from_observations(clip_obs, view), np.array([0]), queries[v][None],
+                                               HORIZON)
+        flows.append(tracks[0, :n_flow] / env.image_size)
+    return np.stack(flows).astype(np.float32), {"start": start, "end": obs[-1]}
+
+
+def state(obs, body_names) -> dict:
+    s = obs["body_poses"][body_names.index("sphere"), :3, 3]
+    b = obs["body_poses"][body_names.index("bin"), :3, 3]
+    return {"sphere_z_m": round(float(s[2]), 4), "sphere_bin_xy_m": round(float(np.linalg.norm(s[:2] - b[:2])), 4),
+            "tcp_sphere_m": round(float(np.linalg.norm(obs["proprio"][:3] - s)), 4),
+            "finger_opening_m": round(float(obs["proprio"][7]), 4)}
+
+
+def flow_distance(a: np.ndarray, b: np.ndarray, groups: dict) -> dict:
+    """Mean distance (pixels at 128 px) over the flow steps after the query, per point group."""
+    d = np.linalg.norm(a[:, 1:] - b[:, 1:], axis=-1) * 128  # (V, L, N)
+    return {name: round(float(d[v, :, sl].mean()), 2) for name, (v, sl) in groups.items()}
+
+
+def main() -> None:
+    from hinflow.algos.bc import load_policy
+    from hinflow.envs import make_env
+    from hinflow.envs.rollout import run_episode
+    from hinflow.eval.rollouts import build_actor
+
+    p = argparse.ArgumentParser()
+    p.add_argument("--policies", type=Path, nargs="+", required=True, help="the first one acts; all are asked")
+    p.add_argument("--planner", type=Path, default=None, help="default: the one recorded in the first policy")
+    p.add_argument("--seed", type=int, required=True, help="evaluation seed of the episode")
+    p.add_argument("--steps", type=int, nargs="*", default=[], help="steps t at which to ask")
+    p.add_argument("--expert", action="store_true", help="the scripted expert acts instead of the first policy")
+    p.add_argument("--around-release", type=int, nargs="*", default=[],
+                   help="with --expert: also ask at these offsets from the step the expert opens the gripper")
+    p.add_argument("--name", default="release_probe")
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    policies = [load_policy(path) for path in args.policies]
+    ck = policies[0][1]
+    if ck["task"] != "maniskill/place-sphere":
+        raise SystemExit(f"{args.policies[0]}: a {ck['task']} policy; this probe reads PlaceSphere's bodies")
+    for path, (pol, _) in zip(args.policies, policies):
+        if (pol.cfg.image_size, pol.cfg.frame_stack, pol.cfg.flow_len) != (policies[0][0].cfg.image_size,
+                                                                           policies[0][0].cfg.frame_stack,
+                                                                           policies[0][0].cfg.flow_len):
+            raise SystemExit(f"{path}: other image size / frame stack / flow length than {args.policies[0]}")
+    env = make_env(ck["task"], image_size=ck["env_image_size"])
+    actor = build_actor(args.policies[0], args.planner, env, np.random.default_rng(args.seed))
+    actor.reset()
+    inputs = {}
+
+    def act(obs):
+        a = actor(obs)
+        inputs[len(inputs)] = {k: v.copy() for k, v in actor.last_inputs.items()}
+        return a
+
+    if args.expert:  # the scripted expert acts; the actor only builds the inputs (its action is dropped)
+        from hinflow.experts import make_expert
+
+        expert = {}
+
+        def act(obs, act_policy=act):
+            act_policy(obs)
+            return expert["e"].act()
+
+        def on_reset(_obs):
+            expert["e"] = make_expert(ck["task"], env, np.random.default_rng(args.seed))
+
+        ep = run_episode(env, act, args.seed, on_reset=on_reset)
+        g = np.array([a[-1] for a in ep.actions])
+        release = int(np.argmax((g[1:] > 0) & (g[:-1] < 0))) + 1  # the first step the expert opens after grasping
+        steps = sorted(set(args.steps + [release + o for o in args.around_release]))
+    else:
+        release, steps = None, args.steps
+        ep = run_episode(env, act, args.seed, max_steps=max(steps) + 1)
+    sampler = actor.samplers["third"]
+    groups, start = {}, 0
+    for g in getattr(sampler, "groups", []):
+        groups[f"third/{g.name}"] = (0, slice(start, start + g.count))
+        start += g.count
+    groups["wrist/grid"] = (1, slice(None))
+
+    rows = []
+    for t in steps:
+        x = inputs[t]
+        planned = x["flows"]
+        queries = planned[:, 0] * env.image_size
+        row = {"t": t, "state": state(ep.observations[t], env.body_names),
+               "succeeded_before_t": bool(any(ep.success[:t])),
+               "planner_vs": {}, "after_16_steps": {}, "asked": {}}
+        flows = {"planner": planned}
+        for name, a in CONTINUATIONS.items():
+            flows[name], ends = continuation_flows(env, args.seed, ep.actions[:t], queries, a, planned.shape[1])
+            if not np.allclose(ends["start"]["proprio"], ep.observations[t]["proprio"], atol=1e-5):
+                raise SystemExit(f"replaying seed {args.seed} to step {t} did not reproduce the rollout's state")
+            row["planner_vs"][name] = flow_distance(planned, flows[name], groups)
+            row["after_16_steps"][name] = state(ends["end"], env.body_names)
+        for path, (pol, _) in zip(args.policies, policies):
+            asked = {}
+            for name, f in flows.items():
+                batch = {k: torch.as_tensor(v)[None] for k, v in {**x, "flows": f}.items()}
+                with torch.no_grad():
+                    chunk = pol.eval().predict_chunk(batch)[0].numpy()
+                asked[name] = {"gripper_first": round(float(chunk[0, -1]), 3),
+                               "gripper_chunk_mean": round(float(chunk[:, -1].mean()), 3),
+                               "dz_first": round(float(chunk[0, 2]), 3)}
+            row["asked"][str(path)] = asked
+        print(t, row["state"], row["planner_vs"], {k: {n: v["gripper_first"] for n, v in a.items()}
+                                                     for k, a in row["asked"].items()})
+        rows.append(row)
+    env.close()
+    write(args.name, {"policies": [str(q) for q in args.policies], "acting": "expert" if args.expert else str(args.policies[0]),
+                      "expert_release_step": release,
+                      "planner": str(args.planner) if args.planner else "recorded in the first policy",
+                      "seed": args.seed, "continuations": {k: list(v) for k, v in CONTINUATIONS.items()},
+                      "rows": rows})
+
+
+if __name__ == "__main__":
+    main()
