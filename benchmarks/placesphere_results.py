@@ -7,14 +7,15 @@
   `hinflow online-vpt` runs (runs/online/...), with the command that made each;
 - the CPU-default sweep with the 12,000-update planner and the displacement flow encoding
   (runs/s3sweep/runs/place-sphere/) and its stand-alone companion runs (runs/s3/...).
-Every entry names its `setup`: which planner and flow encoding it used (BC uses neither).
+Every entry names its `setup`: which planner and flow encoding it used (BC uses neither). Entries of the committed
+JSON whose run folders are not on this machine are kept as they were.
 """
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-from _common import write
+from _common import RESULTS, write
 
 RUNS = Path("runs")
 OLD = "planner 4k updates, positions encoding"
@@ -121,10 +122,25 @@ def main() -> None:
     new += _session7_default()
     new += _session8()
     new += _session9()
+    new += _session10()
     for r in new:
         if "setup" not in r:
             r["setup"] = "planner 12k updates, positions encoding" if "positions" in r["method"] else NEW
-    write("placesphere", {"task": "maniskill/place-sphere", "runs": runs + new})
+    write("placesphere", {"task": "maniskill/place-sphere", "runs": keep_missing(runs + new)})
+
+
+def keep_missing(found: list[dict]) -> list[dict]:
+    """Run folders are not committed and do not survive a new machine: an entry of the committed JSON whose
+    folder is gone is kept as it was (in its place), so re-collecting here never drops earlier sessions' runs."""
+    prev = RESULTS / "placesphere.json"
+    old = json.loads(prev.read_text())["runs"] if prev.exists() else []
+
+    def key(r):
+        return r["method"], r["seed"], r["command"]
+
+    fresh = {key(r): r for r in found}
+    merged = [fresh.pop(key(r), r) for r in old]
+    return merged + [r for r in found if key(r) in fresh]
 
 
 EXT_CMD = ("cp -r runs/s3sweep/runs/place-sphere/hinflow_seed{s}/online runs/s5/ext/seed{s}/online && hinflow online "
@@ -296,6 +312,18 @@ def _session9() -> list[dict]:
                               git=S9_WORKER[1] if worker else git, cmd=cmd,
                               how="alone on the machine" if worker else "three seeds at a time, 1 thread each")))
     return out
+
+
+def _session10() -> list[dict]:
+    """Session 10, on a new machine (earlier sessions' run folders gone): the CPU default from nothing, seed 2,
+    alone but for light diagnostics (runs/s10/run_seed2.sh)."""
+    f = RUNS / "s10" / "runs" / "place-sphere" / "hinflow_seed2" / "summary.json"
+    if not f.exists():
+        return []
+    e = _run_folder(f, "--root runs/s10 (from nothing on a new machine, git 100ef2d; benchmarks/release_probe.py "
+                       "ran beside it, 1 thread)")
+    e["method"] = "hinflow, CPU default, hinflow run from nothing (session 10)"
+    return [e]
 
 
 def _online_dir_entry(d: Path, method: str, seed: int, command: str) -> dict:

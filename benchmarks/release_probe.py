@@ -1,6 +1,6 @@
 """Can flows make the policy let go, and does the planner ask it to? Counterfactual flows at chosen steps.
 
-Rolls the first policy out on one evaluation seed (planner flows, no noise, as `hinflow eval` acts; or, with
+Rolls the first policy out on each evaluation seed (planner flows, no noise, as `hinflow eval` acts; or, with
 `--expert`, the scripted expert, the policies only watching) and, at each
 chosen step t, replays the episode to t and plays fixed 16-step continuations from that state: "release" (arm
 still, gripper opens), "hold" (arm still, gripper closed) and "lower" (arm down 1 cm per step, gripper closed).
@@ -10,8 +10,8 @@ with the planner's flows and with each continuation's flows (same frames and pro
 (+1 open, -1 closed) says whether flows alone can make it let go; the planner's distance to each continuation's
 flows (pixels at 128 px, mean over points and the policy's flow steps) says which one the planner asked for.
 Read only to diagnose; nothing here feeds training.
-Usage: python benchmarks/release_probe.py --policies P [P ...] [--planner Q] --seed S --steps 60 80 100
-       [--expert --around-release -8 -4 0] [--name release_probe] -> benchmarks/results/<name>.json
+Usage: python benchmarks/release_probe.py --policies P [P ...] [--planner Q] --seeds S [S ...] --steps 60 80 100
+       [--expert --around-release -8 -4 0 | --over-bin 4] [--name release_probe] -> benchmarks/results/<name>.json
 """
 from __future__ import annotations
 
@@ -65,6 +65,12 @@ def state(obs, body_names) -> dict:
             "finger_opening_m": round(float(obs["proprio"][7]), 4)}
 
 
+def over_bin_closed(obs, body_names) -> bool:
+    """The sphere lifted (centre above 4 cm; it rests at 2 cm), within 4 cm (xy) of the bin's centre, fingers shut on it."""
+    st = state(obs, body_names)
+    return st["sphere_z_m"] > 0.04 and st["sphere_bin_xy_m"] < 0.04 and st["finger_opening_m"] < 0.05
+
+
 def flow_distance(a: np.ndarray, b: np.ndarray, groups: dict) -> dict:
     """Mean distance (pixels at 128 px) over the flow steps after the query, per point group."""
     d = np.linalg.norm(a[:, 1:] - b[:, 1:], axis=-1) * 128  # (V, L, N)
@@ -74,15 +80,16 @@ def flow_distance(a: np.ndarray, b: np.ndarray, groups: dict) -> dict:
 def main() -> None:
     from hinflow.algos.bc import load_policy
     from hinflow.envs import make_env
-    from hinflow.envs.rollout import run_episode
     from hinflow.eval.rollouts import build_actor
 
     p = argparse.ArgumentParser()
     p.add_argument("--policies", type=Path, nargs="+", required=True, help="the first one acts; all are asked")
     p.add_argument("--planner", type=Path, default=None, help="default: the one recorded in the first policy")
-    p.add_argument("--seed", type=int, required=True, help="evaluation seed of the episode")
+    p.add_argument("--seeds", type=int, nargs="+", required=True, help="evaluation seeds of the episodes")
     p.add_argument("--steps", type=int, nargs="*", default=[], help="steps t at which to ask")
     p.add_argument("--expert", action="store_true", help="the scripted expert acts instead of the first policy")
+    p.add_argument("--over-bin", type=int, default=0,
+                   help="ask at this many evenly spaced steps of each episode where the sphere is held over the bin")
     p.add_argument("--around-release", type=int, nargs="*", default=[],
                    help="with --expert: also ask at these offsets from the step the expert opens the gripper")
     p.add_argument("--name", default="release_probe")
@@ -98,8 +105,28 @@ def main() -> None:
                                                                            policies[0][0].cfg.flow_len):
             raise SystemExit(f"{path}: other image size / frame stack / flow length than {args.policies[0]}")
     env = make_env(ck["task"], image_size=ck["env_image_size"])
-    actor = build_actor(args.policies[0], args.planner, env, np.random.default_rng(args.seed))
+    actor = build_actor(args.policies[0], args.planner, env, np.random.default_rng(0))
+    groups, start = {}, 0
+    for g in getattr(actor.samplers["third"], "groups", []):
+        groups[f"third/{g.name}"] = (0, slice(start, start + g.count))
+        start += g.count
+    groups["wrist/grid"] = (1, slice(None))
+    rows = []
+    for seed in args.seeds:
+        rows += probe_episode(env, actor, policies, seed, args, groups)
+    env.close()
+    write(args.name, {"policies": [str(q) for q in args.policies],
+                      "acting": "expert" if args.expert else str(args.policies[0]),
+                      "planner": str(args.planner) if args.planner else "recorded in the first policy",
+                      "seeds": args.seeds, "continuations": {k: list(v) for k, v in CONTINUATIONS.items()},
+                      "opens": opens_summary(rows), "rows": rows})
+
+
+def probe_episode(env, actor, policies, seed: int, args, groups) -> list[dict]:
+    from hinflow.envs.rollout import run_episode
+
     actor.reset()
+    actor.rng = np.random.default_rng(seed)  # as hinflow eval samples the query points of seed `seed`
     inputs = {}
 
     def act(obs):
@@ -107,47 +134,45 @@ def main() -> None:
         inputs[len(inputs)] = {k: v.copy() for k, v in actor.last_inputs.items()}
         return a
 
+    release = None
     if args.expert:  # the scripted expert acts; the actor only builds the inputs (its action is dropped)
         from hinflow.experts import make_expert
 
         expert = {}
 
-        def act(obs, act_policy=act):
-            act_policy(obs)
-            return expert["e"].act()
-
         def on_reset(_obs):
-            expert["e"] = make_expert(ck["task"], env, np.random.default_rng(args.seed))
+            expert["e"] = make_expert(policies[0][1]["task"], env, np.random.default_rng(seed))
 
-        ep = run_episode(env, act, args.seed, on_reset=on_reset)
+        ep = run_episode(env, lambda obs: (act(obs), expert["e"].act())[1], seed, on_reset=on_reset)
         g = np.array([a[-1] for a in ep.actions])
         release = int(np.argmax((g[1:] > 0) & (g[:-1] < 0))) + 1  # the first step the expert opens after grasping
         steps = sorted(set(args.steps + [release + o for o in args.around_release]))
+    elif args.over_bin:  # the whole evaluation episode, then a few of its steps holding the sphere over the bin
+        ep = run_episode(env, act, seed, stop_when=lambda e: e.success[-1])
+        held = [t for t in range(len(ep)) if over_bin_closed(ep.observations[t], env.body_names)]
+        picks = np.linspace(0, len(held) - 1, args.over_bin).round().astype(int) if held else []
+        steps = sorted(set(args.steps + [held[i] for i in picks]))
     else:
-        release, steps = None, args.steps
-        ep = run_episode(env, act, args.seed, max_steps=max(steps) + 1)
-    sampler = actor.samplers["third"]
-    groups, start = {}, 0
-    for g in getattr(sampler, "groups", []):
-        groups[f"third/{g.name}"] = (0, slice(start, start + g.count))
-        start += g.count
-    groups["wrist/grid"] = (1, slice(None))
-
+        steps = args.steps
+        ep = run_episode(env, act, seed, max_steps=max(steps) + 1)
     rows = []
     for t in steps:
         x = inputs[t]
         planned = x["flows"]
         queries = planned[:, 0] * env.image_size
-        row = {"t": t, "state": state(ep.observations[t], env.body_names),
-               "succeeded_before_t": bool(any(ep.success[:t])),
+        row = {"seed": seed, "t": t, "offset_from_expert_release": None if release is None else t - release,
+               "state": state(ep.observations[t], env.body_names), "succeeded_before_t": bool(any(ep.success[:t])),
                "planner_vs": {}, "after_16_steps": {}, "asked": {}}
         flows = {"planner": planned}
         for name, a in CONTINUATIONS.items():
-            flows[name], ends = continuation_flows(env, args.seed, ep.actions[:t], queries, a, planned.shape[1])
+            flows[name], ends = continuation_flows(env, seed, ep.actions[:t], queries, a, planned.shape[1])
             if not np.allclose(ends["start"]["proprio"], ep.observations[t]["proprio"], atol=1e-5):
-                raise SystemExit(f"replaying seed {args.seed} to step {t} did not reproduce the rollout's state")
+                raise SystemExit(f"replaying seed {seed} to step {t} did not reproduce the rollout's state")
             row["planner_vs"][name] = flow_distance(planned, flows[name], groups)
             row["after_16_steps"][name] = state(ends["end"], env.body_names)
+        # which view's planner flows keep the gripper shut: swap one view for the release continuation's
+        flows["release third, planner wrist"] = np.stack([flows["release"][0], planned[1]])
+        flows["planner third, release wrist"] = np.stack([planned[0], flows["release"][1]])
         for path, (pol, _) in zip(args.policies, policies):
             asked = {}
             for name, f in flows.items():
@@ -158,15 +183,23 @@ def main() -> None:
                                "gripper_chunk_mean": round(float(chunk[:, -1].mean()), 3),
                                "dz_first": round(float(chunk[0, 2]), 3)}
             row["asked"][str(path)] = asked
-        print(t, row["state"], row["planner_vs"], {k: {n: v["gripper_first"] for n, v in a.items()}
-                                                     for k, a in row["asked"].items()})
+        print(seed, t, row["state"], {k: {n: v["gripper_first"] for n, v in a.items()} for k, a in row["asked"].items()})
         rows.append(row)
-    env.close()
-    write(args.name, {"policies": [str(q) for q in args.policies], "acting": "expert" if args.expert else str(args.policies[0]),
-                      "expert_release_step": release,
-                      "planner": str(args.planner) if args.planner else "recorded in the first policy",
-                      "seed": args.seed, "continuations": {k: list(v) for k, v in CONTINUATIONS.items()},
-                      "rows": rows})
+    return rows
+
+
+def opens_summary(rows: list[dict]) -> dict:
+    """Per policy and flows given: in how many of the asked steps the first action opens the gripper (> 0),
+    by offset from the expert's release when the expert acted."""
+    out = {}
+    for row in rows:
+        key = "all" if row["offset_from_expert_release"] is None else f"release{row['offset_from_expert_release']:+d}"
+        for path, asked in row["asked"].items():
+            for name, a in asked.items():
+                c = out.setdefault(path, {}).setdefault(name, {}).setdefault(key, [0, 0])
+                c[0] += a["gripper_first"] > 0
+                c[1] += 1
+    return {p: {n: {k: f"{o}/{m}" for k, (o, m) in sorted(d.items())} for n, d in v.items()} for p, v in out.items()}
 
 
 if __name__ == "__main__":
