@@ -317,11 +317,12 @@ def _session9() -> list[dict]:
 def _session10() -> list[dict]:
     """Session 10, on a new machine (earlier sessions' run folders gone): the CPU default from nothing, seed 2,
     alone but for light diagnostics (runs/s10/run_seed2.sh)."""
-    f = RUNS / "s10" / "runs" / "place-sphere" / "hinflow_seed2" / "summary.json"
+    f = RUNS / "s10" / "runs" / "runs" / "place-sphere" / "hinflow_seed2" / "summary.json"
     if not f.exists():
         return []
-    e = _run_folder(f, "--root runs/s10 (from nothing on a new machine, git 100ef2d; benchmarks/release_probe.py "
-                       "ran beside it, 1 thread)")
+    e = _run_folder(f, "--root runs/s10/runs (from nothing on a new machine, git 100ef2d; not alone: a tiny "
+                       "`hinflow run --preset tiny` during collection and benchmarks/release_probe.py (1 thread) during "
+                       "the online phase ran beside it)")
     e["method"] = "hinflow, CPU default, hinflow run from nothing (session 10)"
     return [e]
 

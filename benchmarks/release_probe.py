@@ -65,6 +65,12 @@ def state(obs, body_names) -> dict:
             "finger_opening_m": round(float(obs["proprio"][7]), 4)}
 
 
+def replay_error(a, b) -> float:
+    """Largest distance (m) between two observations' body positions and TCP positions."""
+    bodies = np.abs(a["body_poses"][:, :3, 3] - b["body_poses"][:, :3, 3]).max()
+    return float(max(bodies, np.abs(a["proprio"][:3] - b["proprio"][:3]).max()))
+
+
 def over_bin_closed(obs, body_names) -> bool:
     """The sphere lifted (centre above 4 cm; it rests at 2 cm), within 4 cm (xy) of the bin's centre, fingers shut on it."""
     st = state(obs, body_names)
@@ -166,8 +172,11 @@ def probe_episode(env, actor, policies, seed: int, args, groups) -> list[dict]:
         flows = {"planner": planned}
         for name, a in CONTINUATIONS.items():
             flows[name], ends = continuation_flows(env, seed, ep.actions[:t], queries, a, planned.shape[1])
-            if not np.allclose(ends["start"]["proprio"], ep.observations[t]["proprio"], atol=1e-5):
-                raise SystemExit(f"replaying seed {seed} to step {t} did not reproduce the rollout's state")
+            # PhysX is not bit-exact across resets once contacts are involved: accept a replayed state within 1 mm
+            err = replay_error(ends["start"], ep.observations[t])
+            row.setdefault("replay_error_m", {})[name] = round(err, 6)
+            if err > 1e-3:
+                raise SystemExit(f"replaying seed {seed} to step {t} drifted {err * 1000:.1f} mm from the rollout")
             row["planner_vs"][name] = flow_distance(planned, flows[name], groups)
             row["after_16_steps"][name] = state(ends["end"], env.body_names)
         # which view's planner flows keep the gripper shut: swap one view for the release continuation's
