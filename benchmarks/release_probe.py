@@ -1,4 +1,4 @@
-"""Can flows make the policy let go, and does the planner ask it to? Counterfactual flows at chosen steps.
+"""Can flows make the policy let go (or grasp), and does the planner ask it to? Counterfactual flows at chosen steps.
 
 Rolls the first policy out on each evaluation seed (planner flows, no noise, as `hinflow eval` acts; or, with
 `--expert`, the scripted expert, the policies only watching) and, at each
@@ -7,11 +7,11 @@ still, gripper opens), "hold" (arm still, gripper closed) and "lower" (arm down 
 Each continuation's ground-truth flows from the query points the actor sampled at t are what hindsight
 relabelling would store had the policy done that. Every policy given is then asked for its action chunk at t
 with the planner's flows and with each continuation's flows (same frames and proprio): its gripper command
-(+1 open, -1 closed) says whether flows alone can make it let go; the planner's distance to each continuation's
+(+1 open, -1 closed) says whether flows alone can make it let go (or, at the grasp, close); the planner's distance to each continuation's
 flows (pixels at 128 px, mean over points and the policy's flow steps) says which one the planner asked for.
 Read only to diagnose; nothing here feeds training.
 Usage: python benchmarks/release_probe.py --policies P [P ...] [--planner Q] --seeds S [S ...] --steps 60 80 100
-       [--expert --around-release -8 -4 0 | --over-bin 4] [--name release_probe] -> benchmarks/results/<name>.json
+       [--expert --around-release -8 -4 0 --around-grasp -2 0 | --over-bin 4] [--name release_probe] -> benchmarks/results/<name>.json
 """
 from __future__ import annotations
 
@@ -96,6 +96,8 @@ def main() -> None:
     p.add_argument("--expert", action="store_true", help="the scripted expert acts instead of the first policy")
     p.add_argument("--over-bin", type=int, default=0,
                    help="ask at this many evenly spaced steps of each episode where the sphere is held over the bin")
+    p.add_argument("--around-grasp", type=int, nargs="*", default=[],
+                   help="with --expert: also ask at these offsets from the step the expert closes the gripper")
     p.add_argument("--around-release", type=int, nargs="*", default=[],
                    help="with --expert: also ask at these offsets from the step the expert opens the gripper")
     p.add_argument("--name", default="release_probe")
@@ -140,7 +142,7 @@ def probe_episode(env, actor, policies, seed: int, args, groups) -> list[dict]:
         inputs[len(inputs)] = {k: v.copy() for k, v in actor.last_inputs.items()}
         return a
 
-    release = None
+    release = grasp = None
     if args.expert:  # the scripted expert acts; the actor only builds the inputs (its action is dropped)
         from hinflow.experts import make_expert
 
@@ -152,7 +154,8 @@ def probe_episode(env, actor, policies, seed: int, args, groups) -> list[dict]:
         ep = run_episode(env, lambda obs: (act(obs), expert["e"].act())[1], seed, on_reset=on_reset)
         g = np.array([a[-1] for a in ep.actions])
         release = int(np.argmax((g[1:] > 0) & (g[:-1] < 0))) + 1  # the first step the expert opens after grasping
-        steps = sorted(set(args.steps + [release + o for o in args.around_release]))
+        grasp = int(np.argmax(g < 0))  # the first step it closes the gripper
+        steps = sorted(set(args.steps + [release + o for o in args.around_release] + [grasp + o for o in args.around_grasp]))
     elif args.over_bin:  # the whole evaluation episode, then a few of its steps holding the sphere over the bin
         ep = run_episode(env, act, seed, stop_when=lambda e: e.success[-1])
         held = [t for t in range(len(ep)) if over_bin_closed(ep.observations[t], env.body_names)]
@@ -167,6 +170,7 @@ def probe_episode(env, actor, policies, seed: int, args, groups) -> list[dict]:
         planned = x["flows"]
         queries = planned[:, 0] * env.image_size
         row = {"seed": seed, "t": t, "offset_from_expert_release": None if release is None else t - release,
+               "offset_from_expert_grasp": None if grasp is None else t - grasp,
                "state": state(ep.observations[t], env.body_names), "succeeded_before_t": bool(any(ep.success[:t])),
                "planner_vs": {}, "after_16_steps": {}, "asked": {}}
         flows = {"planner": planned}
@@ -199,10 +203,11 @@ def probe_episode(env, actor, policies, seed: int, args, groups) -> list[dict]:
 
 def opens_summary(rows: list[dict]) -> dict:
     """Per policy and flows given: in how many of the asked steps the first action opens the gripper (> 0),
-    by offset from the expert's release when the expert acted."""
+    by offset from the expert's nearer gripper event (grasp or release) when the expert acted."""
     out = {}
     for row in rows:
-        key = "all" if row["offset_from_expert_release"] is None else f"release{row['offset_from_expert_release']:+d}"
+        r, g = row["offset_from_expert_release"], row["offset_from_expert_grasp"]
+        key = "all" if r is None else f"release{r:+d}" if abs(r) <= abs(g) else f"grasp{g:+d}"  # the nearer event
         for path, asked in row["asked"].items():
             for name, a in asked.items():
                 c = out.setdefault(path, {}).setdefault(name, {}).setdefault(key, [0, 0])
