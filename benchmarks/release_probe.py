@@ -107,10 +107,14 @@ def main() -> None:
     ck = policies[0][1]
     if ck["task"] != "maniskill/place-sphere":
         raise SystemExit(f"{args.policies[0]}: a {ck['task']} policy; this probe reads PlaceSphere's bodies")
-    for path, (pol, _) in zip(args.policies, policies):
-        if (pol.cfg.image_size, pol.cfg.frame_stack, pol.cfg.flow_len) != (policies[0][0].cfg.image_size,
-                                                                           policies[0][0].cfg.frame_stack,
-                                                                           policies[0][0].cfg.flow_len):
+    if not (args.steps or args.expert or args.over_bin):
+        raise SystemExit("say where to ask: --steps, --expert with --around-release/--around-grasp, or --over-bin")
+
+    def shape(cfg):  # what the acting policy's inputs must fit
+        return cfg.image_size, cfg.frame_stack, cfg.flow_len
+
+    for path, (pol, _) in zip(args.policies[1:], policies[1:]):
+        if shape(pol.cfg) != shape(policies[0][0].cfg):
             raise SystemExit(f"{path}: other image size / frame stack / flow length than {args.policies[0]}")
     env = make_env(ck["task"], image_size=ck["env_image_size"])
     actor = build_actor(args.policies[0], args.planner, env, np.random.default_rng(0))
