@@ -131,7 +131,9 @@ def main() -> None:
 
 def keep_missing(found: list[dict]) -> list[dict]:
     """Run folders are not committed and do not survive a new machine: an entry of the committed JSON whose
-    folder is gone is kept as it was (in its place), so re-collecting here never drops earlier sessions' runs."""
+    folder is gone is kept as it was (in its place), so re-collecting here never drops earlier sessions' runs.
+    Entries are matched by (method, seed, command): after changing how an entry's command is written, drop its
+    old entry by hand, or it is kept beside the new one."""
     prev = RESULTS / "placesphere.json"
     old = json.loads(prev.read_text())["runs"] if prev.exists() else []
 
@@ -320,7 +322,7 @@ def _session10() -> list[dict]:
     f = RUNS / "s10" / "runs" / "runs" / "place-sphere" / "hinflow_seed2" / "summary.json"
     if not f.exists():
         return []
-    e = _run_folder(f, "--root runs/s10/runs (from nothing on a new machine, git 100ef2d; not alone: a tiny "
+    e = _run_folder(f, "--root /tmp/s10/runs (copied to runs/s10/runs; from nothing on a new machine, git 100ef2d; not alone: a tiny "
                        "`hinflow run --preset tiny` during collection and benchmarks/release_probe.py (1 thread) during "
                        "the online phase ran beside it)")
     e["method"] = "hinflow, CPU default, hinflow run from nothing (session 10)"
