@@ -35,17 +35,17 @@ def furthest_stage(ep, body_names) -> tuple[str, dict]:
                        "max_lift_m": float((s[:, 2] - s[0, 2]).max())}
 
 
+def sphere_state(obs, body_names) -> dict:
+    """One observation's sphere height and distance (xy) from the bin's centre, TCP-sphere distance, finger opening."""
+    s = obs["body_poses"][body_names.index("sphere"), :3, 3]
+    b = obs["body_poses"][body_names.index("bin"), :3, 3]
+    return {"sphere_z_m": round(float(s[2]), 4), "sphere_bin_xy_m": round(float(np.linalg.norm(s[:2] - b[:2])), 4),
+            "tcp_sphere_m": round(float(np.linalg.norm(obs["proprio"][:3] - s)), 4),
+            "finger_opening_m": round(float(obs["proprio"][7]), 4)}  # proprio: TCP pose (7) + opening
+
+
 def trace(ep, body_names, every: int = 10) -> list[dict]:
-    sphere, bin_ = body_names.index("sphere"), body_names.index("bin")
-    rows = []
-    for t in range(0, len(ep), every):
-        o = ep.observations[t]
-        s, b = o["body_poses"][sphere, :3, 3], o["body_poses"][bin_, :3, 3]
-        rows.append({"t": t, "sphere_z_m": round(float(s[2]), 4),
-                     "sphere_bin_xy_m": round(float(np.linalg.norm(s[:2] - b[:2])), 4),
-                     "tcp_sphere_m": round(float(np.linalg.norm(o["proprio"][:3] - s)), 4),
-                     "finger_opening_m": round(float(o["proprio"][7]), 4)})  # proprio: TCP pose (7) + opening
-    return rows
+    return [{"t": t, **sphere_state(ep.observations[t], body_names)} for t in range(0, len(ep), every)]
 
 
 def main() -> None:

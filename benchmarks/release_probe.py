@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from _common import write
+from placesphere_stages import sphere_state
 
 HORIZON = 16
 CONTINUATIONS = {"release": (0.0, 0.0, 0.0, 1.0), "hold": (0.0, 0.0, 0.0, -1.0), "lower": (0.0, 0.0, -0.1, -1.0)}
@@ -57,14 +58,6 @@ def continuation_flows(env, seed, actions, queries: np.ndarray, action, n_flow: 
     return np.stack(flows).astype(np.float32), {"start": start, "end": obs[-1]}
 
 
-def state(obs, body_names) -> dict:
-    s = obs["body_poses"][body_names.index("sphere"), :3, 3]
-    b = obs["body_poses"][body_names.index("bin"), :3, 3]
-    return {"sphere_z_m": round(float(s[2]), 4), "sphere_bin_xy_m": round(float(np.linalg.norm(s[:2] - b[:2])), 4),
-            "tcp_sphere_m": round(float(np.linalg.norm(obs["proprio"][:3] - s)), 4),
-            "finger_opening_m": round(float(obs["proprio"][7]), 4)}
-
-
 def replay_error(a, b) -> float:
     """Largest distance (m) between two observations' body positions and TCP positions."""
     bodies = np.abs(a["body_poses"][:, :3, 3] - b["body_poses"][:, :3, 3]).max()
@@ -73,7 +66,7 @@ def replay_error(a, b) -> float:
 
 def over_bin_closed(obs, body_names) -> bool:
     """The sphere lifted (centre above 4 cm; it rests at 2 cm), within 4 cm (xy) of the bin's centre, fingers shut on it."""
-    st = state(obs, body_names)
+    st = sphere_state(obs, body_names)
     return st["sphere_z_m"] > 0.04 and st["sphere_bin_xy_m"] < 0.04 and st["finger_opening_m"] < 0.05
 
 
@@ -175,7 +168,7 @@ def probe_episode(env, actor, policies, seed: int, args, groups) -> list[dict]:
         queries = planned[:, 0] * env.image_size
         row = {"seed": seed, "t": t, "offset_from_expert_release": None if release is None else t - release,
                "offset_from_expert_grasp": None if grasp is None else t - grasp,
-               "state": state(ep.observations[t], env.body_names), "succeeded_before_t": bool(any(ep.success[:t])),
+               "state": sphere_state(ep.observations[t], env.body_names), "succeeded_before_t": bool(any(ep.success[:t])),
                "planner_vs": {}, "after_16_steps": {}, "asked": {}}
         flows = {"planner": planned}
         for name, a in CONTINUATIONS.items():
@@ -186,7 +179,7 @@ def probe_episode(env, actor, policies, seed: int, args, groups) -> list[dict]:
             if err > 1e-3:
                 raise SystemExit(f"replaying seed {seed} to step {t} drifted {err * 1000:.1f} mm from the rollout")
             row["planner_vs"][name] = flow_distance(planned, flows[name], groups)
-            row["after_16_steps"][name] = state(ends["end"], env.body_names)
+            row["after_16_steps"][name] = sphere_state(ends["end"], env.body_names)
         # which view's planner flows keep the gripper shut: swap one view for the release continuation's
         flows["release third, planner wrist"] = np.stack([flows["release"][0], planned[1]])
         flows["planner third, release wrist"] = np.stack([planned[0], flows["release"][1]])
