@@ -43,9 +43,12 @@ def main() -> None:
                                         out=Path(d) / "run", env_steps=args.env_steps, utd=args.utd, eval_every=10**9,
                                         eval_episodes=1, threads=args.threads, env_workers=n, progress=False))
                 runs[n] = (s, time.perf_counter() - t0)
-    raw = json.loads((RESULTS / "env_throughput.json").read_text())["per_task"]["maniskill/place-sphere"]["raw_steps_per_s"]
+    from hinflow.algos.bc import load_policy
+
+    task = load_policy(args.policy)[1]["task"]
+    raw = json.loads((RESULTS / "env_throughput.json").read_text())["per_task"].get(task, {}).get("raw_steps_per_s")
     by = {str(n): _row(s, wall) for n, (s, wall) in runs.items()}
-    out = {"task": "maniskill/place-sphere", "utd": args.utd, "threads": args.threads, "raw_env_steps_per_s": raw,
+    out = {"task": task, "utd": args.utd, "threads": args.threads, "raw_env_steps_per_s": raw,
            "source": str(args.summary) if args.summary else "fresh runs", **by[str(min(runs))]}
     if len(runs) > 1:
         out["by_env_workers"] = by

@@ -126,7 +126,7 @@ def main() -> None:
     for r in new:
         if "setup" not in r:
             r["setup"] = "planner 12k updates, positions encoding" if "positions" in r["method"] else NEW
-    write("placesphere", {"task": "maniskill/place-sphere", "runs": keep_missing(runs + new)})
+    write("placesphere", {"task": "maniskill/place-sphere-v1", "runs": keep_missing(runs + new)})
 
 
 def keep_missing(found: list[dict]) -> list[dict]:
@@ -355,7 +355,7 @@ def _run_folder(f: Path, how: str) -> dict:
             "eval_episodes": 10 if on else s["eval"]["episodes"], "final_eval": s["eval"]["success_rate"],
             "final_eval_episodes": s["eval"]["episodes"], "wall_s": s["wall_s"], "stage_s": s["stage_s"],
             "history": on["history"] if on else None,
-            "command": f"hinflow run --task maniskill/place-sphere --method {s['method']} --seed {s['seed']} {how}"}
+            "command": f"hinflow run --task maniskill/place-sphere-v1 --method {s['method']} --seed {s['seed']} {how}"}
 
 
 if __name__ == "__main__":

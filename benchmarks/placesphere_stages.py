@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hinflow.tasks import get_task
+
 from _common import write
 
 STAGES = ("not reached", "reached, not lifted", "lifted, not over the bin", "over the bin, not placed", "success")
@@ -65,7 +67,7 @@ def main() -> None:
     env, results = None, []
     for path in args.policies:
         _, ck = load_policy(path)
-        if ck["task"] != "maniskill/place-sphere":
+        if get_task(ck["task"]).expert != "place_sphere":  # either PlaceSphere variant
             raise SystemExit(f"{path}: a {ck['task']} policy; this diagnosis reads PlaceSphere's bodies")
         env = env or make_env(ck["task"], image_size=ck["env_image_size"])
         rows = []

@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hinflow.tasks import get_task
+
 from _common import write
 from placesphere_stages import sphere_state
 
@@ -98,7 +100,7 @@ def main() -> None:
     torch.set_num_threads(1)
     policies = [load_policy(path) for path in args.policies]
     ck = policies[0][1]
-    if ck["task"] != "maniskill/place-sphere":
+    if get_task(ck["task"]).expert != "place_sphere":  # either PlaceSphere variant
         raise SystemExit(f"{args.policies[0]}: a {ck['task']} policy; this probe reads PlaceSphere's bodies")
     if not (args.steps or args.expert or args.over_bin):
         raise SystemExit("say where to ask: --steps, --expert with --around-release/--around-grasp, or --over-bin")

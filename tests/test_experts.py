@@ -7,12 +7,12 @@ pytestmark = pytest.mark.sim
 
 
 def test_pull_cube_tool_expert_pulls_a_cube_at_the_edge_of_reach():
-    """Seed 41 puts the cube 0.83 m from the base, where the default grasp's pull position lies beyond FAR_REACH
+    """On the stock task (the paper variant's cubes are all within easy reach), seed 41 puts the cube 0.83 m from the base, where the default grasp's pull position lies beyond FAR_REACH
     and the hook used to land on the cube and push it away; the expert must pull it inside the 0.6 m radius."""
     from hinflow.envs import make_env
     from hinflow.experts.maniskill_experts import _p
 
-    env = make_env("maniskill/pull-cube-tool")
+    env = make_env("maniskill/pull-cube-tool-v1")
     try:
         ep = _expert_episode(env, seed=41)
         base = _p(env.sim.agent.robot.get_links()[0].pose)  # the robot's base does not move

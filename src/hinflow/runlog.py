@@ -43,7 +43,12 @@ class RunLogger:
 
 
 def save_checkpoint(path: str | Path, payload: dict) -> Path:
-    """Write atomically: a crash mid-save never leaves a truncated checkpoint under the final name."""
+    """Write atomically: a crash mid-save never leaves a truncated checkpoint under the final name. A checkpoint
+    naming a registered task also records that task's env id (its variant), which load_checkpoint checks."""
+    from hinflow.tasks import TASKS
+
+    if payload.get("task") in TASKS and "env_id" not in payload:
+        payload = {**payload, "env_id": TASKS[payload["task"]].env_id}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -65,4 +70,10 @@ def load_checkpoint(path: str | Path, kind: str) -> dict:
     if not isinstance(ckpt, dict) or ckpt.get("kind") != kind:
         found = ckpt.get("kind") if isinstance(ckpt, dict) else type(ckpt).__name__
         raise HinflowError(f"{path}: expected a {kind} checkpoint, found {found!r}")
+    if "task" in ckpt:  # checkpoints from before env ids were recorded belong to the stock `-v1` tasks
+        from hinflow.tasks import TASKS, recorded_task
+
+        ckpt["task"] = recorded_task(ckpt["task"], ckpt.get("env_id"), str(path))
+        if ckpt["task"] in TASKS:
+            ckpt["env_id"] = TASKS[ckpt["task"]].env_id
     return ckpt

@@ -119,6 +119,7 @@ def relabel_in_hindsight(ep, spec, body_names, samplers, tracker, rng, env_image
     resolution, with its success flags erased so nothing downstream can learn from them. `point_sets` query-point
     draws per step, like the demos (label_clip)."""
     from hinflow.data.collect import episode_data
+    from hinflow.data.collect import check_task_variant
     from hinflow.data.datasets import load_episodes
     from hinflow.tracking.label import label_episode
 
@@ -184,6 +185,7 @@ def online(cfg: OnlineConfig) -> dict:
         ema = AveragedModel(policy, multi_avg_fn=get_ema_multi_avg_fn(cfg.ema_decay), use_buffers=True)
     acting = policy if ema is None else ema.module  # the weights that act, are evaluated and exported
     spec = get_task(pre["task"])
+    check_task_variant(cfg.demos, spec.name)  # before any env or worker starts
     sticky = spec.sticky_gripper if cfg.sticky_gripper is None else cfg.sticky_gripper
     env = make_env(spec.name, image_size=pre["env_image_size"])
     rng = np.random.default_rng(cfg.seed)

@@ -80,11 +80,23 @@ def run_dir(cfg: RunConfig) -> Path:
     return cfg.root / "runs" / short / (f"{cfg.method}_seed{cfg.seed}" + (f"__{cfg.tag}" if cfg.tag else ""))
 
 
+def check_planner_task(planner: Path, task: str) -> None:
+    """A planner found in a run root must have been trained on the task's own videos (planners from before
+    tasks were recorded are taken as they are: their root's data folders were checked first)."""
+    from hinflow.errors import HinflowError
+    from hinflow.runlog import load_checkpoint
+
+    tasks = load_checkpoint(planner, "planner").get("tasks")
+    if tasks is not None and task not in tasks:
+        raise HinflowError(f"{planner} was trained on videos of {', '.join(tasks)}, not of {task}: "
+                           f"remove it or choose another --root")
+
+
 def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     """The data and planner a task's runs share: collect videos + demos if missing, train the planner if missing
     (sweeps call this once per task before starting runs in parallel). Returns (data folder, planner path)."""
     from hinflow.algos.methods import get_method
-    from hinflow.data.collect import check_point_sets, collect
+    from hinflow.data.collect import check_point_sets, check_task_variant, collect
     from hinflow.data.hdf5 import episode_files
     from hinflow.planner.train import TrainPlannerConfig, train_planner
     from hinflow.tasks import get_task
@@ -98,10 +110,13 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     for kind, n, sets in (("videos", b["videos"], 1), ("demos", b["demos"], b["point_sets"])):
         have = len(episode_files(data / kind)) if (data / kind).is_dir() else 0
         check_point_sets(data / kind, kind, sets)  # also when nothing is collected: no silent reuse
+        check_task_variant(data / kind, spec.name)
         if have < n:
             stage(f"collect {kind}", lambda kind=kind, n=n, have=have, sets=sets: collect(
                 spec.name, n, kind, data / kind, resume=have > 0, workers=cfg.collect_workers, point_sets=sets))
     planner = planner_dir / "planner.pt"
+    if planner.exists():
+        check_planner_task(planner, spec.name)
     if get_method(cfg.method).use_flows and not planner.exists():
         stage("train planner", lambda: train_planner(TrainPlannerConfig(
             data=(data / "videos",), out=planner_dir, steps=b["planner_steps"], threads=cfg.threads)))

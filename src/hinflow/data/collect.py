@@ -40,7 +40,7 @@ def episode_data(ep, spec, body_names, flows, kind: str, image_size: int) -> Epi
             seg=np.stack([o["seg"][view] for o in obs]).astype(np.uint8) if view == "third" else None,
         )
     return EpisodeData(
-        task=spec.name, kind=kind, seed=int(ep.seed), proprio=np.stack([o["proprio"] for o in obs]),
+        task=spec.name, env_id=spec.env_id, kind=kind, seed=int(ep.seed), proprio=np.stack([o["proprio"] for o in obs]),
         success=np.asarray(ep.success, bool), views=views,
         actions=np.stack(ep.actions) if kind != "videos" else None,
         task_id=task_index(spec.name), task_emb=task_embedding(spec.name),
@@ -153,6 +153,33 @@ def check_point_sets(folder: Path, kind: str, point_sets: int) -> None:
                            f"--point-sets {stored}, or collect them anew into another folder")
 
 
+def folder_task(folder: Path) -> str | None:
+    """The task (variant) a collection folder holds, from its manifest or else its first episode; None if empty."""
+    from hinflow.tasks import recorded_task
+
+    folder = Path(folder)
+    manifest = folder / MANIFEST
+    if manifest.exists():
+        m = json.loads(manifest.read_text())
+        return recorded_task(m["task"], m.get("env_id"), str(manifest))
+    files = episode_files(folder) if folder.is_dir() else []
+    if not files:
+        return None
+    with open_episode(files[0]) as f:
+        a = f["root"].attrs
+        return recorded_task(str(a["task"]), str(a["env_id"]) if "env_id" in a else None, str(files[0]))
+
+
+def check_task_variant(folder: Path, task: str) -> None:
+    """Refuse to add to (or reuse) a collection of another task or task variant (a dataset of the stock
+    PlaceSphere-v1 is not one of the paper's PlaceSphere-v2, though both were once called place-sphere)."""
+    from hinflow.tasks import check_same_task, get_task
+
+    found = folder_task(folder)
+    if found is not None:
+        check_same_task(found, get_task(task).name, str(folder))
+
+
 def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | None = None, resume: bool = False,
             image_size: int = 128, action_noise: float = 0.0, keep_failures: bool = False,
             progress: bool = True, workers: int = 1, point_sets: int = 1) -> dict:
@@ -176,8 +203,9 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
     if existing and not resume:
         raise HinflowError(f"{out} already holds {len(existing)} episodes; pass --resume to continue it, or choose another --out")
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
-    if manifest and (manifest.get("task"), manifest.get("kind")) != (spec.name, kind):
+    if manifest and manifest.get("kind") != kind:
         raise HinflowError(f"{out} holds {manifest.get('kind')} of {manifest.get('task')}, not {kind} of {spec.name}")
+    check_task_variant(out, spec.name)
     check_point_sets(out, kind, point_sets)
     seeds = []
     for p in existing:  # a damaged final-named file cannot come from our atomic writer: stop and say so
@@ -186,7 +214,7 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
     base = manifest.get("base_seed", DEFAULT_BASE_SEED[kind] if seed is None else seed)
     # A kill between an episode's rename and the manifest update leaves the manifest one attempt behind.
     attempts = max([manifest.get("attempts", 0)] + [s - base + 1 for s in seeds])
-    manifest = {"task": spec.name, "kind": kind, "base_seed": base,
+    manifest = {"task": spec.name, "env_id": spec.env_id, "kind": kind, "base_seed": base,
                 "attempts": attempts, "successes": max(manifest.get("successes", 0), len(existing)),
                 "written": len(existing),
                 "image_size": image_size, "action_noise": action_noise, "keep_failures": keep_failures,

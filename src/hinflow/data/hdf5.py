@@ -16,6 +16,7 @@ import numpy as np
 
 from hinflow.data.schema import KINDS, REQUIRED_ROOT_ATTRS, SCHEMA_VERSION, VIEW_KEYS
 from hinflow.errors import HinflowError
+from hinflow.tasks import TASKS, get_task, recorded_task
 
 TMP_SUFFIX = ".tmp.h5"
 
@@ -57,8 +58,11 @@ class EpisodeData:
     flow_horizon: int = 16
     recorded_image_size: int | None = None  # the camera resolution at collection (videos may be resized since)
     success_recorded: bool = True  # False: `success` is all False because nobody knows (imports, relabelled rollouts)
+    env_id: str = ""  # the simulator env (task variant) it was recorded on; "" for imports of unregistered tasks
 
     def __post_init__(self):
+        if not self.env_id and self.task in TASKS:  # made in memory: the registry's current meaning of the name
+            self.env_id = TASKS[self.task].env_id
         if self.recorded_image_size is None:
             self.recorded_image_size = self.image_size
 
@@ -81,7 +85,7 @@ def write_episode(path: str | Path, ep: EpisodeData) -> Path:
     comp = dict(compression="gzip", compression_opts=4)
     with h5py.File(tmp, "w") as f:
         root = f.create_group("root")
-        attrs = dict(schema_version=SCHEMA_VERSION, task=ep.task, task_id=ep.task_id, kind=ep.kind, seed=ep.seed,
+        attrs = dict(schema_version=SCHEMA_VERSION, task=ep.task, env_id=ep.env_id, task_id=ep.task_id, kind=ep.kind, seed=ep.seed,
                      num_steps=ep.num_steps, image_size=ep.recorded_image_size, flow_horizon=ep.flow_horizon,
                      success=bool(np.any(ep.success)), success_recorded=bool(ep.success_recorded),
                      point_groups=json.dumps(ep.point_groups), body_names=json.dumps(ep.body_names))
@@ -169,8 +173,9 @@ def read_episode(path: str | Path) -> EpisodeData:
                                        point_sets=int(g.attrs.get("point_sets", 1)))
             except OSError as e:  # a chunk that cannot be decompressed: truncated or damaged file
                 raise DatasetError(f"{path}: cannot read '/root/{view}' ({e}); the file is damaged") from None
+        task = recorded_task(str(a["task"]), str(a["env_id"]) if "env_id" in a else None, str(path))
         return EpisodeData(
-            task=str(a["task"]), kind=str(a["kind"]), seed=int(a.get("seed", -1)), proprio=root["proprio"][()],
+            task=task, env_id=get_task(task).env_id if task in TASKS else str(a.get("env_id", "")), kind=str(a["kind"]), seed=int(a.get("seed", -1)), proprio=root["proprio"][()],
             success=root["success"][()], views=views, actions=root["actions"][()] if "actions" in root else None,
             task_id=int(a.get("task_id", 0)), task_emb=root["task_emb"][()] if "task_emb" in root else None,
             point_groups=json.loads(a.get("point_groups", "[]")), body_names=json.loads(a.get("body_names", "[]")),

@@ -1,13 +1,14 @@
 """On-disk episode format: one HDF5 file per episode, in ATM's layout plus flow labels for every step.
 
-    /root                      attrs: schema_version, task, task_id, kind ("videos" | "demos" | "rollouts"), seed,
+    /root                      attrs: schema_version, task, env_id (the simulator env the task variant runs on;
+                               absent in files from before variants: the stock env), task_id, kind ("videos" | "demos" | "rollouts"), seed,
                                num_steps, image_size, flow_horizon, success (episode-level, evaluation only),
                                success_recorded (False when success is unknown: imported videos, relabelled
                                rollouts; absent = True),
                                point_groups (JSON [[name, count], ...] of the third-person query points),
                                body_names (JSON, segmentation id -> body name)
     /root/actions              (T, A) float32            demos and rollouts: videos carry no actions
-    /root/proprio              (T, P) float32            end-effector pose (7) + finger opening (1)
+    /root/proprio              (T, P) float32            the task's TaskSpec.proprio fields, in order
     /root/success              (T,) bool                 per step, for evaluation only
     /root/task_emb             (E,) float32              one-hot task id over the task registry
     /root/<view>/video         (T, 3, H, W) uint8        view in {"third", "wrist"}

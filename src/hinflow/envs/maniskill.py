@@ -31,6 +31,23 @@ def _pose7_to_mat(raw: np.ndarray) -> np.ndarray:
     return m
 
 
+PROPRIO_FIELDS = {"tcp_pose": 7, "gripper_opening": 1}  # TCP xyz + wxyz quaternion; sum of both finger joints
+
+
+def sensor_configs(spec: TaskSpec, image_size: int) -> dict:
+    """ManiSkill `sensor_configs`: every camera at `image_size`, and the task's own camera poses where it sets them."""
+    cfg: dict = dict(width=image_size, height=image_size)
+    if spec.third_camera_pose is not None:
+        from mani_skill.utils import sapien_utils
+
+        eye, target, fov = spec.third_camera_pose
+        pose = sapien_utils.look_at(eye=list(eye), target=list(target))
+        cfg[spec.third_camera] = dict(pose=pose.raw_pose[0].tolist(), fov=float(fov))
+    if spec.wrist_camera_offset is not None:
+        cfg[spec.wrist_camera] = dict(pose=[*map(float, spec.wrist_camera_offset), 1.0, 0.0, 0.0, 0.0])
+    return cfg
+
+
 class ManiSkillEnv(gym.Env):
     """gymnasium env over one ManiSkill3 task at num_envs=1 on the CPU physics and renderer."""
 
@@ -44,8 +61,10 @@ class ManiSkillEnv(gym.Env):
         import mani_skill.envs  # noqa: F401  (registers the tasks)
 
         from hinflow.envs.light_panda import register_light_panda, register_stock_panda
+        from hinflow.envs.maniskill_variants import VARIANTS, register_variants
 
         register_light_panda() if light_robot else register_stock_panda()
+        register_variants()
         self.spec_ = spec
         self.record_poses = record_poses
         self.image_size = check_image_size(image_size)
@@ -57,15 +76,35 @@ class ManiSkillEnv(gym.Env):
             render_backend="cpu",
             num_envs=1,
             robot_uids="panda_wristcam",
-            sensor_configs=dict(width=self.image_size, height=self.image_size),
+            sensor_configs=sensor_configs(spec, self.image_size),
             max_episode_steps=spec.horizon,
+            **({"layout": spec.layout} if spec.env_id in VARIANTS else {}),
         )
         self.u = self._env.unwrapped
+        self._check_proprio()
+        if spec.hide_camera_body:
+            self._hide_camera_body()
         self._cams = {"third": spec.third_camera, "wrist": spec.wrist_camera}
         low, high = self._env.action_space.low, self._env.action_space.high
         self.action_space = gym.spaces.Box(np.asarray(low).reshape(-1), np.asarray(high).reshape(-1), dtype=np.float32)
         self._t = 0
         self._index_bodies()
+
+    def _check_proprio(self):
+        unknown = [f for f in self.spec_.proprio if f not in PROPRIO_FIELDS]
+        if unknown:
+            raise ValueError(f"task {self.spec_.name}: unknown proprio fields {unknown}; ManiSkill gives {list(PROPRIO_FIELDS)}")
+
+    def _hide_camera_body(self) -> bool:
+        """Make the wrist camera's housing invisible to every camera (and to segmentation). True if it was shown."""
+        import sapien
+
+        changed = False
+        for obj in self.u.agent.robot.links_map["camera_link"]._objs:
+            body = obj.entity.find_component_by_type(sapien.render.RenderBodyComponent)
+            if body is not None and body.visibility != 0.0:
+                body.visibility, changed = 0.0, True
+        return changed
 
     # -- segmentation ids -> bodies --------------------------------------------------------------
     def _index_bodies(self):
@@ -99,9 +138,9 @@ class ManiSkillEnv(gym.Env):
             obs["seg"][view] = _np(d["segmentation"])[..., 0].astype(np.int32)
             p = raw["sensor_param"][cam]
             obs["cams"][view] = {"K": _np(p["intrinsic_cv"]).astype(np.float64), "E": _np(p["extrinsic_cv"]).astype(np.float64)}
-        tcp = _np(raw["extra"]["tcp_pose"]).astype(np.float32)
-        qpos = _np(raw["agent"]["qpos"]).astype(np.float32)
-        obs["proprio"] = np.concatenate([tcp, qpos[-2:].sum(keepdims=True)])  # ee pose (7) + finger opening
+        fields = {"tcp_pose": lambda: _np(raw["extra"]["tcp_pose"]).astype(np.float32),
+                  "gripper_opening": lambda: _np(raw["agent"]["qpos"]).astype(np.float32)[-2:].sum(keepdims=True)}
+        obs["proprio"] = np.concatenate([fields[f]() for f in self.spec_.proprio])
         if self.record_poses:
             obs["body_poses"] = self._body_poses()
         return obs
@@ -119,6 +158,8 @@ class ManiSkillEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options=None):
         super().reset(seed=seed)
         raw, info = self._env.reset(seed=seed, options=options)
+        if self.spec_.hide_camera_body and self._hide_camera_body():  # only after a reconfigure rebuilt it
+            raw = self.u.get_obs()
         if self.spec_.init_gripper_yaw:
             self._apply_init_yaw()
             raw = self.u.get_obs()

@@ -40,14 +40,19 @@ def aligned(histories: list[list[tuple]], horizon: float) -> tuple[np.ndarray, n
 
 
 def report(runs_dir: Path, out: Path) -> Path:
+    runs = find_runs(runs_dir)
+    if not runs:
+        raise HinflowError(f"{runs_dir}: no finished runs (folders with a run's summary.json) below it")
+    return write_report(runs, out, runs_dir)
+
+
+def write_report(runs: list[dict], out: Path, runs_dir) -> Path:
+    """Curves, table, report.json and report.md of `runs` (find_runs' rows, or a report.json's "runs")."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = find_runs(runs_dir)
-    if not runs:
-        raise HinflowError(f"{runs_dir}: no finished runs (folders with a run's summary.json) below it")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     groups: dict[tuple, list[dict]] = defaultdict(list)

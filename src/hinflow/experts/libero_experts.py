@@ -176,9 +176,9 @@ def close_microwave(rs, rng, diverse):
     ]
 
 
-EXPERTS = {
-    "libero/place-butter": place_butter,
-    "libero/place-book": place_book,
-    "libero/hide-chocolate": hide_chocolate,
-    "libero/close-microwave": close_microwave,
+EXPERTS = {  # keyed by TaskSpec.expert
+    "place-butter": place_butter,
+    "place-book": place_book,
+    "hide-chocolate": hide_chocolate,
+    "close-microwave": close_microwave,
 }

@@ -121,10 +121,10 @@ def pull_cube_tool(sim, rng, diverse):
     ]
 
 
-EXPERTS = {
-    "maniskill/place-sphere": place_sphere,
-    "maniskill/poke-cube": poke_cube,
-    "maniskill/pull-cube-tool": pull_cube_tool,
+EXPERTS = {  # keyed by TaskSpec.expert: the stock and paper variants of a task share one
+    "place_sphere": place_sphere,
+    "poke_cube": poke_cube,
+    "pull_cube_tool": pull_cube_tool,
 }
 
 

@@ -95,7 +95,8 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
             bar.set_postfix(track_px=f"{np.sqrt(info['track']) * 128:.2f}")
     train_s = time.perf_counter() - t0
     ckpt = save_checkpoint(cfg.out / "planner.pt", {"kind": "planner", "config": asdict(model_cfg),
-                                                    "state_dict": model.state_dict(), "step": cfg.steps})
+                                                    "state_dict": model.state_dict(), "step": cfg.steps,
+                                                    "tasks": sorted({ep.task for ep in train_eps + val_eps})})
     result = {"train_s": train_s, "s_per_update": train_s / cfg.steps, "steps": cfg.steps,
               "train_episodes": len(train_files), "val_episodes": len(val_files), "checkpoint": str(ckpt)}
     if val_eps:

@@ -1,0 +1,143 @@
+"""The paper's ManiSkill task variants (PlaceSphere-v2, PullCubeTool-v2, PokeCube-v2) on stock mani-skill.
+
+The paper's authors ran their own `-v2` versions of three stock tasks. Each variant here subclasses the stock
+`-v1` env and changes only what differs: the randomised object ranges (the `layout` the task registry passes
+in), and for PullCubeTool a cube near the robot, a 0.6 m goal radius shown as a target disc, for PokeCube a
+larger cube. In both variants the cubes keep the stock envs' yaw only where the authors' do (neither turns
+them). Cameras, the wrist-camera mount and the proprio are task-registry data applied by
+hinflow.envs.maniskill, so they are not here.
+"""
+from __future__ import annotations
+
+import numpy as np
+import sapien
+import torch
+from mani_skill.envs.tasks.tabletop.place_sphere import PlaceSphereEnv
+from mani_skill.envs.tasks.tabletop.poke_cube import PokeCubeEnv
+from mani_skill.envs.tasks.tabletop.pull_cube_tool import PullCubeToolEnv
+from mani_skill.utils.building import actors
+from mani_skill.utils.registration import REGISTERED_ENVS, register_env
+from mani_skill.utils.structs import Pose
+from transforms3d.euler import euler2quat
+
+_FLAT = euler2quat(0, np.pi / 2, 0)  # ManiSkill's target discs are built along x: this lays them on the table
+
+
+def _uniform(lo_hi, b: int) -> torch.Tensor:
+    lo, hi = lo_hi
+    return torch.rand(b) * (hi - lo) + lo
+
+
+class _Layout:
+    """Reads the task registry's {body: ((x_min, x_max), (y_min, y_max))} ranges."""
+
+    def _set_layout(self, layout):
+        if not layout:
+            raise ValueError(f"{type(self).__name__} needs a layout (the task registry passes it)")
+        self.layout = {body: (tuple(x), tuple(y)) for body, (x, y) in dict(layout).items()}
+
+    def _xy(self, body: str, b: int) -> torch.Tensor:
+        (x, y) = self.layout[body]
+        return torch.stack([_uniform(x, b), _uniform(y, b)], -1)
+
+
+class PlaceSphereV2Env(_Layout, PlaceSphereEnv):
+    """Sphere and bin closer together and nearer the robot's centre line than in v1; same success rule."""
+
+    SUPPORTED_ROBOTS = ["panda", "panda_wristcam"]
+
+    def __init__(self, *args, layout=(), **kwargs):
+        self._set_layout(layout)
+        super().__init__(*args, **kwargs)
+
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        with torch.device(self.device):
+            b = len(env_idx)
+            self.table_scene.initialize(env_idx)
+            sphere = torch.zeros((b, 3))
+            sphere[:, :2] = self._xy("sphere", b)
+            sphere[:, 2] = self.radius
+            self.obj.set_pose(Pose.create_from_pq(p=sphere, q=[1, 0, 0, 0]))
+            bin_ = torch.zeros((b, 3))
+            bin_[:, :2] = self._xy("bin", b)
+            bin_[:, 2] = self.block_half_size[0]
+            self.bin.set_pose(Pose.create_from_pq(p=bin_, q=[1, 0, 0, 0]))
+
+
+class PullCubeToolV2Env(_Layout, PullCubeToolEnv):
+    """The cube starts within easy reach; success: its xy within 0.6 m of the robot base (v1: 0.3 m from a cube
+    about 1 m out), the goal shown as a red/white disc of that radius around the base."""
+
+    SUPPORTED_ROBOTS = ["panda", "panda_wristcam"]
+    goal_radius = 0.6
+
+    def __init__(self, *args, layout=(), **kwargs):
+        self._set_layout(layout)
+        super().__init__(*args, **kwargs)
+
+    def _load_scene(self, options: dict):
+        super()._load_scene(options)
+        self.goal_region = actors.build_red_white_target(
+            self.scene, radius=self.goal_radius, thickness=1e-5, name="goal_region", add_collision=False,
+            body_type="kinematic", initial_pose=sapien.Pose(p=[0, 0, 1e-3]))
+
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        with torch.device(self.device):
+            b = len(env_idx)
+            self.scene_builder.initialize(env_idx)
+            base = self.agent.robot.get_links()[0].pose.p[0]
+            goal = (base + torch.tensor([0, 0, 1e-3])).expand(b, 3)
+            self.goal_region.set_pose(Pose.create_from_pq(p=goal, q=_FLAT))
+            tool = torch.zeros((b, 3))
+            tool[:, :2] = self._xy("l_shape_tool", b)
+            tool[:, 2] = self.height / 2
+            self.l_shape_tool.set_pose(Pose.create_from_pq(p=tool, q=[1, 0, 0, 0]))
+            cube = torch.zeros((b, 3))
+            cube[:, :2] = self._xy("cube", b)
+            cube[:, 2] = self.cube_half_size
+            self.cube.set_pose(Pose.create_from_pq(p=cube, q=[1, 0, 0, 0]))
+
+
+class PokeCubeV2Env(_Layout, PokeCubeEnv):
+    """A 5 cm cube (v1: 4 cm) not turned about z; same placement rule (cube 0.22 m beyond the peg's centre, goal
+    0.1 m beyond the cube) and the same success rule (cube in the goal region, robot static)."""
+
+    SUPPORTED_ROBOTS = ["panda", "panda_wristcam"]
+    cube_half_size = 0.025
+    CUBE_BEYOND_PEG = PokeCubeEnv.peg_half_length + 0.1
+
+    def __init__(self, *args, layout=(), **kwargs):
+        self._set_layout(layout)
+        super().__init__(*args, **kwargs)
+
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        with torch.device(self.device):
+            b = len(env_idx)
+            self.table_scene.initialize(env_idx)
+            peg = torch.zeros((b, 3))
+            peg[:, :2] = self._xy("peg", b)
+            peg[:, 2] = self.peg_half_width
+            self.peg.set_pose(Pose.create_from_pq(p=peg, q=[1, 0, 0, 0]))
+            cube = torch.zeros((b, 3))
+            cube[:, 0] = peg[:, 0] + self.CUBE_BEYOND_PEG
+            cube[:, 1] = _uniform(self.layout["cube"][1], b)
+            cube[:, 2] = self.cube_half_size
+            self.cube.set_pose(Pose.create_from_pq(p=cube, q=[1, 0, 0, 0]))
+            goal = cube + torch.tensor([0.05 + self.goal_radius, 0, 0])
+            goal[:, 2] = 1e-3
+            self.goal_region.set_pose(Pose.create_from_pq(p=goal, q=_FLAT))
+
+
+VARIANTS = {"PlaceSphere-v2": (PlaceSphereV2Env, 150), "PullCubeTool-v2": (PullCubeToolV2Env, 250),
+            "PokeCube-v2": (PokeCubeV2Env, 200)}
+
+
+def register_variants() -> None:
+    """Register the variants with ManiSkill (idempotent). Refuses to shadow an env of the same id from elsewhere."""
+    for env_id, (cls, horizon) in VARIANTS.items():
+        current = REGISTERED_ENVS.get(env_id)
+        if current is not None:
+            if current.cls is not cls:
+                raise RuntimeError(f"an env {env_id!r} is already registered ({current.cls}); hinflow's would shadow it")
+            continue
+        register_env(env_id, max_episode_steps=horizon)(cls)
