@@ -2,10 +2,9 @@
 
 The paper's authors ran their own `-v2` versions of three stock tasks. Each variant here subclasses the stock
 `-v1` env and changes only what differs: the randomised object ranges (the `layout` the task registry passes
-in), and for PullCubeTool a cube near the robot, a 0.6 m goal radius shown as a target disc, for PokeCube a
-larger cube. In both variants the cubes keep the stock envs' yaw only where the authors' do (neither turns
-them). Cameras, the wrist-camera mount and the proprio are task-registry data applied by
-hinflow.envs.maniskill, so they are not here.
+in), for PullCubeTool a goal disc drawn around the robot base and for PokeCube a larger cube; neither variant
+turns its cube about z (the stock envs do). Success rules are the stock ones. Cameras, the wrist-camera mount
+and the proprio are task-registry data applied by hinflow.envs.maniskill, so they are not here.
 """
 from __future__ import annotations
 
@@ -65,8 +64,8 @@ class PlaceSphereV2Env(_Layout, PlaceSphereEnv):
 
 
 class PullCubeToolV2Env(_Layout, PullCubeToolEnv):
-    """The cube starts within easy reach; success: its xy within 0.6 m of the robot base (v1: 0.3 m from a cube
-    about 1 m out), the goal shown as a red/white disc of that radius around the base."""
+    """The cube starts 0.67-0.77 m from the robot base (v1: up to 0.9 m, at the edge of the arm's reach), not turned
+    about z; success as in v1 (its xy within 0.6 m of the base), shown as a red/white disc of that radius."""
 
     SUPPORTED_ROBOTS = ["panda", "panda_wristcam"]
     goal_radius = 0.6

@@ -103,6 +103,10 @@ def pull_cube_tool(sim, rng, diverse):
     travel_z = grasp[2] + (0.1 if side_reachable else 0.2)  # high enough that the sagging hook clears the cube
     low = grasp[2] + 0.005
     pull = rng.uniform(0.43, 0.47) if diverse else 0.45  # 0.4 left the farthest cubes just short of the 0.6 m radius
+    # Both variants succeed with the cube within 0.6 m of the base. The paper variant's cubes start 0.67-0.77 m out
+    # and its goal disc (goal_radius) is that 0.6 m: pull only what it takes, with 10 cm to spare. Stock v1 declares
+    # goal_radius 0.3 (unused by its success test), so aiming inside it always takes the full pull there, as before.
+    pull = min(pull, float(np.hypot(*(c0 - base)[:2])) - float(sim.goal_radius) + 0.1)
 
     # At the edge of reach the travel and lowering targets may be unreachable: stop pressing after 8 stalled
     # steps rather than the full max_steps, which leaves the horizon enough time for the long pull.
