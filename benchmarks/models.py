@@ -1,11 +1,18 @@
-"""Training-step time and acting latency of the planner and the policy, paper size vs CPU default.
+"""Training-step time and acting latency of the planner and the policy, CPU default vs paper size, in fp32 and
+bf16 side by side (hinflow.compute: bf16 autocast over fp32 weights, attention kept fp32 on the CPU).
 
-One thread (as a worker gets on this 2-core machine), random inputs of the right shapes, AdamW steps.
-Usage: python benchmarks/models.py [--paper-steps 2] [--cpu-steps 20]  -> benchmarks/results/models.json
+One thread (what a worker gets on a 2-core machine), random inputs of the right shapes, AdamW steps. Updates are
+timed interleaved (fp32, bf16, fp32, ...) after a warm-up of each, medians reported, so a change of machine load
+hits both; the load average is recorded at the start and the end. `auto` is what `--precision auto` picks from
+these timings (bf16 where its update takes < 95 % of fp32's; acting stays fp32 on the CPU).
+Usage: python benchmarks/models.py [--paper-repeats 2] [--cpu-repeats 5] [--threads 1]
+       -> benchmarks/results/models.json
 """
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
 import time
 
 import torch
@@ -13,59 +20,59 @@ import torch
 from _common import write
 
 
-def _time(fn, n: int) -> float:
-    fn()  # warm-up
-    t0 = time.perf_counter()
-    for _ in range(n):
-        fn()
-    return (time.perf_counter() - t0) / n
+def _act_ms(fn, n: int, precision: str) -> float:
+    from hinflow.compute import autocast
+
+    cpu = torch.device("cpu")
+    with autocast(cpu, precision):
+        fn()  # warm-up
+        times = []
+        for _ in range(n):
+            t = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t)
+    return 1000 * statistics.median(times)
 
 
-def planner_case(cfg, batch: int, n: int) -> dict:
+def _row(model, loss_fn, batch, act, repeats: int, batch_size: int) -> dict:
+    from hinflow.compute import BF16_MUST_WIN, bf16_native, measure_update
+
+    cpu = torch.device("cpu")
+    if not bf16_native(cpu):
+        raise SystemExit("this CPU has no AMX tiles: bf16 would be emulated; nothing to compare")
+    t = measure_update(model, loss_fn, batch, cpu, repeats)
+    model.eval()
+    act32, act16 = _act_ms(act, max(5, repeats), "fp32"), _act_ms(act, max(5, repeats), "bf16")
+    return {"batch": batch_size, "params": sum(p.numel() for p in model.parameters()),
+            "s_per_update": {"fp32": t["fp32"], "bf16": t["bf16"], "bf16_over_fp32": t["bf16"] / t["fp32"]},
+            "act_ms": {"fp32": act32, "bf16": act16},
+            "auto": {"train": "bf16" if t["bf16"] < BF16_MUST_WIN * t["fp32"] else "fp32", "act": "fp32"}}
+
+
+def planner_case(cfg, batch: int, repeats: int) -> dict:
     from hinflow.planner.track_transformer import TrackTransformer
 
     m = TrackTransformer(cfg)
-    opt = torch.optim.AdamW(m.parameters(), 5e-4)
     S, N = cfg.image_size, cfg.num_points
     b = dict(image=torch.randint(0, 255, (batch, 3, S, S), dtype=torch.uint8), points=torch.rand(batch, N, 2),
              tracks=torch.rand(batch, cfg.horizon, N, 2), vis=torch.rand(batch, cfg.horizon, N) > 0.2,
              task_id=torch.zeros(batch, dtype=torch.long), view_id=torch.zeros(batch, dtype=torch.long))
-
-    def step():
-        loss, _ = m.loss(b)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-
-    m.eval()
-    act = _time(lambda: m.predict(b["image"][:2], b["points"][:2], b["task_id"][:2], b["view_id"][:2]), max(3, n))
-    m.train()
-    return {"s_per_update": _time(step, n), "batch": batch, "act_ms_two_views": 1000 * act,
-            "params": sum(p.numel() for p in m.parameters())}
+    act = lambda: m.predict(b["image"][:2], b["points"][:2], b["task_id"][:2], b["view_id"][:2])  # noqa: E731
+    return {"config": vars(cfg), **_row(m, lambda mm, bb: mm.loss(bb)[0], b, act, repeats, batch)}
 
 
-def policy_case(cfg, batch: int, n: int) -> dict:
+def policy_case(cfg, batch: int, repeats: int) -> dict:
+    from hinflow.algos.bc import unaugmented_loss
     from hinflow.policy.modeling import FlowPolicy
 
     m = FlowPolicy(cfg)
-    opt = torch.optim.AdamW(m.parameters(), 5e-4)
     S, F = cfg.image_size, cfg.frame_stack
-    b = dict(images=torch.randint(0, 255, (batch, 2, F, 3, S, S), dtype=torch.uint8), proprio=torch.rand(batch, F, 8),
-             flows=torch.rand(batch, 2, cfg.flow_positions, cfg.points_per_view, 2), actions=torch.rand(batch, cfg.chunk, 4),
-             action_mask=torch.ones(batch, cfg.chunk))
-
-    def step():
-        loss, _ = m(b)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-
-    m.eval()
+    b = dict(images=torch.randint(0, 255, (batch, 2, F, 3, S, S), dtype=torch.uint8),
+             proprio=torch.rand(batch, F, cfg.proprio_dim),
+             flows=torch.rand(batch, 2, cfg.flow_positions, cfg.points_per_view, 2),
+             actions=torch.rand(batch, cfg.chunk, 4), action_mask=torch.ones(batch, cfg.chunk))
     one = {k: b[k][0] for k in ("images", "proprio", "flows")}
-    act = _time(lambda: m.select_action(one), max(3, n))
-    m.train()
-    return {"s_per_update": _time(step, n), "batch": batch, "act_ms": 1000 * act,
-            "params": sum(p.numel() for p in m.parameters())}
+    return {"config": vars(cfg), **_row(m, unaugmented_loss, b, lambda: m.select_action(one), repeats, batch)}
 
 
 def main() -> None:
@@ -73,23 +80,29 @@ def main() -> None:
     from hinflow.policy.configuration import PolicyConfig
 
     p = argparse.ArgumentParser()
-    p.add_argument("--paper-steps", type=int, default=2)
-    p.add_argument("--cpu-steps", type=int, default=20)
+    p.add_argument("--paper-repeats", type=int, default=2)
+    p.add_argument("--cpu-repeats", type=int, default=5)
+    p.add_argument("--threads", type=int, default=1)
     args = p.parse_args()
-    torch.set_num_threads(1)
+    torch.set_num_threads(args.threads)
     torch.manual_seed(0)
-    write("models", {
-        "note": "1 thread; random inputs; s_per_update = forward + backward + AdamW step",
+    cpu, paper = args.cpu_repeats, args.paper_repeats
+    result = {
+        "note": f"{args.threads} thread(s); random inputs; s_per_update = forward + backward + AdamW step, median of "
+                "interleaved repeats; bf16 = autocast over fp32 weights with attention in fp32",
+        "threads": args.threads,
         "planner": {
-            "cpu_default": {"config": vars(PlannerConfig()), **planner_case(PlannerConfig(), 32, args.cpu_steps)},
-            "paper": {"config": vars(PlannerConfig.paper()), **planner_case(PlannerConfig.paper(), 64, args.paper_steps)},
+            "cpu_default": planner_case(PlannerConfig(), 32, cpu),
+            "paper": planner_case(PlannerConfig.paper(), 64, paper),
         },
         "policy": {
-            "cpu_default": {"config": vars(PolicyConfig()), **policy_case(PolicyConfig(), 32, args.cpu_steps)},
-            "cpu_default_flow16": {"config": vars(PolicyConfig(flow_len=16)), **policy_case(PolicyConfig(flow_len=16), 32, args.cpu_steps)},
-            "paper": {"config": vars(PolicyConfig.paper()), **policy_case(PolicyConfig.paper(), 64, args.paper_steps)},
+            "cpu_default": policy_case(PolicyConfig(), 32, cpu),
+            "cpu_default_flow16": policy_case(PolicyConfig(flow_len=16), 32, cpu),
+            "paper": policy_case(PolicyConfig.paper(), 64, paper),
         },
-    })
+    }
+    result["load_avg_1m_at_end"] = os.getloadavg()[0]
+    write("models", result)
 
 
 if __name__ == "__main__":

@@ -50,6 +50,7 @@ class FlowActor:
         self._sticky_state, self._sticky_left = 0.0, 0
         self.last_flows = None  # (V, L+1, N, 2) in [0, 1], for drawing
         self.last_inputs = None  # the policy's inputs at the last step (diagnostics ask it counterfactuals)
+        self.precision = "fp32"  # of the planner's and the policy's forward passes (hinflow.compute.acting_precision)
         self.reset()
 
     def reset(self) -> None:
@@ -93,11 +94,14 @@ class FlowActor:
         }
 
     def __call__(self, obs) -> np.ndarray:
+        from hinflow.compute import autocast
+
         self._push(obs)
-        flows = self.plan(obs)
-        self.last_flows = flows
-        self.last_inputs = self.model_inputs(flows)
-        a = self.policy.select_action(self.last_inputs)
+        with autocast(self.policy.action_cls.device, self.precision):
+            flows = self.plan(obs)
+            self.last_flows = flows
+            self.last_inputs = self.model_inputs(flows)
+            a = self.policy.select_action(self.last_inputs)
         if self.noise_std > 0:
             a = a + self.rng.normal(0, self.noise_std, a.shape).astype(np.float32)
         if self.gripper_flip_prob > 0:

@@ -5,6 +5,7 @@ view with its flows -> MSE on the action chunk -> AdamW + cosine schedule -> che
 """
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -12,6 +13,8 @@ from pathlib import Path
 import torch
 
 from hinflow.algos.methods import get_method
+from hinflow.compute import (Device, Precision, autocast, choose_precision, cpu_state_dict, loader_options, resolve_device,
+                             threads_for, to_device)
 from hinflow.data.augment import AugmentConfig, augment, flow_noise
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.policy.modeling import FlowPolicy
@@ -33,7 +36,10 @@ class PretrainConfig:
     flow_len: int | None = None  # default: the method's (hinflow 8, ATM 16)
     log_every: int = 50
     seed: int = 0
-    threads: int = 2
+    threads: int = 0  # torch threads; 0 = the cores free now (hinflow.compute.threads_for)
+    device: Device = "auto"  # auto: CUDA when torch sees a GPU, else the CPU
+    precision: Precision = "auto"  # bf16 autocast over fp32 weights; auto: bf16 only where measured faster
+    loader_workers: int = 0  # processes preparing batches ahead of the learner (for a GPU learner)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     progress: bool = True
@@ -76,14 +82,21 @@ def augment_policy_batch(batch: dict, cfg: AugmentConfig, gen: torch.Generator) 
     return dict(batch, images=torch.stack(views, 1), flows=flows)
 
 
+def unaugmented_loss(policy, batch: dict) -> torch.Tensor:
+    """The policy's loss on a batch as training sees it, without augmentation (to time an update)."""
+    return policy(augment_policy_batch(batch, AugmentConfig(augment=False), None))[0]
+
+
 def train_steps(policy, opt, sched, batches, cfg_aug, gen, grad_clip, log=None, log_every=50, step0=0, bar=None,
-                ema=None):
+                ema=None, device: torch.device = torch.device("cpu"), precision: str = "fp32"):
     """The update loop shared by pretraining and the online phase. Returns the last loss.
-    `ema`: a torch.optim.swa_utils.AveragedModel of `policy`, updated after every optimizer step."""
+    `ema`: a torch.optim.swa_utils.AveragedModel of `policy`, updated after every optimizer step.
+    Batches move to `device` before augmentation; the forward pass runs under `precision` (hinflow.compute)."""
     loss = None
     for i, batch in enumerate(batches, start=1):
-        batch = augment_policy_batch(batch, cfg_aug, gen)
-        loss, info = policy(batch)
+        batch = augment_policy_batch(to_device(batch, device), cfg_aug, gen)
+        with autocast(device, precision):
+            loss, info = policy(batch)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(policy.parameters(), grad_clip)
@@ -114,7 +127,8 @@ def pretrain(cfg: PretrainConfig) -> dict:
 
     method = get_method(cfg.method)
     torch.manual_seed(cfg.seed)
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(threads_for(1, cfg.threads))
+    device = resolve_device(cfg.device)
     pcfg = policy_config_for(cfg.method, cfg.policy, cfg.frame_stack, cfg.flow_len)
     demos = load_episodes(cfg.demos, pcfg.image_size, cfg.max_demos)
     if not demos:
@@ -127,21 +141,27 @@ def pretrain(cfg: PretrainConfig) -> dict:
     ds = PolicyDataset(demos, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk)
     loader = DataLoader(ds, batch_size=cfg.batch_size, drop_last=True,
                         sampler=RandomSampler(ds, replacement=True, num_samples=cfg.steps * cfg.batch_size,
-                                              generator=torch.Generator().manual_seed(cfg.seed)))
-    policy = FlowPolicy(pcfg)
+                                              generator=torch.Generator().manual_seed(cfg.seed)),
+                        **loader_options(device, cfg.loader_workers))
+    policy = FlowPolicy(pcfg).to(device)
     opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.steps)
     log = RunLogger(cfg.out)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     policy.train()
+    batches = iter(loader)
+    first = next(batches)
+    precision = choose_precision(cfg.precision, device, policy, unaugmented_loss, to_device(first, device))
     t0 = time.perf_counter()
-    with tqdm(total=cfg.steps, desc=f"pretrain {method.name}", unit="step", disable=not cfg.progress) as bar:
-        loss = train_steps(policy, opt, sched, loader, cfg.augment, gen, cfg.grad_clip, log, cfg.log_every, bar=bar)
+    with tqdm(total=cfg.steps, desc=f"pretrain {method.name} ({device.type}, {precision})", unit="step",
+              disable=not cfg.progress) as bar:
+        loss = train_steps(policy, opt, sched, itertools.chain([first], batches), cfg.augment, gen, cfg.grad_clip,
+                           log, cfg.log_every, bar=bar, device=device, precision=precision)
     wall = time.perf_counter() - t0
     ckpt = save_checkpoint(cfg.out / "policy.pt", {
-        "kind": "policy", "method": method.name, "config": asdict(pcfg), "state_dict": policy.state_dict(),
+        "kind": "policy", "method": method.name, "config": asdict(pcfg), "state_dict": cpu_state_dict(policy),
         "task": demos[0].task, "task_id": demos[0].task_id, "env_image_size": demos[0].recorded_image_size,
         "planner": str(cfg.planner) if cfg.planner else None, "demos": len(demos), "steps": cfg.steps})
     log.close()
     return {"checkpoint": str(ckpt), "train_s": wall, "s_per_update": wall / cfg.steps, "final_loss": loss.item(),
-            "demos": len(demos)}
+            "demos": len(demos), "device": device.type, "precision": precision, "threads": torch.get_num_threads()}

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hinflow.compute import Device, Precision
 from hinflow.data.augment import AugmentConfig
 from hinflow.tracking.factory import TrackerName
 
@@ -62,7 +63,9 @@ class OnlineConfig:
     eval_episodes: int = 10
     checkpoint_every: int = 1  # episodes
     seed: int = 0
-    threads: int = 2
+    threads: int = 0  # learner's torch threads; 0 = the cores free now, less one per env / eval worker
+    device: Device = "auto"  # the learner's (and in-process acting's); env workers act on the CPU
+    precision: Precision = "auto"  # bf16 autocast over fp32 weights; auto: bf16 only where measured faster
     resume: bool = False
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     progress: bool = True
@@ -119,7 +122,6 @@ def relabel_in_hindsight(ep, spec, body_names, samplers, tracker, rng, env_image
     resolution, with its success flags erased so nothing downstream can learn from them. `point_sets` query-point
     draws per step, like the demos (label_clip)."""
     from hinflow.data.collect import episode_data
-    from hinflow.data.collect import check_task_variant
     from hinflow.data.datasets import load_episodes
     from hinflow.tracking.label import label_episode
 
@@ -151,7 +153,9 @@ def export_policy(online_ckpt: Path, dest: Path) -> Path:
 def online(cfg: OnlineConfig) -> dict:
     from tqdm import tqdm
 
-    from hinflow.algos.bc import load_policy, train_steps
+    from hinflow.algos.bc import load_policy, train_steps, unaugmented_loss
+    from hinflow.compute import choose_precision, cpu_state_dict, resolve_device, threads_for, to_device
+    from hinflow.data.collect import check_task_variant
     from hinflow.data.datasets import load_episodes
     from hinflow.data.hdf5 import read_episode, write_episode
     from hinflow.data.replay import ReplayBuffer
@@ -164,7 +168,8 @@ def online(cfg: OnlineConfig) -> dict:
     from hinflow.tracking import make_tracker
     from hinflow.tracking.label import default_samplers
 
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(threads_for(1 + cfg.env_workers + (cfg.env_workers > 0), cfg.threads))
+    device = resolve_device(cfg.device)
     if not 0 <= cfg.ema_decay < 1:
         raise HinflowError(f"--ema-decay must be in [0, 1) (0 = off), not {cfg.ema_decay}")
     if not 0 <= cfg.demo_fraction <= 1:  # before any folder, env or worker is made
@@ -177,6 +182,7 @@ def online(cfg: OnlineConfig) -> dict:
 
     # -- setup: pretrained policy, frozen planner, env, relabelling, buffer with the demos -----------
     policy, pre = load_policy(cfg.policy)
+    policy.to(device)
     pcfg = policy.cfg
     ema = None
     if cfg.ema_decay > 0:
@@ -200,8 +206,9 @@ def online(cfg: OnlineConfig) -> dict:
     if cfg.env_workers == 0:
         actor = build_actor(cfg.policy, cfg.planner, env, rng, cfg.noise_std, policy=acting, ckpt=pre,
                             gripper_flip_prob=cfg.gripper_flip_prob, gripper_hold=cfg.gripper_hold,
-                            sticky_gripper=sticky)
-    eval_actor = build_actor(cfg.policy, cfg.planner, env, np.random.default_rng(0), 0.0, policy=acting, ckpt=pre)
+                            sticky_gripper=sticky, device=device)
+    eval_actor = build_actor(cfg.policy, cfg.planner, env, np.random.default_rng(0), 0.0, policy=acting, ckpt=pre,
+                             device=device)
     workers = eval_helpers = None
     if cfg.env_workers > 0:
         from hinflow.algos.rollout_workers import RolloutWorkers
@@ -243,8 +250,8 @@ def online(cfg: OnlineConfig) -> dict:
             buffer.online.append(read_episode(buf_dir / name))
 
     def save():
-        save_checkpoint(ckpt_path, {"kind": "online", "policy": policy.state_dict(), "optimizer": opt.state_dict(),
-                                    "ema": None if ema is None else ema.state_dict(),
+        save_checkpoint(ckpt_path, {"kind": "online", "policy": cpu_state_dict(policy), "optimizer": opt.state_dict(),
+                                    "ema": None if ema is None else cpu_state_dict(ema),
                                     "state": state, "rng": _rng_state(rng, gen), "buffer_rng": buffer.rng.bit_generator.state,
                                     "policy_config": asdict(pcfg), "method": pre["method"], "task": spec.name,
                                     "task_id": pre["task_id"], "env_image_size": pre["env_image_size"],
@@ -253,7 +260,7 @@ def online(cfg: OnlineConfig) -> dict:
     def run_eval():
         acting.eval()
         res = evaluate(None, None, cfg.eval_episodes, EVAL_SEED0, None, 0, progress=False, env=env, actor=eval_actor,
-                       helpers=eval_helpers, weights=None if eval_helpers is None else acting.state_dict())
+                       helpers=eval_helpers, weights=None if eval_helpers is None else cpu_state_dict(acting))
         policy.train()
         state["history"].append({"env_steps": state["env_steps"], "updates": state["updates"], **res})
         log.scalars({"success_rate": res["success_rate"], "episode_steps": res["mean_steps"]}, state["env_steps"], "eval/")
@@ -262,6 +269,7 @@ def online(cfg: OnlineConfig) -> dict:
 
     # -- the loop ---------------------------------------------------------------------------------
     log = RunLogger(out)
+    precision = None
     timing = {"act_env_s": 0.0, "relabel_s": 0.0, "update_s": 0.0, "eval_s": 0.0}
     policy.train()
     bar = tqdm(total=cfg.env_steps, initial=state["env_steps"], desc="online", unit="step", disable=not cfg.progress)
@@ -303,8 +311,11 @@ def online(cfg: OnlineConfig) -> dict:
             t = time.perf_counter()
             if state["env_steps"] >= cfg.seed_steps:
                 n = int(round(cfg.utd * len(ep)))
+                if precision is None:  # decided on the first real batch (the buffer's RNG is left as it was)
+                    precision = choose_precision(cfg.precision, device, policy, unaugmented_loss,
+                                                 to_device(buffer.peek_batch(cfg.batch_size), device))
                 loss = train_steps(policy, opt, None, buffer.batches(n, cfg.batch_size), cfg.augment, gen, cfg.grad_clip,
-                                   ema=ema)
+                                   ema=ema, device=device, precision=precision)
                 state["updates"] += n
                 if loss is not None:
                     log.scalars({"action_mse": loss.item()}, state["env_steps"], "losses/")
@@ -334,6 +345,7 @@ def online(cfg: OnlineConfig) -> dict:
     hist = state["history"]
     summary = {"success_start": hist[0]["success_rate"], "success_end": hist[-1]["success_rate"],
                "env_steps": state["env_steps"], "updates": state["updates"], "episodes": state["episodes"],
-               "history": [{k: h[k] for k in ("env_steps", "updates", "success_rate")} for h in hist], "timing": timing}
+               "history": [{k: h[k] for k in ("env_steps", "updates", "success_rate")} for h in hist], "timing": timing,
+               "device": device.type, "precision": precision or "fp32", "threads": torch.get_num_threads()}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary

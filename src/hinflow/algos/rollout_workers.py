@@ -53,7 +53,7 @@ class RolloutWorkers:
         """Episode k (k must follow the previous call's k by one), acted with the current or slightly older weights."""
         if self.pending and self.pending[0][0] != k:
             raise ValueError(f"episode {k} requested, but episode {self.pending[0][0]} is next in flight")
-        weights = {name: t.detach().clone() for name, t in policy.state_dict().items()}
+        weights = {name: t.detach().cpu().clone() for name, t in policy.state_dict().items()}  # workers act on the CPU
         nxt = self.pending[-1][0] + 1 if self.pending else k
         while len(self.pending) < self.n + 1:  # n running while the learner works on episode k, one queued
             self.pending.append((nxt, self.pool.submit(_rollout, weights, self.env_seed(nxt), self.noise_seed(nxt),

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
+from hinflow.compute import Device, Precision, threads_for
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.tracking.factory import TrackerName
 
@@ -24,7 +25,9 @@ class RunConfig:
     method: str = "hinflow"  # hinflow | atm-seg | atm-grid | bc | online-vpt
     seed: int = 0
     root: Path = Path("runs")
-    preset: Literal["default", "demo", "tiny"] = "default"  # "demo": a few-minute version; "tiny": for tests
+    # "cpu" (= "default"): sized for a 2-core CPU within the hour; "paper": the paper's sizes and schedule (a GPU);
+    # "demo": a few-minute version; "tiny": for tests
+    preset: Literal["default", "cpu", "paper", "demo", "tiny"] = "default"
     videos: int | None = None  # overrides of the preset's budget
     demos: int | None = None
     planner_steps: int | None = None
@@ -43,9 +46,13 @@ class RunConfig:
     eval_workers: int = 2  # processes for the final evaluation (one per core here)
     collect_workers: int = 2  # expert processes collecting a task's videos and demos (one per core here)
     tag: str = ""  # appended to the run folder name (sweeps over config fields)
-    threads: int = 2
-    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    threads: int = 0  # torch threads of the learner; 0 = the cores free when the run starts
+    device: Device = "auto"  # where every stage trains and acts in-process (auto: CUDA when present)
+    precision: Precision = "auto"  # bf16 autocast over fp32 weights; auto: bf16 only where measured faster
+    policy: PolicyConfig = field(default_factory=PolicyConfig)  # the CPU presets' policy ("paper": its own)
 
+
+_CPU_MODELS = dict(models="cpu", planner_batch=32, planner_lr=5e-4, policy_batch=32, seed_steps=0)
 
 PRESETS = {
     # CPU default, sized by measurement for this 2-core machine (see README "Budgets").
@@ -53,24 +60,43 @@ PRESETS = {
     # session 6); one env worker makes them fit the hour. With it 3 seeds did not gain (session 7), and neither did
     # the in-process loop on the same exploration-noise streams (session 8): the outcome is luck at this budget.
     # A fixed demo share did not help; gripper flips gained on one seed of three (session 9, README).
-    "default": dict(videos=300, demos=5, planner_steps=12_000, pretrain_steps=3000, online_steps=20_000, utd=0.5,
-                    ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=50, online_eval_every=5000,
-                    point_sets=1),
+    "cpu": dict(videos=300, demos=5, planner_steps=12_000, pretrain_steps=3000, online_steps=20_000, utd=0.5,
+                ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=50, online_eval_every=5000,
+                point_sets=1, **_CPU_MODELS),
+    # The paper's sizes and schedule (appendix; the authors' conf/): planner 128 px, dim 384, depth 8, dropout 0.2,
+    # batch 64, lr 1e-4; policy at the paper's size, batch 64, 10k pretraining updates; 80k online steps with one
+    # update per step after 4,000 seed steps, 10-episode evaluations every 2,500 steps. The authors train the
+    # planner ~1,000 epochs (~10^6 updates on 300 videos); 100k updates here. Env stepping in 4 worker processes
+    # keeps a GPU learner fed. For a GPU: on this 2-core CPU one paper planner update takes seconds.
+    "paper": dict(videos=300, demos=5, planner_steps=100_000, pretrain_steps=10_000, online_steps=80_000, utd=1.0,
+                  ema_decay=0.0, demo_fraction=0.0, env_workers=4, eval_episodes=50, online_eval_every=2500,
+                  point_sets=16, models="paper", planner_batch=64, planner_lr=1e-4, policy_batch=64,
+                  seed_steps=4000),
     "demo": dict(videos=20, demos=5, planner_steps=300, pretrain_steps=600, online_steps=1500, utd=0.5,
                  ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=10, online_eval_every=750,
-                 point_sets=1),
+                 point_sets=1, **_CPU_MODELS),
     "tiny": dict(videos=2, demos=2, planner_steps=5, pretrain_steps=5, online_steps=40, utd=0.5,
                  ema_decay=0.0, demo_fraction=0.0, env_workers=0, eval_episodes=1, online_eval_every=20,
-                 point_sets=1),
+                 point_sets=1, **_CPU_MODELS),
 }
+PRESETS["default"] = PRESETS["cpu"]  # the CPU preset's earlier name
 
 
 def budget(cfg: RunConfig) -> dict:
     b = dict(PRESETS[cfg.preset])
     for k in b:
-        if getattr(cfg, k) is not None:
+        if getattr(cfg, k, None) is not None:
             b[k] = getattr(cfg, k)
     return b
+
+
+def model_configs(cfg: RunConfig, b: dict):
+    """(planner config, policy config) of the preset's model sizes."""
+    from hinflow.planner.track_transformer import PlannerConfig
+
+    if b["models"] == "paper":
+        return PlannerConfig.paper(), PolicyConfig.paper()
+    return PlannerConfig(), cfg.policy
 
 
 def run_dir(cfg: RunConfig) -> Path:
@@ -119,7 +145,9 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
         check_planner_task(planner, spec.name)
     if get_method(cfg.method).use_flows and not planner.exists():
         stage("train planner", lambda: train_planner(TrainPlannerConfig(
-            data=(data / "videos",), out=planner_dir, steps=b["planner_steps"], threads=cfg.threads)))
+            data=(data / "videos",), out=planner_dir, steps=b["planner_steps"], threads=cfg.threads,
+            batch_size=b["planner_batch"], lr=b["planner_lr"], model=model_configs(cfg, b)[0], device=cfg.device,
+            precision=cfg.precision)))
     return data, planner
 
 
@@ -134,6 +162,9 @@ def run(cfg: RunConfig) -> dict:
     spec = get_task(cfg.task)
     method = get_method(cfg.method)
     b = budget(cfg)
+    # Threads are decided once, before this run's own stages load the machine (free_cores reads the load average).
+    cfg = replace(cfg, threads=threads_for(1, cfg.threads))
+    policy_cfg = model_configs(cfg, b)[1]
     times: dict[str, float] = {}
 
     def stage(name, fn):
@@ -153,7 +184,8 @@ def run(cfg: RunConfig) -> dict:
             demos=data / "demos", videos=data / "videos", out=out / "online", max_videos=b["videos"],
             env_steps=b["online_steps"], iteration_steps=b["online_eval_every"], idm_steps=b["pretrain_steps"],
             idm_finetune_steps=b["pretrain_steps"] // 6, policy_steps=b["pretrain_steps"],
-            policy_finetune_steps=b["pretrain_steps"] // 3, seed=cfg.seed, threads=cfg.threads, policy=cfg.policy)))
+            policy_finetune_steps=b["pretrain_steps"] // 3, seed=cfg.seed, threads=cfg.threads, policy=policy_cfg,
+            batch_size=b["policy_batch"], device=cfg.device, precision=cfg.precision)))
         summary["online"] = {k: res[k] for k in ("success_start", "success_end", "env_steps", "history")}
         final_policy = out / "online" / "policy.pt"
     else:
@@ -161,8 +193,8 @@ def run(cfg: RunConfig) -> dict:
         if not policy.exists():
             stage("pretrain", lambda: pretrain(PretrainConfig(
                 demos=data / "demos", method=method.name, planner=planner if method.use_flows else None,
-                out=out / "pretrain", steps=b["pretrain_steps"], seed=cfg.seed, threads=cfg.threads, policy=cfg.policy,
-                flow_len=cfg.flow_len)))
+                out=out / "pretrain", steps=b["pretrain_steps"], seed=cfg.seed, threads=cfg.threads, policy=policy_cfg,
+                flow_len=cfg.flow_len, batch_size=b["policy_batch"], device=cfg.device, precision=cfg.precision)))
         final_policy = policy
     if method.pipeline == "hinflow":
         ocfg = OnlineConfig(policy=policy, planner=planner, demos=data / "demos", out=out / "online",
@@ -171,7 +203,8 @@ def run(cfg: RunConfig) -> dict:
                             tracker=cfg.tracker,
                             tracker_checkpoint=cfg.tracker_checkpoint, env_workers=b["env_workers"],
                             ema_decay=b["ema_decay"], demo_fraction=b["demo_fraction"],
-                            resume=(out / "online" / "checkpoint.pt").exists())
+                            batch_size=b["policy_batch"], seed_steps=b["seed_steps"], device=cfg.device,
+                            precision=cfg.precision, resume=(out / "online" / "checkpoint.pt").exists())
         res = stage("online", lambda: online(ocfg))
         summary["online"] = {k: res[k] for k in ("success_start", "success_end", "env_steps", "updates", "history")}
         final_policy = out / "online" / "policy.pt"

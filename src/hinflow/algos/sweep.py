@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Literal
 
 from hinflow.algos.run import RunConfig
+from hinflow.compute import Device, Precision
 from hinflow.errors import HinflowError
 
 
@@ -25,7 +26,9 @@ class SweepConfig:
     seeds: tuple[int, ...] = (0, 1, 2)
     grid: tuple[str, ...] = ()  # config fields of `hinflow run`, e.g. flow_len=4,8,12,16 or policy.dim=32,64
     root: Path = Path("runs/sweep")
-    preset: Literal["default", "demo", "tiny"] = "default"
+    preset: Literal["default", "cpu", "paper", "demo", "tiny"] = "default"  # as `hinflow run --preset`
+    device: Device = "auto"  # every run's (auto: CUDA when present)
+    precision: Precision = "auto"  # every run's: bf16 autocast over fp32 weights where measured faster
     address: str | None = None  # an existing Ray cluster ("auto", "ray://host:10001"); default: start one here
     workers: int | None = None  # runs at a time on a local instance (default: one per core)
     threads_per_run: int | None = None  # torch threads per run (default: cores / workers; 1 if the machine is shared)
@@ -83,6 +86,7 @@ def sweep_configs(cfg: SweepConfig, threads: int) -> list[RunConfig]:
     for task, method, seed, point in itertools.product(cfg.tasks, cfg.methods, cfg.seeds, parse_grid(cfg.grid)):
         rc = RunConfig(task=task, method=method, seed=seed, root=cfg.root, preset=cfg.preset, threads=threads,
                        eval_workers=threads,  # runs already share the cores
+                       device=cfg.device, precision=cfg.precision,
                        tag="_".join(f"{k.split('.')[-1]}={v}" for k, v in point.items()))
         for k, v in point.items():
             rc = set_field(rc, k, v)

@@ -20,6 +20,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, default_collate
 
+from hinflow.compute import Device, Precision, cpu_state_dict, resolve_device, threads_for, to_device
 from hinflow.data.augment import AugmentConfig
 from hinflow.policy.configuration import PolicyConfig
 
@@ -45,7 +46,9 @@ class OnlineVPTConfig:
     episode_steps: int | None = None  # default: the task's horizon
     eval_episodes: int = 10
     seed: int = 0
-    threads: int = 2
+    threads: int = 0  # torch threads; 0 = the cores free now (hinflow.compute.threads_for)
+    device: Device = "auto"  # auto: CUDA when torch sees a GPU, else the CPU
+    precision: Precision = "auto"  # bf16 autocast over fp32 weights; auto: bf16 only where measured faster
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     progress: bool = True
@@ -79,16 +82,22 @@ def idm_config(policy_cfg: PolicyConfig) -> PolicyConfig:
 
 
 def fit(model, opt, dataset, steps: int, batch_size: int, cfg_aug, gen, grad_clip, rng, desc: str = "fit",
-        progress: bool = True) -> float:
+        progress: bool = True, device: torch.device = torch.device("cpu"), precision: str = "fp32") -> float:
+    """`precision` fp32 | bf16, or auto | ... to be decided here on a batch drawn aside (rng is not advanced)."""
     from tqdm import tqdm
 
-    from hinflow.algos.bc import train_steps
+    from hinflow.algos.bc import train_steps, unaugmented_loss
+    from hinflow.compute import choose_precision, to_device
     from hinflow.data.datasets import random_batch
 
+    if precision not in ("fp32", "bf16"):
+        sample = to_device(random_batch(dataset, batch_size, np.random.default_rng(0)), device)
+        precision = choose_precision(precision, device, model, unaugmented_loss, sample)
     batches = (random_batch(dataset, batch_size, rng) for _ in range(steps))
     model.train()
     with tqdm(total=steps, desc=desc, unit="step", leave=False, disable=not progress) as bar:
-        loss = train_steps(model, opt, None, batches, cfg_aug, gen, grad_clip, bar=bar)
+        loss = train_steps(model, opt, None, batches, cfg_aug, gen, grad_clip, bar=bar, device=device,
+                           precision=precision)
     model.eval()
     return float("nan") if loss is None else loss.item()
 
@@ -100,7 +109,9 @@ def pseudo_label(idm, videos, batch_size: int = 256) -> list:
     out = []
     for ep in videos:
         ds = TransitionDataset([ep])
-        acts = [idm.predict_chunk(default_collate([ds[i] for i in range(s, min(s + batch_size, len(ds)))]))[:, 0]
+        dev = idm.action_cls.device
+        acts = [idm.predict_chunk(to_device(default_collate([ds[i] for i in range(s, min(s + batch_size, len(ds)))]),
+                                            dev))[:, 0].float().cpu()
                 for s in range(0, len(ds), batch_size)]
         out.append(replace(ep, actions=torch.cat(acts).numpy().clip(-1, 1)))
     return out
@@ -122,7 +133,8 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
     from hinflow.runlog import RunLogger, save_checkpoint
     from hinflow.tasks import get_task
 
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(threads_for(1, cfg.threads))
+    device = resolve_device(cfg.device)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
@@ -142,17 +154,20 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
             v.seg = None
     pcfg = fit_to_data(pcfg, demos)
     spec = get_task(demos[0].task)
-    idm, policy = FlowPolicy(idm_config(pcfg)), FlowPolicy(pcfg)
+    idm, policy = FlowPolicy(idm_config(pcfg)).to(device), FlowPolicy(pcfg).to(device)
     idm_opt = torch.optim.AdamW(idm.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     pol_opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     rollouts: list = []
     state = {"env_steps": 0, "episodes": 0, "history": [], "idm_loss": [], "policy_loss": []}
     timing = {"idm_s": 0.0, "label_s": 0.0, "policy_s": 0.0, "act_env_s": 0.0, "eval_s": 0.0}
 
+    precision = {"IDM": cfg.precision, "policy": cfg.precision}  # auto: measured at a model's first fit, then cached
+
     def refit(idm_steps: int, policy_steps: int) -> None:
         t = time.perf_counter()
         state["idm_loss"].append(fit(idm, idm_opt, TransitionDataset(demos + rollouts), idm_steps, cfg.batch_size,
-                                     cfg.augment, gen, cfg.grad_clip, rng, "IDM", cfg.progress))
+                                     cfg.augment, gen, cfg.grad_clip, rng, "IDM", cfg.progress, device,
+                                     precision["IDM"]))
         timing["idm_s"] += time.perf_counter() - t
         t = time.perf_counter()
         labelled = pseudo_label(idm, videos)
@@ -160,7 +175,7 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
         t = time.perf_counter()
         ds = PolicyDataset(demos + labelled, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk)
         state["policy_loss"].append(fit(policy, pol_opt, ds, policy_steps, cfg.batch_size, cfg.augment, gen,
-                                        cfg.grad_clip, rng, "policy", cfg.progress))
+                                        cfg.grad_clip, rng, "policy", cfg.progress, device, precision["policy"]))
         timing["policy_s"] += time.perf_counter() - t
         log.scalars({"idm_mse": state["idm_loss"][-1], "policy_mse": state["policy_loss"][-1]}, state["env_steps"], "losses/")
 
@@ -205,9 +220,9 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
     bar.close()
     env.close()
     save_checkpoint(out / "policy.pt", {
-        "kind": "policy", "method": "online-vpt", "config": asdict(pcfg), "state_dict": policy.state_dict(),
+        "kind": "policy", "method": "online-vpt", "config": asdict(pcfg), "state_dict": cpu_state_dict(policy),
         "task": spec.name, "task_id": demos[0].task_id, "env_image_size": env.image_size, "planner": None})
-    save_checkpoint(out / "idm.pt", {"kind": "idm", "config": asdict(idm.cfg), "state_dict": idm.state_dict()})
+    save_checkpoint(out / "idm.pt", {"kind": "idm", "config": asdict(idm.cfg), "state_dict": cpu_state_dict(idm)})
     log.close()
     hist = state["history"]
     summary = {"success_start": hist[0]["success_rate"], "success_end": hist[-1]["success_rate"],

@@ -12,6 +12,7 @@ from hinflow.algos.bc import PretrainConfig
 from hinflow.algos.hinflow import OnlineConfig
 from hinflow.algos.run import RunConfig
 from hinflow.algos.vpt import OnlineVPTConfig
+from hinflow.compute import Device, Precision
 from hinflow.planner.train import TrainPlannerConfig
 
 
@@ -50,12 +51,14 @@ class Eval:
     out: Path = Path("runs/eval")
     videos: int = 2
     workers: int = 0  # >1: episodes spread over this many processes (one per core)
+    device: Device = "cpu"  # where this process acts (auto|cpu|cuda); worker processes act on the CPU
+    precision: Precision = "auto"  # of acting: auto = bf16 on a CUDA GPU with bf16, fp32 on the CPU
 
     def run(self) -> None:
         from hinflow.eval.rollouts import evaluate
 
         print(json.dumps(evaluate(self.policy, self.planner, self.episodes, self.seed, self.out, self.videos,
-                                  workers=self.workers), indent=2))
+                                  workers=self.workers, device=self.device, precision=self.precision), indent=2))
 
 
 @dataclass

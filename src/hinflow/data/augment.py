@@ -27,7 +27,8 @@ def flow_noise(flows: torch.Tensor, noise_px: float, gen: torch.Generator | None
     """flows (..., L+1, N, 2) in [0, 1]: the query points (index 0) stay, positions 1..L get N(0, noise_px/128)."""
     if noise_px <= 0:
         return flows
-    noise = torch.randn(flows[..., 1:, :, :].shape, generator=gen, dtype=flows.dtype) * (noise_px / 128)
+    # drawn on the CPU generator (the same draws on every device), then moved to the flows' device
+    noise = (torch.randn(flows[..., 1:, :, :].shape, generator=gen, dtype=flows.dtype) * (noise_px / 128)).to(flows.device)
     return torch.cat([flows[..., :1, :, :], flows[..., 1:, :, :] + noise], -3)
 
 
@@ -51,7 +52,7 @@ def random_shift(images: torch.Tensor, tracks: list[torch.Tensor], shift_px: tor
     scale = torch.tensor([W, H], dtype=torch.float32, device=images.device)
     moved = []
     for t in tracks:
-        s = (shift_px.to(t.dtype) / scale).reshape((B,) + (1,) * (t.dim() - 2) + (2,))
+        s = (shift_px.to(t.device, t.dtype) / scale).reshape((B,) + (1,) * (t.dim() - 2) + (2,))
         moved.append(t + s)
     return out.reshape(images.shape), moved
 
@@ -67,9 +68,11 @@ def colour_jitter(images: torch.Tensor, factors: torch.Tensor) -> torch.Tensor:
     frame's mean: y = b c M x + b (1 - c) m, with M = s I + (1 - s) 1 w^T (M 1 = 1 because w sums to 1).
     One pass instead of six is ~3x faster, and the policy update spends its time on the model."""
     B = images.shape[0]
+    factors = factors.to(images.device, images.dtype)
     b, c, s = factors[:, 0], factors[:, 1], factors[:, 2]
-    w = torch.tensor(GREY, dtype=images.dtype)
-    mix = s[:, None, None] * torch.eye(3, dtype=images.dtype) + (1 - s)[:, None, None] * w[None, None, :]
+    w = torch.tensor(GREY, dtype=images.dtype, device=images.device)
+    eye = torch.eye(3, dtype=images.dtype, device=images.device)
+    mix = s[:, None, None] * eye + (1 - s)[:, None, None] * w[None, None, :]
     mix = (b * c)[:, None, None] * mix
     H, W = images.shape[-2:]
     y = torch.matmul(mix[:, None], images.reshape(B, -1, 3, H * W)).reshape(images.shape)
@@ -88,5 +91,5 @@ def augment(images: torch.Tensor, tracks: list[torch.Tensor], cfg: AugmentConfig
     shift = torch.randint(-max_shift, max_shift + 1, (B, 2), generator=gen) * on[:, None]
     factors = 1 + (torch.rand(B, 3, generator=gen) * 2 - 1) * cfg.aug_jitter
     factors = torch.where(on[:, None], factors, torch.ones_like(factors))
-    images, tracks = random_shift(images, tracks, shift)
-    return colour_jitter(images, factors.to(images.dtype)), tracks
+    images, tracks = random_shift(images, tracks, shift)  # random draws stay on the CPU generator, on any device
+    return colour_jitter(images, factors), tracks

@@ -65,6 +65,14 @@ class ReplayBuffer:
                  for g, n in (("demos", n_demo), ("online", batch_size - n_demo)) if n > 0]
         return parts[0] if len(parts) == 1 else {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
 
+    def peek_batch(self, batch_size: int) -> dict:
+        """A batch like the next one, leaving the sampling RNG where it was (to time an update on real data)."""
+        state = self.rng.bit_generator.state
+        try:
+            return self.sample(batch_size)
+        finally:
+            self.rng.bit_generator.state = state
+
     def batches(self, n: int, batch_size: int):
         for _ in range(n):
             yield self.sample(batch_size)

@@ -17,7 +17,9 @@ from hinflow.algos.methods import get_method
 
 
 def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, policy=None, ckpt=None,
-                gripper_flip_prob: float = 0.0, gripper_hold: int = 10, sticky_gripper: int = 0) -> FlowActor:
+                gripper_flip_prob: float = 0.0, gripper_hold: int = 10, sticky_gripper: int = 0,
+                device=None) -> FlowActor:
+    """`device`: where the policy (if loaded here) and the planner act; None = the CPU."""
     from hinflow.planner.train import load_planner
 
     if policy is None:
@@ -31,6 +33,10 @@ def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, pol
 
             raise HinflowError(f"method {method.name} acts on planner flows: pass --planner PATH")
         planner = load_planner(planner_path)
+        if device is not None:
+            planner.to(device)
+    if device is not None:
+        policy.to(device)
     samplers = make_query_samplers(method, env.spec_, env.body_names, env.image_size)
     return FlowActor(policy, planner, samplers, ckpt["task_id"], rng, noise_std, env.image_size,
                      gripper_flip_prob, gripper_hold, sticky_gripper)
@@ -124,14 +130,18 @@ class EvalWorkers:
 
 def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, episodes: int = 50, seed: int = 0,
              out: str | Path | None = None, videos: int = 2, progress: bool = True, env=None, actor=None,
-             on_episode=None, workers: int = 0, helpers: EvalWorkers | None = None, weights: dict | None = None) -> dict:
+             on_episode=None, workers: int = 0, helpers: EvalWorkers | None = None, weights: dict | None = None,
+             device: str = "cpu", precision: str = "auto") -> dict:
     """Success over `episodes` seeds from `seed`, acting on planner flows without exploration noise and stopping at
     success. `on_episode(seed, episode)`, if given, sees every finished episode (for diagnostics).
     Each episode depends only on its seed, so episodes can run elsewhere with the same rows (up to float
     rounding): `workers` > 1 spreads them over that many new processes; `helpers` (EvalWorkers, with `weights`
-    loaded first) runs every other seed while this process runs the rest."""
+    loaded first) runs every other seed while this process runs the rest. `device` is where this process acts
+    (auto|cpu|cuda) and `precision` its arithmetic (hinflow.compute.acting_precision); worker processes act on
+    the CPU in fp32."""
     from tqdm import tqdm
 
+    from hinflow.compute import acting_precision, resolve_device
     from hinflow.envs import make_env
 
     out = Path(out) if out else None
@@ -160,7 +170,10 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
             policy, ckpt = load_policy(policy_path)
             if env is None:
                 env = make_env(ckpt["task"], image_size=ckpt["env_image_size"])
-            actor = build_actor(policy_path, planner_path, env, np.random.default_rng(seed), policy=policy, ckpt=ckpt)
+            dev = resolve_device(device)
+            actor = build_actor(policy_path, planner_path, env, np.random.default_rng(seed), policy=policy, ckpt=ckpt,
+                                device=dev)
+            actor.precision = acting_precision(precision, dev)
         remote = helpers.submit(seeds[1::2], out, video_seeds, weights) if helpers is not None else []
         local = seeds[0::2] if helpers is not None else seeds
         rows = [_eval_episode(env, actor, s, out, s in video_seeds, on_episode)

@@ -16,6 +16,8 @@ import torch.nn as nn
 import torch.nn.functional as F
 from einops import rearrange
 
+from hinflow.layers import transformer
+
 
 @dataclass
 class PlannerConfig:
@@ -38,8 +40,9 @@ class PlannerConfig:
 
     @classmethod
     def paper(cls) -> "PlannerConfig":
-        """The paper's size (ATM): 128 px, patch 16, track patch 4, dim 384, depth 8, 8 heads. For GPUs."""
-        return cls(image_size=128, patch_size=16, track_patch=4, dim=384, depth=8, heads=8)
+        """The paper's size (ATM; the authors' planner config): 128 px, patch 16, track patch 4, dim 384, depth 8,
+        8 heads, dropout 0.2. For GPUs."""
+        return cls(image_size=128, patch_size=16, track_patch=4, dim=384, depth=8, heads=8, dropout=0.2)
 
 
 def _sincos_1d(n: int, dim: int) -> torch.Tensor:
@@ -73,9 +76,7 @@ class TrackTransformer(nn.Module):
         self.point_embed = nn.Sequential(nn.Linear(2, d), nn.GELU(), nn.Linear(d, d))
         self.task_embed = nn.Embedding(cfg.num_tasks, d)
         self.view_embed = nn.Embedding(cfg.num_views, d)
-        layer = nn.TransformerEncoderLayer(d, cfg.heads, int(d * cfg.mlp_ratio), cfg.dropout, activation="gelu",
-                                           batch_first=True, norm_first=True)
-        self.encoder = nn.TransformerEncoder(layer, cfg.depth, enable_nested_tensor=False)
+        self.encoder = transformer(d, cfg.depth, cfg.heads, int(d * cfg.mlp_ratio), cfg.dropout)
         self.norm = nn.LayerNorm(d)
         self.track_head = nn.Linear(d, 2 * cfg.track_patch)
         self.img_head = nn.Linear(d, 3 * cfg.patch_size**2)
@@ -122,4 +123,6 @@ class TrackTransformer(nn.Module):
 
     @torch.no_grad()
     def predict(self, image, points, task_id, view_id) -> torch.Tensor:
-        return self(image, points, task_id, view_id, 0.0)[0]
+        """Tracks (B, horizon, N, 2) in [0, 1] on the CPU, whatever device the model is on."""
+        dev = self.patch_embed.weight.device
+        return self(image.to(dev), points.to(dev), task_id.to(dev), view_id.to(dev), 0.0)[0].float().cpu()

@@ -1,6 +1,7 @@
 """Train the flow planner on action-free videos (CleanRL-style: one loop, top to bottom)."""
 from __future__ import annotations
 
+import itertools
 import json
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -9,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hinflow.compute import (Device, Precision, autocast, choose_precision, cpu_state_dict, loader_options, resolve_device,
+                             threads_for, to_device)
 from hinflow.data.augment import AugmentConfig, augment
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
 
@@ -27,10 +30,20 @@ class TrainPlannerConfig:
     max_episodes: int | None = None
     log_every: int = 50
     seed: int = 0
-    threads: int = 2
+    threads: int = 0  # torch threads; 0 = the cores free now (hinflow.compute.threads_for)
+    device: Device = "auto"  # auto: CUDA when torch sees a GPU, else the CPU
+    precision: Precision = "auto"  # bf16 autocast over fp32 weights; auto: bf16 only where measured faster
+    loader_workers: int = 0  # processes preparing batches ahead of the learner (for a GPU learner)
     model: PlannerConfig = field(default_factory=PlannerConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     progress: bool = True
+
+
+def _augmented(batch: dict, cfg: TrainPlannerConfig, gen) -> dict:
+    """The planner's training input: images to [0, 1], shifted and colour-jittered with the tracks moved along."""
+    img, (pts, trk) = augment(batch["image"].float() / 255.0, [batch["points"], batch["tracks"]],
+                              cfg.augment if gen is not None else AugmentConfig(augment=False), gen)
+    return dict(batch, image=img, points=pts, tracks=trk)
 
 
 def split_episodes(files: list, val_fraction: float, seed: int):
@@ -60,30 +73,36 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
     from hinflow.tasks import TASKS
 
     torch.manual_seed(cfg.seed)
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(threads_for(1, cfg.threads))
+    device = resolve_device(cfg.device)
     files = [p for folder in cfg.data for p in episode_files(folder)][: cfg.max_episodes]
     train_files, val_files = split_episodes(files, cfg.val_fraction, cfg.seed)
     train_eps = load_episodes(train_files, cfg.model.image_size)
     val_eps = load_episodes(val_files, cfg.model.image_size)
     model_cfg = replace(cfg.model, num_tasks=max(cfg.model.num_tasks, len(TASKS)))
-    model = TrackTransformer(model_cfg)
+    model = TrackTransformer(model_cfg).to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: min(1.0, (s + 1) / cfg.warmup) * 0.5 * (1 + np.cos(np.pi * min(s, cfg.steps) / cfg.steps)))
     train_ds = PlannerDataset(train_eps)
     loader = DataLoader(train_ds, batch_size=cfg.batch_size, drop_last=True,
                         sampler=RandomSampler(train_ds, replacement=True, num_samples=cfg.steps * cfg.batch_size,
-                                              generator=torch.Generator().manual_seed(cfg.seed)))
+                                              generator=torch.Generator().manual_seed(cfg.seed)),
+                        **loader_options(device, cfg.loader_workers))
     log = RunLogger(cfg.out)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
-    t0 = time.perf_counter()
     model.train()
-    bar = tqdm(loader, total=cfg.steps, desc="train planner", unit="step", disable=not cfg.progress)
+    batches = iter(loader)
+    first = to_device(next(batches), device)
+    precision = choose_precision(cfg.precision, device, model, lambda m, b: m.loss(_augmented(b, cfg, gen=None))[0],
+                                 first)
+    t0 = time.perf_counter()
+    bar = tqdm(itertools.chain([first], batches), total=cfg.steps, desc=f"train planner ({device.type}, {precision})",
+               unit="step", disable=not cfg.progress)
     for step, batch in enumerate(bar, start=1):
-        img = batch["image"].float() / 255.0
-        img, (pts, trk) = augment(img, [batch["points"], batch["tracks"]], cfg.augment, gen)
-        batch.update(image=img, points=pts, tracks=trk)
-        loss, info = model.loss(batch)
+        batch = _augmented(to_device(batch, device), cfg, gen)
+        with autocast(device, precision):
+            loss, info = model.loss(batch)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
@@ -95,9 +114,10 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
             bar.set_postfix(track_px=f"{np.sqrt(info['track']) * 128:.2f}")
     train_s = time.perf_counter() - t0
     ckpt = save_checkpoint(cfg.out / "planner.pt", {"kind": "planner", "config": asdict(model_cfg),
-                                                    "state_dict": model.state_dict(), "step": cfg.steps,
+                                                    "state_dict": cpu_state_dict(model), "step": cfg.steps,
                                                     "tasks": sorted({ep.task for ep in train_eps + val_eps})})
     result = {"train_s": train_s, "s_per_update": train_s / cfg.steps, "steps": cfg.steps,
+              "device": device.type, "precision": precision, "threads": torch.get_num_threads(),
               "train_episodes": len(train_files), "val_episodes": len(val_files), "checkpoint": str(ckpt)}
     if val_eps:
         result["eval"] = evaluate_planner(model, PlannerDataset(val_eps))

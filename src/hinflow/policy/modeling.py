@@ -18,13 +18,13 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from hinflow.layers import transformer
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.policy.ensemble import TemporalEnsembler
 
 
 def _transformer(dim, depth, heads, dropout):
-    layer = nn.TransformerEncoderLayer(dim, heads, 4 * dim, dropout, activation="gelu", batch_first=True, norm_first=True)
-    return nn.TransformerEncoder(layer, depth, enable_nested_tensor=False)
+    return transformer(dim, depth, heads, 4 * dim, dropout)
 
 
 class ConvStem(nn.Module):
@@ -119,6 +119,7 @@ class FlowPolicy(nn.Module):
     @torch.no_grad()
     def select_action(self, obs: dict) -> np.ndarray:
         """obs: one step's model inputs without the batch dim (images (V, F, 3, H, W), proprio, flows)."""
-        batch = {k: torch.as_tensor(v)[None] for k, v in obs.items()}
-        chunk = self.predict_chunk(batch)[0].numpy()
+        dev = self.action_cls.device
+        batch = {k: torch.as_tensor(v)[None].to(dev) for k, v in obs.items()}
+        chunk = self.predict_chunk(batch)[0].float().cpu().numpy()
         return self.ensembler.update(chunk).astype(np.float32)
