@@ -3,7 +3,7 @@ bf16 side by side (hinflow.compute: bf16 autocast over fp32 weights, attention k
 
 One thread (what a worker gets on a 2-core machine), random inputs of the right shapes, AdamW steps. Updates are
 timed interleaved (fp32, bf16, fp32, ...) after a warm-up of each, medians reported, so a change of machine load
-hits both; the load average is recorded at the start and the end. `auto` is what `--precision auto` picks from
+hits both; the 1-minute load average is recorded before and after. `auto` is what `--precision auto` picks from
 these timings (bf16 where its update takes < 95 % of fp32's; acting stays fp32 on the CPU).
 Usage: python benchmarks/models.py [--paper-repeats 2] [--cpu-repeats 5] [--threads 1]
        -> benchmarks/results/models.json
@@ -86,11 +86,13 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
+    load_before = os.getloadavg()[0]
     cpu, paper = args.cpu_repeats, args.paper_repeats
     result = {
         "note": f"{args.threads} thread(s); random inputs; s_per_update = forward + backward + AdamW step, median of "
                 "interleaved repeats; bf16 = autocast over fp32 weights with attention in fp32",
         "threads": args.threads,
+        "load_avg_1m_before": load_before,
         "planner": {
             "cpu_default": planner_case(PlannerConfig(), 32, cpu),
             "paper": planner_case(PlannerConfig.paper(), 64, paper),
