@@ -57,7 +57,7 @@ def main() -> None:
     for name, style in (("atm-seg", "--"), ("bc", ":")):
         ax.axhline(ref[name], color="gray", ls=style, label=f"{name} (offline, mean of {ref['n_' + name.replace('-', '_')]})")
     ax.set(xlabel="online env steps (utd 0.5 to 10k, then 1)", ylabel="success, 50 episodes", ylim=(-0.02, 0.62),
-           title="HinFlow online, PlaceSphere (CPU-size models)")
+           title="HinFlow online, PlaceSphere-v1 (CPU-size models)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
