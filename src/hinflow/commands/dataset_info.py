@@ -26,6 +26,8 @@ class DatasetInfo:
             from hinflow.errors import HinflowError
 
             raise HinflowError(f"{self.path}: no episode files (*.h5)")
+        from hinflow.tasks import TASKS, recorded_task
+
         steps, succ, recorded, kinds, tasks = 0, 0, 0, set(), set()
         size = 0
         for p in files:
@@ -36,7 +38,8 @@ class DatasetInfo:
                     recorded += 1
                     succ += bool(a.get("success", False))
                 kinds.add(str(a["kind"]))
-                tasks.add(str(a["task"]))
+                task = recorded_task(str(a["task"]), str(a["env_id"]) if "env_id" in a else None, str(p))
+                tasks.add(f"{task} ({TASKS[task].env_id})" if task in TASKS else task)
             size += p.stat().st_size
         print(f"{self.path}: {len(files)} episodes, {steps} steps ({steps / len(files):.1f} per episode), "
               f"kind {'/'.join(sorted(kinds))}, task {'/'.join(sorted(tasks))}")
