@@ -21,6 +21,7 @@ import hashlib
 import json
 import os
 import statistics
+import sys
 import time
 from pathlib import Path
 from typing import Callable, Literal
@@ -138,8 +139,12 @@ def _cache_key(model: torch.nn.Module, batch: dict, device: torch.device) -> str
     return hashlib.sha1(raw.encode()).hexdigest()[:16]
 
 
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)  # stdout carries the commands' JSON results
+
+
 def choose_precision(name: str, device: torch.device, model: torch.nn.Module | None = None,
-                     loss_fn: Callable | None = None, batch: dict | None = None, log=print) -> str:
+                     loss_fn: Callable | None = None, batch: dict | None = None, log=_log) -> str:
     """fp32 or bf16 for training `model` on `device` (see the module docstring for what auto does)."""
     if name == "fp32":
         return "fp32"
