@@ -27,6 +27,15 @@ def _uniform(lo_hi, b: int) -> torch.Tensor:
     return torch.rand(b) * (hi - lo) + lo
 
 
+def _place(actor, xy: torch.Tensor, z: float, q=(1, 0, 0, 0)) -> torch.Tensor:
+    """Put `actor` at (xy, z) in every sub-scene, unrotated unless `q` says otherwise; returns the positions."""
+    p = torch.zeros((len(xy), 3))
+    p[:, :2] = xy
+    p[:, 2] = z
+    actor.set_pose(Pose.create_from_pq(p=p, q=q))
+    return p
+
+
 class _Layout:
     """Reads the task registry's {body: ((x_min, x_max), (y_min, y_max))} ranges."""
 
@@ -53,14 +62,8 @@ class PlaceSphereV2Env(_Layout, PlaceSphereEnv):
         with torch.device(self.device):
             b = len(env_idx)
             self.table_scene.initialize(env_idx)
-            sphere = torch.zeros((b, 3))
-            sphere[:, :2] = self._xy("sphere", b)
-            sphere[:, 2] = self.radius
-            self.obj.set_pose(Pose.create_from_pq(p=sphere, q=[1, 0, 0, 0]))
-            bin_ = torch.zeros((b, 3))
-            bin_[:, :2] = self._xy("bin", b)
-            bin_[:, 2] = self.block_half_size[0]
-            self.bin.set_pose(Pose.create_from_pq(p=bin_, q=[1, 0, 0, 0]))
+            _place(self.obj, self._xy("sphere", b), self.radius)
+            _place(self.bin, self._xy("bin", b), self.block_half_size[0])
 
 
 class PullCubeToolV2Env(_Layout, PullCubeToolEnv):
@@ -85,16 +88,9 @@ class PullCubeToolV2Env(_Layout, PullCubeToolEnv):
             b = len(env_idx)
             self.scene_builder.initialize(env_idx)
             base = self.agent.robot.get_links()[0].pose.p[0]
-            goal = (base + torch.tensor([0, 0, 1e-3])).expand(b, 3)
-            self.goal_region.set_pose(Pose.create_from_pq(p=goal, q=_FLAT))
-            tool = torch.zeros((b, 3))
-            tool[:, :2] = self._xy("l_shape_tool", b)
-            tool[:, 2] = self.height / 2
-            self.l_shape_tool.set_pose(Pose.create_from_pq(p=tool, q=[1, 0, 0, 0]))
-            cube = torch.zeros((b, 3))
-            cube[:, :2] = self._xy("cube", b)
-            cube[:, 2] = self.cube_half_size
-            self.cube.set_pose(Pose.create_from_pq(p=cube, q=[1, 0, 0, 0]))
+            _place(self.goal_region, base[:2].expand(b, 2), 1e-3, _FLAT)
+            _place(self.l_shape_tool, self._xy("l_shape_tool", b), self.height / 2)
+            _place(self.cube, self._xy("cube", b), self.cube_half_size)
 
 
 class PokeCubeV2Env(_Layout, PokeCubeEnv):
@@ -113,18 +109,10 @@ class PokeCubeV2Env(_Layout, PokeCubeEnv):
         with torch.device(self.device):
             b = len(env_idx)
             self.table_scene.initialize(env_idx)
-            peg = torch.zeros((b, 3))
-            peg[:, :2] = self._xy("peg", b)
-            peg[:, 2] = self.peg_half_width
-            self.peg.set_pose(Pose.create_from_pq(p=peg, q=[1, 0, 0, 0]))
-            cube = torch.zeros((b, 3))
-            cube[:, 0] = peg[:, 0] + self.CUBE_BEYOND_PEG
-            cube[:, 1] = _uniform(self.layout["cube"][1], b)
-            cube[:, 2] = self.cube_half_size
-            self.cube.set_pose(Pose.create_from_pq(p=cube, q=[1, 0, 0, 0]))
-            goal = cube + torch.tensor([0.05 + self.goal_radius, 0, 0])
-            goal[:, 2] = 1e-3
-            self.goal_region.set_pose(Pose.create_from_pq(p=goal, q=_FLAT))
+            peg = _place(self.peg, self._xy("peg", b), self.peg_half_width)
+            cube_xy = torch.stack([peg[:, 0] + self.CUBE_BEYOND_PEG, _uniform(self.layout["cube"][1], b)], -1)
+            _place(self.cube, cube_xy, self.cube_half_size)
+            _place(self.goal_region, cube_xy + torch.tensor([0.05 + self.goal_radius, 0]), 1e-3, _FLAT)
 
 
 VARIANTS = {"PlaceSphere-v2": (PlaceSphereV2Env, 150), "PullCubeTool-v2": (PullCubeToolV2Env, 250),
