@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 import torch
 
+from hinflow.compute import autocast
 from hinflow.envs.base import VIEWS
 from hinflow.tracking.label import default_samplers
 from hinflow.tracking.samplers import GridSampler
@@ -94,8 +95,6 @@ class FlowActor:
         }
 
     def __call__(self, obs) -> np.ndarray:
-        from hinflow.compute import autocast
-
         self._push(obs)
         with autocast(self.policy.action_cls.device, self.precision):
             flows = self.plan(obs)
