@@ -37,12 +37,16 @@ def _place(actor, xy: torch.Tensor, z: float, q=(1, 0, 0, 0)) -> torch.Tensor:
 
 
 class _Layout:
-    """Reads the task registry's {body: ((x_min, x_max), (y_min, y_max))} ranges."""
+    """Takes the task registry's {body: ((x_min, x_max), (y_min, y_max))} ranges as the env's `layout` kwarg, before
+    the stock env's constructor builds the scene. Mixed in ahead of the stock env class."""
 
-    def _set_layout(self, layout):
+    SUPPORTED_ROBOTS = ["panda", "panda_wristcam"]
+
+    def __init__(self, *args, layout=(), **kwargs):
         if not layout:
             raise ValueError(f"{type(self).__name__} needs a layout (the task registry passes it)")
         self.layout = {body: (tuple(x), tuple(y)) for body, (x, y) in dict(layout).items()}
+        super().__init__(*args, **kwargs)
 
     def _xy(self, body: str, b: int) -> torch.Tensor:
         (x, y) = self.layout[body]
@@ -51,12 +55,6 @@ class _Layout:
 
 class PlaceSphereV2Env(_Layout, PlaceSphereEnv):
     """Sphere and bin closer together and nearer the robot's centre line than in v1; same success rule."""
-
-    SUPPORTED_ROBOTS = ["panda", "panda_wristcam"]
-
-    def __init__(self, *args, layout=(), **kwargs):
-        self._set_layout(layout)
-        super().__init__(*args, **kwargs)
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         with torch.device(self.device):
@@ -70,12 +68,7 @@ class PullCubeToolV2Env(_Layout, PullCubeToolEnv):
     """The cube starts 0.67-0.77 m from the robot base (v1: up to 0.9 m, at the edge of the arm's reach), not turned
     about z; success as in v1 (its xy within 0.6 m of the base), shown as a red/white disc of that radius."""
 
-    SUPPORTED_ROBOTS = ["panda", "panda_wristcam"]
     goal_radius = 0.6
-
-    def __init__(self, *args, layout=(), **kwargs):
-        self._set_layout(layout)
-        super().__init__(*args, **kwargs)
 
     def _load_scene(self, options: dict):
         super()._load_scene(options)
@@ -97,13 +90,8 @@ class PokeCubeV2Env(_Layout, PokeCubeEnv):
     """A 5 cm cube (v1: 4 cm) not turned about z; same placement rule (cube 0.22 m beyond the peg's centre, goal
     0.1 m beyond the cube) and the same success rule (cube in the goal region, robot static)."""
 
-    SUPPORTED_ROBOTS = ["panda", "panda_wristcam"]
     cube_half_size = 0.025
     CUBE_BEYOND_PEG = PokeCubeEnv.peg_half_length + 0.1
-
-    def __init__(self, *args, layout=(), **kwargs):
-        self._set_layout(layout)
-        super().__init__(*args, **kwargs)
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         with torch.device(self.device):
