@@ -8,7 +8,7 @@ os.environ.setdefault("HINFLOW_CACHE", os.path.join(os.path.dirname(__file__), "
 
 @pytest.fixture(scope="session")
 def place_sphere_env():
-    """One ManiSkill env per test session: the first construction in a process costs ~7 s (renderer setup)."""
+    """One ManiSkill env per pytest run: the first construction in a process costs ~7 s (renderer setup)."""
     from hinflow.envs import make_env
 
     env = make_env("maniskill/place-sphere")

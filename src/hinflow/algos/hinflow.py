@@ -134,7 +134,7 @@ def relabel_in_hindsight(ep, spec, body_names, samplers, tracker, rng, env_image
 
 def acting_weights(ck: dict) -> dict:
     """The weights an online checkpoint acts with: the weight average's (its module's state) if the run keeps one,
-    else the trained policy's. Checkpoints of session 6 also stored them as "acting_policy"."""
+    else the trained policy's. Older checkpoints stored them as "acting_policy"."""
     if ck.get("ema") is not None:
         return {k[len("module."):]: v for k, v in ck["ema"].items() if k.startswith("module.")}
     return ck.get("acting_policy") or ck["policy"]

@@ -55,11 +55,11 @@ class RunConfig:
 _CPU_MODELS = dict(models="cpu", planner_batch=32, planner_lr=5e-4, policy_batch=32, seed_steps=0)
 
 PRESETS = {
-    # CPU default, sized by measurement for this 2-core machine (see README "Budgets").
-    # 20,000 online steps with the EMA ended clearly above the pretrained start in the learner's process (README,
-    # session 6); one env worker makes them fit the hour. With it 3 seeds did not gain (session 7), and neither did
-    # the in-process loop on the same exploration-noise streams (session 8): the outcome is luck at this budget.
-    # A fixed demo share did not help; gripper flips gained on one seed of three (session 9, README).
+    # CPU default, sized by measurement for a 2-core machine (docs/performance.md, "Budgets").
+    # 20,000 online steps with the EMA ended clearly above the pretrained start in the learner's process
+    # (docs/experiments/2026-12-13-place-sphere-v1-ema-and-learning-rate.md); one env worker makes them fit the
+    # hour. With it 3 seeds did not gain, and neither did the in-process loop on the same exploration-noise
+    # streams: the outcome is luck at this budget (docs/experiments/2026-12-14-place-sphere-v1-*).
     "cpu": dict(videos=300, demos=5, planner_steps=12_000, pretrain_steps=3000, online_steps=20_000, utd=0.5,
                 ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=50, online_eval_every=5000,
                 point_sets=1, **_CPU_MODELS),

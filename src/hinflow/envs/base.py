@@ -7,6 +7,8 @@ Observation (numpy, no batch dimension), for each view in VIEWS ("third" = third
   cams[view]   {"K": (3, 3) intrinsics in pixels, "E": (3, 4) world->camera, OpenCV convention}
   proprio      (P,) float32
   body_poses   (num_ids, 4, 4) float32 body->world pose of every segmentation id (identity for background)
+  tcp_pos, gripper_opening   (ManiSkill) TCP position (3,) and finger opening (m), for diagnosis whatever the
+               proprio holds
 Pixel convention everywhere: pixel (i, j) covers [j, j+1) x [i, i+1); its centre is (u, v) = (j + 0.5, i + 0.5).
 
 Rewards are withheld (always 0.0): HinFlow learns without reward. `info["success"]` exists for evaluation only.

@@ -1,30 +1,41 @@
 """Can flows make the policy let go (or grasp), and does the planner ask it to? Counterfactual flows at chosen steps.
 
-Rolls the first policy out on each evaluation seed (planner flows, no noise, as `hinflow eval` acts; or, with
-`--expert`, the scripted expert, the policies only watching) and, at each
-chosen step t, replays the episode to t and plays fixed 16-step continuations from that state: "release" (arm
-still, gripper opens), "hold" (arm still, gripper closed) and "lower" (arm down 1 cm per step, gripper closed).
-Each continuation's ground-truth flows from the query points the actor sampled at t are what hindsight
-relabelling would store had the policy done that. Every policy given is then asked for its action chunk at t
-with the planner's flows and with each continuation's flows (same frames and proprio): its gripper command
-(+1 open, -1 closed) says whether flows alone can make it let go (or, at the grasp, close); the planner's distance to each continuation's
-flows (pixels at 128 px, mean over points and the policy's flow steps) says which one the planner asked for.
-Read only to diagnose; nothing here feeds training.
-Usage: python benchmarks/release_probe.py --policies P [P ...] [--planner Q] --seeds S [S ...] --steps 60 80 100
-       [--expert --around-release -8 -4 0 --around-grasp -2 0 | --over-bin 4] [--name release_probe] -> benchmarks/results/<name>.json
+The first policy acts on each evaluation seed (planner flows, no noise, as `hinflow eval` acts; or, with
+`expert`, the scripted expert acts and the policies only watch). At each chosen step t the episode is replayed
+to t and fixed 16-step continuations are played from that state: "release" (arm still, gripper opens), "hold"
+(arm still, gripper closed) and "lower" (arm down 1 cm per step, gripper closed). Each continuation's
+ground-truth flows from the query points the actor sampled at t are what hindsight relabelling would store had
+the policy done that. Every policy given is then asked for its action chunk at t with the planner's flows and
+with each continuation's flows (same frames and proprio): its gripper command (+1 open, -1 closed) says whether
+flows alone make it let go (or, at the grasp, close); the planner's distance to each continuation's flows
+(pixels at 128 px, mean over points and the policy's flow steps) says which one the planner asked for.
+PlaceSphere only (either variant).
 """
 from __future__ import annotations
 
-import argparse
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from hinflow.tasks import get_task
+from hinflow.diagnose.output import check_out, write_result
+from hinflow.diagnose.stages import check_place_sphere, sphere_state
+from hinflow.errors import HinflowError
 
-from _common import write
-from placesphere_stages import sphere_state
+
+@dataclass
+class ReleaseProbeConfig:
+    policies: tuple[Path, ...]  # the first one acts (unless expert); all are asked
+    seeds: tuple[int, ...]  # evaluation seeds of the episodes
+    planner: Path | None = None  # default: the one recorded in the first policy
+    steps: tuple[int, ...] = ()  # steps t at which to ask
+    expert: bool = False  # the scripted expert acts instead of the first policy
+    over_bin: int = 0  # ask at this many evenly spaced steps of each episode holding the sphere over the bin
+    around_grasp: tuple[int, ...] = ()  # with expert: also ask at these offsets from the step it closes the gripper
+    around_release: tuple[int, ...] = ()  # with expert: also ask at these offsets from the step it opens the gripper
+    out: Path | None = None  # JSON file to write (default: print only)
+
 
 HORIZON = 16
 CONTINUATIONS = {"release": (0.0, 0.0, 0.0, 1.0), "hold": (0.0, 0.0, 0.0, -1.0), "lower": (0.0, 0.0, -0.1, -1.0)}
@@ -63,7 +74,7 @@ def continuation_flows(env, seed, actions, queries: np.ndarray, action, n_flow: 
 def replay_error(a, b) -> float:
     """Largest distance (m) between two observations' body positions and TCP positions."""
     bodies = np.abs(a["body_poses"][:, :3, 3] - b["body_poses"][:, :3, 3]).max()
-    return float(max(bodies, np.abs(a["proprio"][:3] - b["proprio"][:3]).max()))
+    return float(max(bodies, np.abs(a["tcp_pos"] - b["tcp_pos"]).max()))
 
 
 def over_bin_closed(obs, body_names) -> bool:
@@ -78,58 +89,7 @@ def flow_distance(a: np.ndarray, b: np.ndarray, groups: dict) -> dict:
     return {name: round(float(d[v, :, sl].mean()), 2) for name, (v, sl) in groups.items()}
 
 
-def main() -> None:
-    from hinflow.algos.bc import load_policy
-    from hinflow.envs import make_env
-    from hinflow.eval.rollouts import build_actor
-
-    p = argparse.ArgumentParser()
-    p.add_argument("--policies", type=Path, nargs="+", required=True, help="the first one acts; all are asked")
-    p.add_argument("--planner", type=Path, default=None, help="default: the one recorded in the first policy")
-    p.add_argument("--seeds", type=int, nargs="+", required=True, help="evaluation seeds of the episodes")
-    p.add_argument("--steps", type=int, nargs="*", default=[], help="steps t at which to ask")
-    p.add_argument("--expert", action="store_true", help="the scripted expert acts instead of the first policy")
-    p.add_argument("--over-bin", type=int, default=0,
-                   help="ask at this many evenly spaced steps of each episode where the sphere is held over the bin")
-    p.add_argument("--around-grasp", type=int, nargs="*", default=[],
-                   help="with --expert: also ask at these offsets from the step the expert closes the gripper")
-    p.add_argument("--around-release", type=int, nargs="*", default=[],
-                   help="with --expert: also ask at these offsets from the step the expert opens the gripper")
-    p.add_argument("--name", default="release_probe")
-    args = p.parse_args()
-    torch.set_num_threads(1)
-    policies = [load_policy(path) for path in args.policies]
-    ck = policies[0][1]
-    if get_task(ck["task"]).expert != "place_sphere":  # either PlaceSphere variant
-        raise SystemExit(f"{args.policies[0]}: a {ck['task']} policy; this probe reads PlaceSphere's bodies")
-    if not (args.steps or args.expert or args.over_bin):
-        raise SystemExit("say where to ask: --steps, --expert with --around-release/--around-grasp, or --over-bin")
-
-    def shape(cfg):  # what the acting policy's inputs must fit
-        return cfg.image_size, cfg.frame_stack, cfg.flow_len
-
-    for path, (pol, _) in zip(args.policies[1:], policies[1:]):
-        if shape(pol.cfg) != shape(policies[0][0].cfg):
-            raise SystemExit(f"{path}: other image size / frame stack / flow length than {args.policies[0]}")
-    env = make_env(ck["task"], image_size=ck["env_image_size"])
-    actor = build_actor(args.policies[0], args.planner, env, np.random.default_rng(0))
-    groups, start = {}, 0
-    for g in getattr(actor.samplers["third"], "groups", []):
-        groups[f"third/{g.name}"] = (0, slice(start, start + g.count))
-        start += g.count
-    groups["wrist/grid"] = (1, slice(None))
-    rows = []
-    for seed in args.seeds:
-        rows += probe_episode(env, actor, policies, seed, args, groups)
-    env.close()
-    write(args.name, {"policies": [str(q) for q in args.policies],
-                      "acting": "expert" if args.expert else str(args.policies[0]),
-                      "planner": str(args.planner) if args.planner else "recorded in the first policy",
-                      "seeds": args.seeds, "continuations": {k: list(v) for k, v in CONTINUATIONS.items()},
-                      "opens": opens_summary(rows), "rows": rows})
-
-
-def probe_episode(env, actor, policies, seed: int, args, groups) -> list[dict]:
+def probe_episode(env, actor, policies, seed: int, args: "ReleaseProbeConfig", groups) -> list[dict]:
     from hinflow.envs.rollout import run_episode
 
     actor.reset()
@@ -154,15 +114,17 @@ def probe_episode(env, actor, policies, seed: int, args, groups) -> list[dict]:
         g = np.array([a[-1] for a in ep.actions])
         release = int(np.argmax((g[1:] > 0) & (g[:-1] < 0))) + 1  # the first step the expert opens after grasping
         grasp = int(np.argmax(g < 0))  # the first step it closes the gripper
-        steps = sorted(set(args.steps + [release + o for o in args.around_release] + [grasp + o for o in args.around_grasp]))
+        steps = sorted(set(list(args.steps) + [release + o for o in args.around_release] + [grasp + o for o in args.around_grasp]))
     elif args.over_bin:  # the whole evaluation episode, then a few of its steps holding the sphere over the bin
         ep = run_episode(env, act, seed, stop_when=lambda e: e.success[-1])
         held = [t for t in range(len(ep)) if over_bin_closed(ep.observations[t], env.body_names)]
         picks = np.linspace(0, len(held) - 1, args.over_bin).round().astype(int) if held else []
-        steps = sorted(set(args.steps + [held[i] for i in picks]))
+        steps = sorted(set(list(args.steps) + [held[i] for i in picks]))
     else:
-        steps = args.steps
+        steps = sorted(args.steps)
         ep = run_episode(env, act, seed, max_steps=max(steps) + 1)
+    if any(t < 0 or t >= len(ep) for t in steps):
+        raise HinflowError(f"seed {seed}: the episode has {len(ep)} steps; cannot ask at steps {steps}")
     rows = []
     for t in steps:
         x = inputs[t]
@@ -179,7 +141,7 @@ def probe_episode(env, actor, policies, seed: int, args, groups) -> list[dict]:
             err = replay_error(ends["start"], ep.observations[t])
             row.setdefault("replay_error_m", {})[name] = round(err, 6)
             if err > 1e-3:
-                raise SystemExit(f"replaying seed {seed} to step {t} drifted {err * 1000:.1f} mm from the rollout")
+                raise HinflowError(f"replaying seed {seed} to step {t} drifted {err * 1000:.1f} mm from the rollout")
             row["planner_vs"][name] = flow_distance(planned, flows[name], groups)
             row["after_16_steps"][name] = sphere_state(ends["end"], env.body_names)
         # which view's planner flows keep the gripper shut: swap one view for the release continuation's
@@ -195,7 +157,6 @@ def probe_episode(env, actor, policies, seed: int, args, groups) -> list[dict]:
                                "gripper_chunk_mean": round(float(chunk[:, -1].mean()), 3),
                                "dz_first": round(float(chunk[0, 2]), 3)}
             row["asked"][str(path)] = asked
-        print(seed, t, row["state"], {k: {n: v["gripper_first"] for n, v in a.items()} for k, a in row["asked"].items()})
         rows.append(row)
     return rows
 
@@ -215,5 +176,44 @@ def opens_summary(rows: list[dict]) -> dict:
     return {p: {n: {k: f"{o}/{m}" for k, (o, m) in sorted(d.items())} for n, d in v.items()} for p, v in out.items()}
 
 
-if __name__ == "__main__":
-    main()
+def release_probe(cfg: ReleaseProbeConfig) -> dict:
+    from hinflow.algos.bc import load_policy
+    from hinflow.envs import make_env
+    from hinflow.eval.rollouts import build_actor
+
+    if not cfg.policies or not cfg.seeds:
+        raise HinflowError("give at least one policy and one seed")
+    if not (cfg.steps or cfg.expert or cfg.over_bin):
+        raise HinflowError("say where to ask: --steps, --expert with --around-release/--around-grasp, or --over-bin")
+    if (cfg.around_grasp or cfg.around_release) and not cfg.expert:
+        raise HinflowError("--around-grasp/--around-release need --expert (they are offsets from the expert's events)")
+    if any(t < 0 for t in cfg.steps) or cfg.over_bin < 0:
+        raise HinflowError("--steps and --over-bin must not be negative")
+    check_out(cfg.out)
+    policies = [load_policy(path) for path in cfg.policies]
+    ck = policies[0][1]
+    check_place_sphere(cfg.policies[0], ck["task"])
+
+    def shape(c):  # what the acting policy's inputs must fit
+        return c.image_size, c.frame_stack, c.flow_len
+
+    for path, (pol, _) in zip(cfg.policies[1:], policies[1:]):
+        if shape(pol.cfg) != shape(policies[0][0].cfg):
+            raise HinflowError(f"{path}: another image size / frame stack / flow length than {cfg.policies[0]}")
+    env = make_env(ck["task"], image_size=ck["env_image_size"])
+    try:
+        actor = build_actor(cfg.policies[0], cfg.planner, env, np.random.default_rng(0))
+        groups, start = {}, 0
+        for g in getattr(actor.samplers["third"], "groups", []):
+            groups[f"third/{g.name}"] = (0, slice(start, start + g.count))
+            start += g.count
+        groups["wrist/grid"] = (1, slice(None))
+        rows = []
+        for seed in cfg.seeds:
+            rows += probe_episode(env, actor, policies, seed, cfg, groups)
+    finally:
+        env.close()
+    return write_result(cfg.out, "release_probe", {
+        "policies": [str(q) for q in cfg.policies], "acting": "expert" if cfg.expert else str(cfg.policies[0]),
+        "planner": str(cfg.planner) if cfg.planner else "recorded in the first policy", "seeds": list(cfg.seeds),
+        "continuations": {k: list(v) for k, v in CONTINUATIONS.items()}, "opens": opens_summary(rows), "rows": rows})

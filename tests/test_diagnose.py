@@ -1,0 +1,110 @@
+"""`hinflow diagnose`: each probe on tiny inputs, with answers that could be wrong."""
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+
+def _eval_folder(path, outcomes):
+    path.mkdir(parents=True)
+    rows = "\n".join(f"{s},{o}" for s, o in enumerate(outcomes))
+    (path / "episodes.csv").write_text("seed,success\n" + rows + "\n")
+    return path
+
+
+def test_paired_counts_gained_and_lost_and_pools_pairs(tmp_path):
+    from hinflow.diagnose.paired import PairedConfig, paired, sign_test
+
+    b0 = _eval_folder(tmp_path / "b0", [0, 0, 0, 0, 1, 1])
+    a0 = _eval_folder(tmp_path / "a0", [1, 1, 1, 0, 1, 0])  # 3 gained, 1 lost
+    b1 = _eval_folder(tmp_path / "b1", [0, 0, 0, 0, 0, 0])
+    a1 = _eval_folder(tmp_path / "a1", [1, 1, 1, 0, 0, 0])  # 3 gained
+    r = paired(PairedConfig(before=(b0, b1), after=(a0, a1), out=tmp_path / "p.json"))
+    assert [(p["gained"], p["lost"]) for p in r["per_pair"]] == [(3, 1), (3, 0)]
+    assert (r["pooled"]["gained"], r["pooled"]["lost"], r["pooled"]["episodes"]) == (6, 1, 12)
+    assert r["pooled"]["sign_test_p"] == pytest.approx(2 * 8 / 128)  # P(X <= 1 | n=7, p=1/2), two-sided
+    assert sign_test(0, 6) == pytest.approx(2 / 64) and sign_test(0, 0) == 1.0
+    assert json.loads((tmp_path / "p.json").read_text())["pooled"] == r["pooled"]
+
+
+def test_paired_refuses_an_existing_out_and_unequal_lists(tmp_path):
+    from hinflow.diagnose.paired import PairedConfig, paired
+    from hinflow.errors import HinflowError
+
+    b = _eval_folder(tmp_path / "b", [0, 1])
+    out = tmp_path / "exists.json"
+    out.write_text("keep")
+    with pytest.raises(HinflowError, match="exists"):
+        paired(PairedConfig(before=(b,), after=(b,), out=out))
+    assert out.read_text() == "keep"
+    with pytest.raises(HinflowError, match="one folder per training seed"):
+        paired(PairedConfig(before=(b, b), after=(b,)))
+
+
+def test_diagnose_cli_gives_one_line_for_a_missing_eval_folder(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "hinflow.cli", "diagnose", "paired", "--before", str(tmp_path / "x"),
+                        "--after", str(tmp_path / "y")], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "episodes.csv not found" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.sim
+def test_flow_gap_and_flow_following_on_tiny_models(tiny_pipeline, tmp_path):
+    from hinflow.diagnose.flow_following import FlowFollowingConfig, flow_following
+    from hinflow.diagnose.flow_gap import FlowGapConfig, flow_gap
+
+    p = tiny_pipeline
+    g = flow_gap(FlowGapConfig(policy=p["policy"], planner=p["planner"], demos=p["demos"], episodes=1))
+    row = g["episodes"][0]
+    assert row["steps"] > 10
+    # the overall error is the mean of the per-dimension ones
+    assert row["action_mse_gt_flows"] == pytest.approx(np.mean(row["action_mse_per_dim_gt_flows"]))
+    assert np.isfinite(row["action_mse_planner_flows"]) and row["action_mse_planner_flows"] >= 0
+    assert row["third"]["moving_steps"] > 0 and g["mean"]["third"]["gt_px"] > 2  # only points that moved > 2 px
+    f = flow_following(FlowFollowingConfig(runs=(p["demos"],), planner=p["planner"], k=4, window=1))
+    run = f["runs"][str(p["demos"])]
+    assert run["episodes"] == 2
+    for part in ("first_third", "last_wrist"):
+        assert run[part]["zero_motion_px"] >= 0 and run[part]["planner_vs_achieved_px"] >= 0
+
+
+@pytest.mark.sim
+def test_rollout_stats_reads_a_buffer(tiny_pipeline, tmp_path):
+    from hinflow.data.hdf5 import episode_files, read_episode
+    from hinflow.diagnose.rollout_stats import RolloutStatsConfig, rollout_stats
+
+    buf = tmp_path / "run" / "buffer"
+    buf.mkdir(parents=True)
+    files = episode_files(tiny_pipeline["demos"])
+    for i, f in enumerate(files):
+        shutil.copy(f, buf / f"rollout_{i:05d}.h5")
+    r = rollout_stats(RolloutStatsConfig(runs=(tmp_path / "run",)))["runs"][str(tmp_path / "run")]
+    eps = [read_episode(f) for f in files]
+    assert r["episodes"] == 2
+    assert r["closed_gripper_share"] == pytest.approx(np.mean([(e.actions[:, -1] < 0).mean() for e in eps]))
+    assert r["lowest_tcp_z_median_m"] == pytest.approx(np.median([e.proprio[:, 2].min() for e in eps]))
+
+
+@pytest.mark.sim
+def test_stages_and_release_probe_on_place_sphere(tiny_pipeline, tmp_path):
+    from hinflow.diagnose.release_probe import ReleaseProbeConfig, release_probe
+    from hinflow.diagnose.stages import STAGES, StagesConfig, stages
+
+    p = tiny_pipeline
+    s = stages(StagesConfig(policies=(p["policy"],), planner=p["planner"], episodes=1, trace=True))
+    res = s["results"][0]
+    assert sum(res["counts"].values()) == 1 and set(res["counts"]) == set(STAGES)
+    assert res["per_episode"][0]["trace"][0]["t"] == 0
+    r = release_probe(ReleaseProbeConfig(policies=(p["policy"],), seeds=(0,), planner=p["planner"], expert=True,
+                                         around_release=(0,), out=tmp_path / "probe.json"))
+    row = r["rows"][0]
+    assert row["offset_from_expert_release"] == 0
+    assert max(row["replay_error_m"].values()) < 1e-3
+    # after 16 steps of "release" the fingers are open wider than after "hold"
+    assert row["after_16_steps"]["release"]["finger_opening_m"] > row["after_16_steps"]["hold"]["finger_opening_m"]
+    asked = row["asked"][str(p["policy"])]
+    assert set(asked) >= {"planner", "release", "hold", "lower"}
+    assert (tmp_path / "probe.json").exists()
