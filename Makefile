@@ -32,6 +32,8 @@ $(LIBERO_STAMP): $(STAMP) requirements-libero.lock requirements-libero-nodeps.lo
 demo: setup
 	$(VENV)/bin/hinflow run --preset demo --task maniskill/place-sphere --method hinflow --root runs/demo
 	$(VENV)/bin/hinflow show-flows --task maniskill/place-sphere --out runs/demo/place-sphere-flows.mp4
+	@echo "What you just saw: every HinFlow stage on PlaceSphere (videos, planner, pretraining, online phase, evaluation) at a budget far too small to learn it, so its success rate is no result; everything is in runs/demo/."
+	@echo "What to run next: 'hinflow run --task maniskill/place-sphere' (the CPU default: about 45 min on 2 cores, 68 % after pretraining), or read docs/index.md."
 
 test: setup libero
 	$(PY) -m pytest -q -m "not slow" tests

@@ -17,6 +17,20 @@ def test_show_flows_writes_video_and_strip(tmp_path):
     assert imageio.imread(out.with_suffix(".png")).shape == (256, 512 * 6, 3)
 
 
+@pytest.mark.sim
+def test_place_sphere_env_prints_none_of_mani_skills_expected_warnings(tmp_path):
+    """The light robot's re-registration and PlaceSphere's pose-less builders are on purpose; other warnings show."""
+    code = ("import logging\n"
+            "from hinflow.envs import make_env\n"
+            "env = make_env('maniskill/place-sphere', image_size=64); env.reset(seed=0); env.close()\n"
+            "from mani_skill.utils.logging_utils import logger\n"
+            "logger.warning('No initial pose set for actor builder of x'); logger.warning('another warning shows')\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "No initial pose set" not in r.stderr and "Overriding registered agent" not in r.stderr
+    assert "another warning shows" in r.stderr
+
+
 def test_unknown_task_is_one_clear_error(tmp_path):
     r = subprocess.run([sys.executable, "-m", "hinflow.cli", "show-flows", "--task", "nope", "--out", str(tmp_path / "x.mp4")],
                        capture_output=True, text=True, timeout=120)

@@ -36,6 +36,7 @@ class RunConfig:
     utd: float | None = None
     eval_episodes: int | None = None
     online_eval_every: int | None = None
+    online_eval_episodes: int | None = None  # episodes of each evaluation during the online phase
     tracker: TrackerName = "gt"  # relabels online rollouts (the planner's videos are labelled in simulation)
     tracker_checkpoint: Path | None = None
     flow_len: int | None = None  # future flow steps the policy reads (default: the method's)
@@ -61,7 +62,7 @@ PRESETS = {
     # hour. With it 3 seeds did not gain, and neither did the in-process loop on the same exploration-noise
     # streams: the outcome is luck at this budget (docs/experiments/2026-12-14-place-sphere-v1-*).
     "cpu": dict(videos=300, demos=5, planner_steps=12_000, pretrain_steps=3000, online_steps=20_000, utd=0.5,
-                ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=50, online_eval_every=5000,
+                ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=50, online_eval_every=5000, online_eval_episodes=10,
                 point_sets=1, **_CPU_MODELS),
     # The paper's sizes and schedule (appendix; the authors' conf/): planner 128 px, dim 384, depth 8, dropout 0.2,
     # batch 64, lr 1e-4; policy at the paper's size, batch 64, 10k pretraining updates; 80k online steps with one
@@ -69,14 +70,14 @@ PRESETS = {
     # planner ~1,000 epochs (~10^6 updates on 300 videos); 100k updates here. Env stepping in 4 worker processes
     # keeps a GPU learner fed. For a GPU: on this 2-core CPU one paper planner update takes seconds.
     "paper": dict(videos=300, demos=5, planner_steps=100_000, pretrain_steps=10_000, online_steps=80_000, utd=1.0,
-                  ema_decay=0.0, demo_fraction=0.0, env_workers=4, eval_episodes=50, online_eval_every=2500,
+                  ema_decay=0.0, demo_fraction=0.0, env_workers=4, eval_episodes=50, online_eval_every=2500, online_eval_episodes=10,
                   point_sets=16, models="paper", planner_batch=64, planner_lr=1e-4, policy_batch=64,
                   seed_steps=4000),
     "demo": dict(videos=20, demos=5, planner_steps=300, pretrain_steps=600, online_steps=1500, utd=0.5,
-                 ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=10, online_eval_every=750,
+                 ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=10, online_eval_every=750, online_eval_episodes=10,
                  point_sets=1, **_CPU_MODELS),
     "tiny": dict(videos=2, demos=2, planner_steps=5, pretrain_steps=5, online_steps=40, utd=0.5,
-                 ema_decay=0.0, demo_fraction=0.0, env_workers=0, eval_episodes=1, online_eval_every=20,
+                 ema_decay=0.0, demo_fraction=0.0, env_workers=0, eval_episodes=1, online_eval_every=20, online_eval_episodes=1,
                  point_sets=1, **_CPU_MODELS),
 }
 PRESETS["default"] = PRESETS["cpu"]  # the CPU preset's earlier name
@@ -184,7 +185,7 @@ def run(cfg: RunConfig) -> dict:
             demos=data / "demos", videos=data / "videos", out=out / "online", max_videos=b["videos"],
             env_steps=b["online_steps"], iteration_steps=b["online_eval_every"], idm_steps=b["pretrain_steps"],
             idm_finetune_steps=b["pretrain_steps"] // 6, policy_steps=b["pretrain_steps"],
-            policy_finetune_steps=b["pretrain_steps"] // 3, seed=cfg.seed, threads=cfg.threads, policy=policy_cfg,
+            policy_finetune_steps=b["pretrain_steps"] // 3, eval_episodes=b["online_eval_episodes"], seed=cfg.seed, threads=cfg.threads, policy=policy_cfg,
             batch_size=b["policy_batch"], device=cfg.device, precision=cfg.precision)))
         summary["online"] = {k: res[k] for k in ("success_start", "success_end", "env_steps", "history")}
         final_policy = out / "online" / "policy.pt"
@@ -199,6 +200,7 @@ def run(cfg: RunConfig) -> dict:
     if method.pipeline == "hinflow":
         ocfg = OnlineConfig(policy=policy, planner=planner, demos=data / "demos", out=out / "online",
                             env_steps=b["online_steps"], utd=b["utd"], eval_every=b["online_eval_every"],
+                            eval_episodes=b["online_eval_episodes"],
                             seed=cfg.seed, threads=max(1, cfg.threads - b["env_workers"]),  # a worker takes a core
                             tracker=cfg.tracker,
                             tracker_checkpoint=cfg.tracker_checkpoint, env_workers=b["env_workers"],

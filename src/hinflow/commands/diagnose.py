@@ -24,6 +24,9 @@ Probe = Union[
 ]
 
 
+PROBES = ("flow-gap", "flow-following", "release-probe", "stages", "rollout-stats", "paired")
+
+
 @dataclass
 class Diagnose:
     """Diagnostic probes (read only; nothing feeds training): `hinflow diagnose <probe> --help`."""

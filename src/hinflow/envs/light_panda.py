@@ -116,9 +116,6 @@ def register_light_panda(urdf_path: Path | None = None) -> None:
         uid = "panda_wristcam"
 
     LightPandaWristCam.urdf_path = urdf_path
-    import logging
-
-    logging.getLogger("mani_skill").setLevel(logging.ERROR)  # silence the expected "Overriding" warning
     register_agent(override=True)(LightPandaWristCam)
 
 

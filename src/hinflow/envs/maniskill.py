@@ -1,11 +1,32 @@
 """ManiSkill3 backend: two cameras, segmentation, depth, camera parameters and body poses per step."""
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import gymnasium as gym
 
 from hinflow.envs.base import check_image_size
 from hinflow.tasks import TaskSpec
+
+
+# Warnings mani-skill prints for what this backend does on purpose: it re-registers panda_wristcam with the light
+# meshes, and the stock PlaceSphere builds its sphere and bin without an initial pose (harmless on a CPU scene
+# of one env). They would bury every command's output.
+_EXPECTED_WARNINGS = ("Overriding registered agent", "No initial pose set for actor builder")
+
+
+class _DropExpectedWarnings(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not str(record.getMessage()).startswith(_EXPECTED_WARNINGS)
+
+
+def quiet_mani_skill() -> None:
+    """Drop mani-skill's expected warnings; every other message still shows. Idempotent."""
+    from mani_skill.utils.logging_utils import logger
+
+    if not any(isinstance(f, _DropExpectedWarnings) for f in logger.filters):
+        logger.addFilter(_DropExpectedWarnings())
 
 
 def _np(x):
@@ -63,6 +84,7 @@ class ManiSkillEnv(gym.Env):
         from hinflow.envs.light_panda import register_light_panda, register_stock_panda
         from hinflow.envs.maniskill_variants import VARIANTS, register_variants
 
+        quiet_mani_skill()
         register_light_panda() if light_robot else register_stock_panda()
         register_variants()
         self.spec_ = spec
