@@ -114,6 +114,14 @@ def test_actions_shorter_than_video(tmp_path):
     _assert_fails(src, tmp_path, r"ep1/actions.npy: 9 actions for 12 video frames")
 
 
+def test_nan_actions_are_named_by_file_and_row(tmp_path):
+    src = make_folder(tmp_path)
+    a = np.zeros((T, 4), np.float32)
+    a[5, 2] = np.nan
+    np.save(src / "ep1" / "actions.npy", a)
+    _assert_fails(src, tmp_path, r"ep1/actions.npy: non-finite values \(1, the first in row 5\)")
+
+
 def test_unreadable_file(tmp_path):
     src = make_folder(tmp_path)
     (src / "ep1" / "third.mp4").write_bytes(b"not a video")

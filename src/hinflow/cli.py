@@ -24,12 +24,16 @@ COMMANDS = {
 
 
 def main() -> None:
-    cmd = tyro.extras.subcommand_cli_from_dict(COMMANDS, prog="hinflow", description=__doc__)
-    try:
+    try:  # options are checked while parsing (the configs' __post_init__), before any work or folder is made
+        cmd = tyro.extras.subcommand_cli_from_dict(COMMANDS, prog="hinflow", description=__doc__)
         cmd.run()
     except HinflowError as e:
         print(f"hinflow: error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
+    except KeyboardInterrupt:
+        print("hinflow: interrupted; what was written is kept (checkpoints and episode files are written atomically): "
+              "collect and online continue with --resume, hinflow run reuses finished stages", file=sys.stderr)
+        raise SystemExit(130) from None
 
 
 if __name__ == "__main__":

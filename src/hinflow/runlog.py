@@ -3,10 +3,65 @@ and atomic torch checkpoints."""
 from __future__ import annotations
 
 import csv
+import json
 import os
 from pathlib import Path
 
 import torch
+
+
+def check_new_out(out: str | Path, what: str) -> Path:
+    """A stage writes into a folder of its own: refuse one that already holds files (another run's metrics and
+    TensorBoard logs would mix with this one's) or that cannot be written, before any work is done."""
+    from hinflow.errors import HinflowError
+
+    out = Path(out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        held = next((n for n in ("planner.pt", "policy.pt", "checkpoint.pt", "episodes.csv", "summary.json")
+                     if (out / n).exists()), None)
+        raise HinflowError(f"{out} already exists{f' and holds {held}' if held else ''}: choose another --out for this "
+                           f"{what} (nothing was overwritten)")
+    probe = out
+    while not probe.exists():  # the nearest existing folder must be writable
+        probe = probe.parent
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise HinflowError(f"cannot write {out}: {probe} is not writable")
+    return out
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, Path):
+        return str(x)
+    return x if isinstance(x, (str, int, float, bool, type(None))) else str(x)
+
+
+def write_config(out: str | Path, cfg) -> Path:
+    """The stage's resolved config as `config.json` in its folder: what made the outputs beside it."""
+    from dataclasses import asdict
+
+    path = Path(out) / "config.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(_jsonable(asdict(cfg)), indent=2) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def read_config(folder: str | Path) -> dict | None:
+    """A stage folder's config.json, or None where the folder predates it."""
+    path = Path(folder) / "config.json"
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        from hinflow.errors import HinflowError
+
+        raise HinflowError(f"{path}: not readable JSON ({e})") from None
 
 
 class RunLogger:
@@ -47,6 +102,11 @@ def save_checkpoint(path: str | Path, payload: dict) -> Path:
     naming a registered task also records that task's env id (its variant), which load_checkpoint checks."""
     from hinflow.tasks import TASKS
 
+    from hinflow.guards import NonFiniteError, first_non_finite
+
+    bad = first_non_finite(payload)
+    if bad:  # never write a checkpoint that would act or resume with NaN weights
+        raise NonFiniteError(f"not writing {path}: '{bad}' holds non-finite values (the earlier checkpoint, if any, is kept)")
     if payload.get("task") in TASKS and "env_id" not in payload:
         payload = {**payload, "env_id": TASKS[payload["task"]].env_id}
     path = Path(path)
@@ -70,6 +130,11 @@ def load_checkpoint(path: str | Path, kind: str) -> dict:
     if not isinstance(ckpt, dict) or ckpt.get("kind") != kind:
         found = ckpt.get("kind") if isinstance(ckpt, dict) else type(ckpt).__name__
         raise HinflowError(f"{path}: expected a {kind} checkpoint, found {found!r}")
+    from hinflow.guards import first_non_finite
+
+    bad = first_non_finite(ckpt)
+    if bad:  # written before checkpoints were checked: it would act with NaN
+        raise HinflowError(f"{path}: '{bad}' holds non-finite values; this checkpoint cannot act or resume")
     if "task" in ckpt:  # checkpoints from before env ids were recorded belong to the stock `-v1` tasks
         from hinflow.tasks import TASKS, recorded_task
 

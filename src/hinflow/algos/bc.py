@@ -16,8 +16,10 @@ from hinflow.algos.methods import get_method
 from hinflow.compute import (Device, Precision, autocast, choose_precision, cpu_state_dict, loader_options, resolve_device,
                              threads_for, to_device)
 from hinflow.data.augment import AugmentConfig, augment, flow_noise
+from hinflow.guards import check_loss
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.policy.modeling import FlowPolicy
+from hinflow.errors import check_at_least, check_positive
 
 
 @dataclass
@@ -43,6 +45,11 @@ class PretrainConfig:
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     progress: bool = True
+
+    def __post_init__(self) -> None:
+        check_at_least(self, 1, "steps", "batch_size", "log_every", "max_demos", "frame_stack", "flow_len")
+        check_at_least(self, 0, "threads", "loader_workers", "weight_decay")
+        check_positive(self, "lr", "grad_clip")
 
 
 def policy_config_for(method_name: str, base: PolicyConfig, frame_stack: int | None = None,
@@ -88,7 +95,7 @@ def unaugmented_loss(policy, batch: dict) -> torch.Tensor:
 
 
 def train_steps(policy, opt, sched, batches, cfg_aug, gen, grad_clip, log=None, log_every=50, step0=0, bar=None,
-                ema=None, device: torch.device = torch.device("cpu"), precision: str = "fp32"):
+                ema=None, device: torch.device = torch.device("cpu"), precision: str = "fp32", what: str = "training"):
     """The update loop shared by pretraining and the online phase. Returns the last loss.
     `ema`: a torch.optim.swa_utils.AveragedModel of `policy`, updated after every optimizer step.
     Batches move to `device` before augmentation; the forward pass runs under `precision` (hinflow.compute)."""
@@ -97,6 +104,7 @@ def train_steps(policy, opt, sched, batches, cfg_aug, gen, grad_clip, log=None, 
         batch = augment_policy_batch(to_device(batch, device), cfg_aug, gen)
         with autocast(device, precision):
             loss, info = policy(batch)
+        check_loss(loss, step0 + i, what)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(policy.parameters(), grad_clip)
@@ -123,9 +131,10 @@ def pretrain(cfg: PretrainConfig) -> dict:
     from hinflow.data.datasets import PolicyDataset, load_episodes
     from hinflow.errors import HinflowError
     from hinflow.planner.train import load_planner
-    from hinflow.runlog import RunLogger, save_checkpoint
+    from hinflow.runlog import RunLogger, check_new_out, save_checkpoint, write_config
 
     method = get_method(cfg.method)
+    check_new_out(cfg.out, "pretraining")
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(threads_for(1, cfg.threads))
     device = resolve_device(cfg.device)
@@ -146,6 +155,7 @@ def pretrain(cfg: PretrainConfig) -> dict:
     policy = FlowPolicy(pcfg).to(device)
     opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.steps)
+    write_config(cfg.out, cfg)
     log = RunLogger(cfg.out)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     policy.train()
@@ -156,7 +166,7 @@ def pretrain(cfg: PretrainConfig) -> dict:
     with tqdm(total=cfg.steps, desc=f"pretrain {method.name} ({device.type}, {precision})", unit="step",
               disable=not cfg.progress) as bar:
         loss = train_steps(policy, opt, sched, itertools.chain([first], batches), cfg.augment, gen, cfg.grad_clip,
-                           log, cfg.log_every, bar=bar, device=device, precision=precision)
+                           log, cfg.log_every, bar=bar, device=device, precision=precision, what="pretrain")
     wall = time.perf_counter() - t0
     ckpt = save_checkpoint(cfg.out / "policy.pt", {
         "kind": "policy", "method": method.name, "config": asdict(pcfg), "state_dict": cpu_state_dict(policy),

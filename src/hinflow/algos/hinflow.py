@@ -26,6 +26,7 @@ import torch
 from hinflow.compute import Device, Precision
 from hinflow.data.augment import AugmentConfig
 from hinflow.tracking.factory import TrackerName
+from hinflow.errors import HinflowError, check_at_least, check_positive, check_within
 
 
 @dataclass
@@ -69,6 +70,15 @@ class OnlineConfig:
     resume: bool = False
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     progress: bool = True
+
+    def __post_init__(self) -> None:
+        check_at_least(self, 1, "env_steps", "batch_size", "eval_every", "eval_episodes", "checkpoint_every",
+                       "capacity", "gripper_hold", "episode_steps", "sticky_gripper")
+        check_at_least(self, 0, "env_workers", "seed_steps", "noise_std", "threads", "weight_decay")
+        check_positive(self, "utd", "lr", "grad_clip")
+        check_within(self, "ema_decay", 0, 1, high_open=True)
+        check_within(self, "gripper_flip_prob", 0, 1)
+        check_within(self, "demo_fraction", 0, 1)
 
 
 EVAL_SEED0 = 0  # evaluation seeds 0 .. eval_episodes-1, the same at every evaluation
@@ -132,6 +142,30 @@ def relabel_in_hindsight(ep, spec, body_names, samplers, tracker, rng, env_image
     return load_episodes([data], image_size)[0]
 
 
+# What a resumed run may change: its length, how often it evaluates and checkpoints, and where it computes.
+RESUME_MAY_DIFFER = {"env_steps", "eval_every", "eval_episodes", "checkpoint_every", "threads", "env_workers", "device",
+                     "precision", "progress", "resume"}
+
+
+def check_resume_settings(out: Path, cfg: OnlineConfig) -> None:
+    """Refuse to resume a run with other data, models or learning settings than it was started with."""
+    from hinflow.runlog import _jsonable, read_config
+
+    old = read_config(out)
+    if old is None:  # a run from before config.json was written
+        return
+    new = _jsonable(asdict(cfg))
+
+    def norm(k, v):
+        return str(Path(v).resolve()) if k in ("policy", "planner", "demos", "tracker_checkpoint") and v else v
+
+    diff = [f"{k} {old.get(k)!r} (now {new[k]!r})" for k in new
+            if k not in RESUME_MAY_DIFFER and norm(k, old.get(k)) != norm(k, new[k])]
+    if diff:
+        raise HinflowError(f"{out} was started with other settings: {'; '.join(diff)}. Resume with the same ones, or "
+                           f"choose another --out")
+
+
 def acting_weights(ck: dict) -> dict:
     """The weights an online checkpoint acts with: the weight average's (its module's state) if the run keeps one,
     else the trained policy's. Older checkpoints stored them as "acting_policy"."""
@@ -161,9 +195,8 @@ def online(cfg: OnlineConfig) -> dict:
     from hinflow.data.replay import ReplayBuffer
     from hinflow.envs import make_env
     from hinflow.envs.rollout import run_episode
-    from hinflow.errors import HinflowError
     from hinflow.eval.rollouts import build_actor, evaluate
-    from hinflow.runlog import RunLogger, load_checkpoint, save_checkpoint
+    from hinflow.runlog import RunLogger, check_new_out, load_checkpoint, save_checkpoint, write_config
     from hinflow.tasks import get_task
     from hinflow.tracking import make_tracker
     from hinflow.tracking.label import default_samplers
@@ -178,6 +211,11 @@ def online(cfg: OnlineConfig) -> dict:
     ckpt_path = out / "checkpoint.pt"
     if ckpt_path.exists() and not cfg.resume:
         raise HinflowError(f"{out} already holds an online run; pass --resume to continue it, or choose another --out")
+    if not cfg.resume:
+        check_new_out(out, "online run")
+    elif ckpt_path.exists():
+        check_resume_settings(out, cfg)
+    write_config(out, cfg)
     buf_dir.mkdir(parents=True, exist_ok=True)
 
     # -- setup: pretrained policy, frozen planner, env, relabelling, buffer with the demos -----------
@@ -315,7 +353,8 @@ def online(cfg: OnlineConfig) -> dict:
                     precision = choose_precision(cfg.precision, device, policy, unaugmented_loss,
                                                  to_device(buffer.peek_batch(cfg.batch_size), device))
                 loss = train_steps(policy, opt, None, buffer.batches(n, cfg.batch_size), cfg.augment, gen, cfg.grad_clip,
-                                   ema=ema, device=device, precision=precision)
+                                   ema=ema, device=device, precision=precision, step0=state["updates"],
+                                   what="online")
                 state["updates"] += n
                 if loss is not None:
                     log.scalars({"action_mse": loss.item()}, state["env_steps"], "losses/")

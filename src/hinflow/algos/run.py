@@ -9,6 +9,7 @@ refits). Layout: <root>/data/<task>/{videos,demos}, <root>/planner/<task>/,
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -17,6 +18,7 @@ from typing import Literal
 from hinflow.compute import Device, Precision, threads_for
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.tracking.factory import TrackerName
+from hinflow.errors import check_at_least, check_positive, check_within
 
 
 @dataclass
@@ -37,6 +39,9 @@ class RunConfig:
     eval_episodes: int | None = None
     online_eval_every: int | None = None
     online_eval_episodes: int | None = None  # episodes of each evaluation during the online phase
+    # stages to redo although their outputs exist (the planner is shared by the task's runs; later stages of this
+    # run are redone with it)
+    retrain: tuple[Literal["planner", "pretrain", "online"], ...] = ()
     tracker: TrackerName = "gt"  # relabels online rollouts (the planner's videos are labelled in simulation)
     tracker_checkpoint: Path | None = None
     flow_len: int | None = None  # future flow steps the policy reads (default: the method's)
@@ -51,6 +56,14 @@ class RunConfig:
     device: Device = "auto"  # where every stage trains and acts in-process (auto: CUDA when present)
     precision: Precision = "auto"  # bf16 autocast over fp32 weights; auto: bf16 only where measured faster
     policy: PolicyConfig = field(default_factory=PolicyConfig)  # the CPU presets' policy ("paper": its own)
+
+    def __post_init__(self) -> None:
+        check_at_least(self, 1, "videos", "demos", "planner_steps", "pretrain_steps", "online_steps", "eval_episodes",
+                       "online_eval_every", "online_eval_episodes", "point_sets", "collect_workers", "flow_len")
+        check_at_least(self, 0, "env_workers", "eval_workers", "threads")
+        check_positive(self, "utd")
+        check_within(self, "ema_decay", 0, 1, high_open=True)
+        check_within(self, "demo_fraction", 0, 1)
 
 
 _CPU_MODELS = dict(models="cpu", planner_batch=32, planner_lr=5e-4, policy_batch=32, seed_steps=0)
@@ -119,6 +132,43 @@ def check_planner_task(planner: Path, task: str) -> None:
                            f"remove it or choose another --root")
 
 
+def clear_stage(folder: Path, why: str = "an interrupted stage's remains") -> None:
+    """`hinflow run` owns its stage folders. One without its stage's final output is the remains of an interrupted
+    stage, whose metrics and logs would mix with the retry's; it is removed before the stage runs again."""
+    if folder.exists():
+        print(f"[hinflow run] removing {folder} ({why})", flush=True)
+        shutil.rmtree(folder)
+
+
+def check_reuse(folder: Path, stage: str, new, keys: tuple[str, ...]) -> None:
+    """A finished stage is reused only if its recorded config (config.json) asked for what this run asks for."""
+    from dataclasses import asdict
+
+    from hinflow.errors import HinflowError
+    from hinflow.runlog import _jsonable, read_config
+
+    old = read_config(folder)
+    if old is None:  # made before stages recorded their config: nothing to compare
+        return
+    new = _jsonable(asdict(new))
+    diff = [f"{k} {old.get(k)!r} (this run: {new[k]!r})" for k in keys if old.get(k) != new[k]]
+    if diff:
+        raise HinflowError(f"{folder} was made with {'; '.join(diff)}: give another --root, or --retrain {stage}")
+
+
+def used_budget(data: Path, planner: Path | None, out: Path) -> dict:
+    """What the run's outputs were actually made with, read back from the data and the stages' config.json."""
+    from hinflow.data.hdf5 import episode_files
+    from hinflow.runlog import read_config
+
+    used = {kind: len(episode_files(data / kind)) for kind in ("videos", "demos")}
+    for name, folder, key in (("planner_steps", planner.parent if planner else None, "steps"),
+                              ("pretrain_steps", out / "pretrain", "steps"), ("online_steps", out / "online", "env_steps")):
+        recorded = read_config(folder) if folder is not None else None
+        used[name] = recorded.get(key) if recorded else None  # None: no such stage, or made before configs were kept
+    return used
+
+
 def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     """The data and planner a task's runs share: collect videos + demos if missing, train the planner if missing
     (sweeps call this once per task before starting runs in parallel). Returns (data folder, planner path)."""
@@ -138,17 +188,26 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
         have = len(episode_files(data / kind)) if (data / kind).is_dir() else 0
         check_point_sets(data / kind, kind, sets)  # also when nothing is collected: no silent reuse
         check_task_variant(data / kind, spec.name)
+        if have > n:  # every stage reads the whole folder: more episodes than asked would change the experiment
+            from hinflow.errors import HinflowError
+
+            raise HinflowError(f"{data / kind} holds {have} {kind}, this run asks for {n}: give --{kind} {have}, or "
+                               f"another --root")
         if have < n:
             stage(f"collect {kind}", lambda kind=kind, n=n, have=have, sets=sets: collect(
                 spec.name, n, kind, data / kind, resume=have > 0, workers=cfg.collect_workers, point_sets=sets))
     planner = planner_dir / "planner.pt"
+    pcfg = TrainPlannerConfig(data=(data / "videos",), out=planner_dir, steps=b["planner_steps"], threads=cfg.threads,
+                              batch_size=b["planner_batch"], lr=b["planner_lr"], model=model_configs(cfg, b)[0],
+                              device=cfg.device, precision=cfg.precision)
+    if "planner" in cfg.retrain:
+        clear_stage(planner_dir, "--retrain planner")
     if planner.exists():
         check_planner_task(planner, spec.name)
+        check_reuse(planner_dir, "planner", pcfg, ("steps", "batch_size", "lr", "model"))
     if get_method(cfg.method).use_flows and not planner.exists():
-        stage("train planner", lambda: train_planner(TrainPlannerConfig(
-            data=(data / "videos",), out=planner_dir, steps=b["planner_steps"], threads=cfg.threads,
-            batch_size=b["planner_batch"], lr=b["planner_lr"], model=model_configs(cfg, b)[0], device=cfg.device,
-            precision=cfg.precision)))
+        clear_stage(planner_dir)
+        stage("train planner", lambda: train_planner(pcfg))
     return data, planner
 
 
@@ -157,7 +216,9 @@ def run(cfg: RunConfig) -> dict:
     from hinflow.algos.hinflow import OnlineConfig, online
     from hinflow.algos.methods import get_method
     from hinflow.algos.vpt import OnlineVPTConfig, online_vpt
+    from hinflow.errors import HinflowError
     from hinflow.eval.rollouts import evaluate
+    from hinflow.runlog import read_config
     from hinflow.tasks import get_task
 
     spec = get_task(cfg.task)
@@ -175,29 +236,56 @@ def run(cfg: RunConfig) -> dict:
         times[name] = time.perf_counter() - t
         return res
 
+    # a stage redone makes every later stage of this run stale
+    order = ("planner", "pretrain", "online")
+    first = min((order.index(s) for s in cfg.retrain), default=len(order))
+    cfg = replace(cfg, retrain=order[first:])
     data, planner = prepare_task(cfg, stage)
     out = run_dir(cfg)
     out.mkdir(parents=True, exist_ok=True)
     summary: dict = {"task": spec.name, "method": method.name, "seed": cfg.seed, "tag": cfg.tag, "budget": b}
+    if "online" in cfg.retrain:
+        clear_stage(out / "online", "--retrain")
     if method.pipeline == "online-vpt":  # its own pretraining: IDM on demos, BC on pseudo-labelled videos
         vpt_summary = out / "online" / "summary.json"  # a finished Online VPT stage is not redone
-        res = json.loads(vpt_summary.read_text()) if vpt_summary.exists() else stage("online-vpt", lambda: online_vpt(OnlineVPTConfig(
+        vcfg = OnlineVPTConfig(
             demos=data / "demos", videos=data / "videos", out=out / "online", max_videos=b["videos"],
             env_steps=b["online_steps"], iteration_steps=b["online_eval_every"], idm_steps=b["pretrain_steps"],
             idm_finetune_steps=b["pretrain_steps"] // 6, policy_steps=b["pretrain_steps"],
-            policy_finetune_steps=b["pretrain_steps"] // 3, eval_episodes=b["online_eval_episodes"], seed=cfg.seed, threads=cfg.threads, policy=policy_cfg,
-            batch_size=b["policy_batch"], device=cfg.device, precision=cfg.precision)))
+            policy_finetune_steps=b["pretrain_steps"] // 3, eval_episodes=b["online_eval_episodes"], seed=cfg.seed,
+            threads=cfg.threads, policy=policy_cfg, batch_size=b["policy_batch"], device=cfg.device,
+            precision=cfg.precision)
+        if vpt_summary.exists():
+            check_reuse(out / "online", "online", vcfg, ("demos", "videos", "max_videos", "env_steps", "iteration_steps",
+                                                         "idm_steps", "policy_steps", "batch_size", "seed", "policy"))
+            res = json.loads(vpt_summary.read_text())
+        else:
+            clear_stage(out / "online")
+            res = stage("online-vpt", lambda: online_vpt(vcfg))
         summary["online"] = {k: res[k] for k in ("success_start", "success_end", "env_steps", "history")}
         final_policy = out / "online" / "policy.pt"
     else:
         policy = out / "pretrain" / "policy.pt"
-        if not policy.exists():
-            stage("pretrain", lambda: pretrain(PretrainConfig(
-                demos=data / "demos", method=method.name, planner=planner if method.use_flows else None,
-                out=out / "pretrain", steps=b["pretrain_steps"], seed=cfg.seed, threads=cfg.threads, policy=policy_cfg,
-                flow_len=cfg.flow_len, batch_size=b["policy_batch"], device=cfg.device, precision=cfg.precision)))
+        prcfg = PretrainConfig(
+            demos=data / "demos", method=method.name, planner=planner if method.use_flows else None,
+            out=out / "pretrain", steps=b["pretrain_steps"], seed=cfg.seed, threads=cfg.threads, policy=policy_cfg,
+            flow_len=cfg.flow_len, batch_size=b["policy_batch"], device=cfg.device, precision=cfg.precision)
+        if "pretrain" in cfg.retrain:
+            clear_stage(out / "pretrain", "--retrain")
+        if policy.exists():
+            check_reuse(out / "pretrain", "pretrain", prcfg, ("demos", "method", "planner", "steps", "batch_size",
+                                                             "lr", "seed", "policy", "flow_len", "frame_stack"))
+        else:
+            clear_stage(out / "pretrain")
+            stage("pretrain", lambda: pretrain(prcfg))
         final_policy = policy
     if method.pipeline == "hinflow":
+        done = read_config(out / "online") if (out / "online" / "checkpoint.pt").exists() else None
+        if done is None:
+            clear_stage(out / "online")
+        elif done.get("env_steps", 0) > b["online_steps"]:
+            raise HinflowError(f"{out / 'online'} ran {done['env_steps']} online steps, this run asks for "
+                               f"{b['online_steps']}: give --online-steps {done['env_steps']} or more, or --retrain online")
         ocfg = OnlineConfig(policy=policy, planner=planner, demos=data / "demos", out=out / "online",
                             env_steps=b["online_steps"], utd=b["utd"], eval_every=b["online_eval_every"],
                             eval_episodes=b["online_eval_episodes"],
@@ -210,10 +298,12 @@ def run(cfg: RunConfig) -> dict:
         res = stage("online", lambda: online(ocfg))
         summary["online"] = {k: res[k] for k in ("success_start", "success_end", "env_steps", "updates", "history")}
         final_policy = out / "online" / "policy.pt"
+    clear_stage(out / "eval", "the final evaluation is redone, on the same seeds")
     ev = stage("evaluate", lambda: evaluate(final_policy, planner if method.use_flows else None,
                                             b["eval_episodes"], 0, out / "eval", videos=2,
                                             workers=cfg.eval_workers))
     summary["eval"] = ev
+    summary["used"] = used_budget(data, planner if method.use_flows else None, out)
     summary["stage_s"] = times
     summary["wall_s"] = sum(times.values())
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

@@ -17,6 +17,7 @@ from typing import Literal
 from hinflow.algos.run import RunConfig
 from hinflow.compute import Device, Precision
 from hinflow.errors import HinflowError
+from hinflow.errors import check_at_least
 
 
 @dataclass
@@ -33,6 +34,9 @@ class SweepConfig:
     workers: int | None = None  # runs at a time on a local instance (default: one per core)
     threads_per_run: int | None = None  # torch threads per run (default: cores / workers; 1 if the machine is shared)
     report: bool = True  # write <root>/report/ at the end
+
+    def __post_init__(self) -> None:
+        check_at_least(self, 1, "workers", "threads_per_run")
 
 
 def parse_grid(entries) -> list[dict[str, str]]:

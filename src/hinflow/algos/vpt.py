@@ -23,6 +23,7 @@ from torch.utils.data import Dataset, default_collate
 from hinflow.compute import Device, Precision, cpu_state_dict, resolve_device, threads_for, to_device
 from hinflow.data.augment import AugmentConfig
 from hinflow.policy.configuration import PolicyConfig
+from hinflow.errors import check_at_least, check_positive
 
 
 @dataclass
@@ -52,6 +53,12 @@ class OnlineVPTConfig:
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     progress: bool = True
+
+    def __post_init__(self) -> None:
+        check_at_least(self, 1, "env_steps", "iteration_steps", "idm_steps", "policy_steps", "batch_size",
+                       "eval_episodes", "max_videos", "episode_steps")
+        check_at_least(self, 0, "idm_finetune_steps", "policy_finetune_steps", "noise_std", "threads", "weight_decay")
+        check_positive(self, "lr", "finetune_lr", "grad_clip")
 
 
 class TransitionDataset(Dataset):
@@ -97,7 +104,7 @@ def fit(model, opt, dataset, steps: int, batch_size: int, cfg_aug, gen, grad_cli
     model.train()
     with tqdm(total=steps, desc=desc, unit="step", leave=False, disable=not progress) as bar:
         loss = train_steps(model, opt, None, batches, cfg_aug, gen, grad_clip, bar=bar, device=device,
-                           precision=precision)
+                           precision=precision, what=desc)
     model.eval()
     return float("nan") if loss is None else loss.item()
 
@@ -130,7 +137,7 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
     from hinflow.errors import HinflowError
     from hinflow.eval.rollouts import evaluate
     from hinflow.policy.modeling import FlowPolicy
-    from hinflow.runlog import RunLogger, save_checkpoint
+    from hinflow.runlog import RunLogger, check_new_out, save_checkpoint, write_config
     from hinflow.tasks import get_task
 
     torch.set_num_threads(threads_for(1, cfg.threads))
@@ -139,8 +146,8 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     out = Path(cfg.out)
-    if (out / "summary.json").exists():
-        raise HinflowError(f"{out} already holds an Online VPT run; choose another --out")
+    check_new_out(out, "Online VPT run")
+    write_config(out, cfg)
     log = RunLogger(out)
 
     # -- setup: data, IDM on the demos, pseudo-labels, BC policy (= offline VPT) -------------------

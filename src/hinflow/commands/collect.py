@@ -4,6 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
+from hinflow.errors import check_at_least
 
 
 @dataclass
@@ -23,6 +24,10 @@ class Collect:
     # Independent draws of query points stored per step; training picks one per sample (demos: more flows from
     # the same few episodes; the authors' code keeps 16)
     point_sets: int = 1
+
+    def __post_init__(self) -> None:
+        check_at_least(self, 1, "episodes", "workers", "point_sets")
+        check_at_least(self, 0, "action_noise")
 
     def run(self) -> None:
         from hinflow.data.collect import collect

@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
+from hinflow.errors import check_at_least
 
 
 @dataclass
@@ -19,6 +20,9 @@ class ShowFlows:
     image_size: int = 128
     every: int = 16  # re-sample query points every this many steps
     max_steps: int | None = None  # default: until the expert is done, or the task horizon
+
+    def __post_init__(self) -> None:
+        check_at_least(self, 1, "every", "max_steps")
 
     def run(self) -> None:
         from tqdm import tqdm

@@ -14,6 +14,7 @@ from hinflow.algos.run import RunConfig
 from hinflow.algos.vpt import OnlineVPTConfig
 from hinflow.compute import Device, Precision
 from hinflow.planner.train import TrainPlannerConfig
+from hinflow.errors import check_at_least
 
 
 @dataclass
@@ -53,6 +54,10 @@ class Eval:
     workers: int = 0  # >1: episodes spread over this many processes (one per core)
     device: Device = "cpu"  # where this process acts (auto|cpu|cuda); worker processes act on the CPU
     precision: Precision = "auto"  # of acting: auto = bf16 on a CUDA GPU with bf16, fp32 on the CPU
+
+    def __post_init__(self) -> None:
+        check_at_least(self, 1, "episodes")
+        check_at_least(self, 0, "videos", "workers")
 
     def run(self) -> None:
         from hinflow.eval.rollouts import evaluate

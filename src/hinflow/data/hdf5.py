@@ -75,12 +75,28 @@ class EpisodeData:
         return int(next(iter(self.views.values())).video.shape[1])
 
 
+def check_finite(ep: EpisodeData, where: str | Path) -> None:
+    """Refuse NaN or infinite numbers, naming the file and key: one would silently train a NaN model."""
+    arrays = {"actions": ep.actions, "proprio": ep.proprio, "task_emb": ep.task_emb}
+    for view, v in ep.views.items():
+        arrays.update({f"{view}/points": v.points, f"{view}/tracks": v.tracks, f"{view}/past": v.past})
+    for key, arr in arrays.items():
+        if arr is None or np.asarray(arr).dtype.kind != "f":
+            continue
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            step = int(np.argwhere(bad)[0][0])
+            raise DatasetError(f"{where}: non-finite values in '{key}' ({int(bad.sum())} of {bad.size}, the first at "
+                               f"step {step})")
+
+
 def write_episode(path: str | Path, ep: EpisodeData) -> Path:
     path = Path(path)
     if ep.kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {ep.kind!r}")
     if ep.kind != "videos" and ep.actions is None:
         raise ValueError(f"a {ep.kind} episode needs actions")
+    check_finite(ep, path)
     tmp = path.with_name(path.name.removesuffix(".h5") + TMP_SUFFIX)
     comp = dict(compression="gzip", compression_opts=4)
     with h5py.File(tmp, "w") as f:
@@ -174,7 +190,7 @@ def read_episode(path: str | Path) -> EpisodeData:
             except OSError as e:  # a chunk that cannot be decompressed: truncated or damaged file
                 raise DatasetError(f"{path}: cannot read '/root/{view}' ({e}); the file is damaged") from None
         task = recorded_task(str(a["task"]), str(a["env_id"]) if "env_id" in a else None, str(path))
-        return EpisodeData(
+        ep = EpisodeData(
             task=task, env_id=get_task(task).env_id if task in TASKS else str(a.get("env_id", "")), kind=str(a["kind"]), seed=int(a.get("seed", -1)), proprio=root["proprio"][()],
             success=root["success"][()], views=views, actions=root["actions"][()] if "actions" in root else None,
             task_id=int(a.get("task_id", 0)), task_emb=root["task_emb"][()] if "task_emb" in root else None,
@@ -182,6 +198,8 @@ def read_episode(path: str | Path) -> EpisodeData:
             flow_horizon=int(a["flow_horizon"]), recorded_image_size=int(a["image_size"]),
             success_recorded=bool(a.get("success_recorded", True)),
         )
+    check_finite(ep, path)
+    return ep
 
 
 def episode_files(folder: str | Path) -> list[Path]:

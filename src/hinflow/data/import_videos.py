@@ -151,6 +151,10 @@ def read_raw_episode(folder: Path, views: tuple[str, ...], size: int) -> RawEpis
     proprio, ppath = _read_array(folder, "proprio")
     if proprio is not None and len(proprio) != T:
         raise VideoImportError(f"{ppath}: {len(proprio)} rows for {T} video frames")
+    for arr, path in ((actions, apath), (proprio, ppath)):
+        if arr is not None and not np.isfinite(arr).all():
+            bad = ~np.isfinite(arr)
+            raise VideoImportError(f"{path}: non-finite values ({int(bad.sum())}, the first in row {int(np.argwhere(bad)[0][0])})")
     return RawEpisode(folder.name, frames, actions, proprio, objects)
 
 

@@ -146,6 +146,9 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
 
     out = Path(out) if out else None
     if out is not None:
+        from hinflow.runlog import check_new_out
+
+        check_new_out(out, "evaluation")
         out.mkdir(parents=True, exist_ok=True)
     if helpers is not None and on_episode is not None:
         raise ValueError("on_episode sees only this process's episodes: do not combine it with helpers")

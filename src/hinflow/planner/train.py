@@ -13,7 +13,9 @@ import torch
 from hinflow.compute import (Device, Precision, autocast, choose_precision, cpu_state_dict, loader_options, resolve_device,
                              threads_for, to_device)
 from hinflow.data.augment import AugmentConfig, augment
+from hinflow.guards import check_loss
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
+from hinflow.errors import check_at_least, check_positive, check_within
 
 
 @dataclass
@@ -37,6 +39,12 @@ class TrainPlannerConfig:
     model: PlannerConfig = field(default_factory=PlannerConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     progress: bool = True
+
+    def __post_init__(self) -> None:
+        check_at_least(self, 1, "steps", "batch_size", "log_every", "max_episodes")
+        check_at_least(self, 0, "warmup", "threads", "loader_workers", "weight_decay")
+        check_positive(self, "lr", "grad_clip")
+        check_within(self, "val_fraction", 0, 1, high_open=True)
 
 
 def _augmented(batch: dict, cfg: TrainPlannerConfig, gen) -> dict:
@@ -67,15 +75,28 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
     from tqdm import tqdm
 
     from hinflow.data.datasets import PlannerDataset, load_episodes
-    from hinflow.data.hdf5 import episode_files
+    from hinflow.data.hdf5 import episode_files, open_episode
+    from hinflow.errors import HinflowError
     from hinflow.planner.evaluate import evaluate_planner
-    from hinflow.runlog import RunLogger, save_checkpoint
+    from hinflow.runlog import RunLogger, check_new_out, save_checkpoint, write_config
     from hinflow.tasks import TASKS
 
+    check_new_out(cfg.out, "planner")
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(threads_for(1, cfg.threads))
     device = resolve_device(cfg.device)
     files = [p for folder in cfg.data for p in episode_files(folder)][: cfg.max_episodes]
+    if not files:
+        raise HinflowError(f"no episode files in {', '.join(map(str, cfg.data))}")
+    with open_episode(files[0]) as f:  # before loading every video: the planner predicts the tracks the data holds
+        data_horizon = int(f["root"].attrs["flow_horizon"])
+    if cfg.model.horizon != data_horizon:
+        raise HinflowError(f"--horizon {cfg.model.horizon}: the planner predicts the {data_horizon} future steps the "
+                           f"data's tracks hold ({files[0]}); give --horizon {data_horizon}")
+    try:
+        TrackTransformer(cfg.model)  # its own shape checks, before any data is loaded
+    except ValueError as e:
+        raise HinflowError(f"planner config: {e}") from None
     train_files, val_files = split_episodes(files, cfg.val_fraction, cfg.seed)
     train_eps = load_episodes(train_files, cfg.model.image_size)
     val_eps = load_episodes(val_files, cfg.model.image_size)
@@ -89,7 +110,8 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
                         sampler=RandomSampler(train_ds, replacement=True, num_samples=cfg.steps * cfg.batch_size,
                                               generator=torch.Generator().manual_seed(cfg.seed)),
                         **loader_options(device, cfg.loader_workers))
-    log = RunLogger(cfg.out)
+    write_config(cfg.out, cfg)
+    log = RunLogger(cfg.out)  # the folder was checked to be new before any work
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     model.train()
     batches = iter(loader)
@@ -103,6 +125,7 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
         batch = _augmented(to_device(batch, device), cfg, gen)
         with autocast(device, precision):
             loss, info = model.loss(batch)
+        check_loss(loss, step, "train-planner")
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)

@@ -1,0 +1,68 @@
+"""Every stage records the config that made it; `hinflow run` reuses a stage only when it matches, and its
+summary reports what was used."""
+import json
+import shutil
+
+import pytest
+
+from hinflow.errors import HinflowError
+
+pytestmark = pytest.mark.sim
+
+
+def _root(tiny_pipeline, tmp_path):
+    root = tmp_path / "root"
+    for kind in ("videos", "demos"):
+        shutil.copytree(tiny_pipeline["demos"], root / "data" / "place-sphere" / kind)
+    (root / "planner" / "place-sphere").mkdir(parents=True)
+    shutil.copy(tiny_pipeline["planner"], root / "planner" / "place-sphere" / "planner.pt")
+    return root
+
+
+def _cfg(root, **kw):
+    from hinflow.algos.run import RunConfig
+
+    return RunConfig(method="bc", preset="tiny", root=root, threads=1, eval_workers=0, collect_workers=1, **kw)
+
+
+def test_run_reuses_only_matching_stages_and_reports_what_it_used(tiny_pipeline, tmp_path):
+    from hinflow.algos.run import run
+
+    root = _root(tiny_pipeline, tmp_path)
+    s = run(_cfg(root))
+    assert s["used"] == {"videos": 2, "demos": 2, "planner_steps": None, "pretrain_steps": 5, "online_steps": None}
+    pre = root / "runs" / "place-sphere" / "bc_seed0" / "pretrain"
+    assert json.loads((pre / "config.json").read_text())["steps"] == 5
+    before = (pre / "policy.pt").read_bytes()
+    with pytest.raises(HinflowError, match=r"pretrain was made with steps 5 \(this run: 7\): give another --root, or --retrain pretrain"):
+        run(_cfg(root, pretrain_steps=7))
+    assert (pre / "policy.pt").read_bytes() == before
+    s = run(_cfg(root, pretrain_steps=7, retrain=("pretrain",)))
+    assert s["used"]["pretrain_steps"] == 7 and s["budget"]["pretrain_steps"] == 7
+    with pytest.raises(HinflowError, match=r"holds 2 demos, this run asks for 1: give --demos 2, or another --root"):
+        run(_cfg(root, demos=1, pretrain_steps=7))
+
+
+def test_a_planner_made_with_another_budget_is_not_reused(tiny_pipeline, tmp_path):
+    from hinflow.algos.run import RunConfig, prepare_task
+
+    root = _root(tiny_pipeline, tmp_path)
+    (root / "planner" / "place-sphere" / "config.json").write_text(json.dumps({"steps": 999}))
+    with pytest.raises(HinflowError, match=r"planner/place-sphere was made with steps 999 \(this run: 5\).*--retrain planner"):
+        prepare_task(RunConfig(method="hinflow", preset="tiny", root=root, threads=1, collect_workers=1))
+
+
+def test_online_resume_refuses_other_settings(tiny_pipeline, tmp_path):
+    from dataclasses import replace
+
+    from hinflow.algos.hinflow import online
+    from test_online import _online_cfg
+
+    out = tmp_path / "online"
+    cfg = replace(_online_cfg(tiny_pipeline, out), env_steps=20)
+    online(cfg)
+    assert json.loads((out / "config.json").read_text())["lr"] == cfg.lr
+    with pytest.raises(HinflowError, match=r"was started with other settings: lr 0\.0002 \(now 0\.001\)"):
+        online(replace(cfg, resume=True, env_steps=40, lr=1e-3))
+    online(replace(cfg, resume=True, env_steps=40, eval_every=20_000))  # a longer run may evaluate less often
+    assert json.loads((out / "config.json").read_text())["env_steps"] == 40

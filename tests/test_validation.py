@@ -1,0 +1,68 @@
+"""Numbers out of range stop at parsing with one line naming the option, before any work or folder is made."""
+import pytest
+
+from hinflow import cli
+
+CASES = [
+    ("collect --episodes 0 --out {out}", "--episodes must be at least 1, not 0"),
+    ("collect --point-sets 0 --out {out}", "--point-sets must be at least 1, not 0"),
+    ("train-planner --steps -1 --out {out}", "--steps must be at least 1, not -1"),
+    ("train-planner --batch-size 0 --out {out}", "--batch-size must be at least 1, not 0"),
+    ("train-planner --val-fraction 1.0 --out {out}", "--val-fraction must be in [0, 1), not 1.0"),
+    ("pretrain --batch-size 0 --out {out}", "--batch-size must be at least 1, not 0"),
+    ("pretrain --lr 0 --out {out}", "--lr must be above 0, not 0.0"),
+    ("eval --policy p.pt --episodes 0 --out {out}", "--episodes must be at least 1, not 0"),
+    ("online --policy p.pt --planner q.pt --batch-size 0 --out {out}", "--batch-size must be at least 1, not 0"),
+    ("online --policy p.pt --planner q.pt --checkpoint-every 0 --out {out}", "--checkpoint-every must be at least 1, not 0"),
+    ("online --policy p.pt --planner q.pt --env-steps -1 --out {out}", "--env-steps must be at least 1, not -1"),
+    ("online --policy p.pt --planner q.pt --ema-decay 1.0 --out {out}", "--ema-decay must be in [0, 1), not 1.0"),
+    ("online --policy p.pt --planner q.pt --gripper-flip-prob 2 --out {out}", "--gripper-flip-prob must be in [0, 1], not 2.0"),
+    ("online-vpt --eval-episodes 0 --out {out}", "--eval-episodes must be at least 1, not 0"),
+    ("show-flows --every 0 --out {out}/x.mp4", "--every must be at least 1, not 0"),
+    ("run --utd 0 --root {out}", "--utd must be above 0, not 0.0"),
+    ("run --online-steps 0 --root {out}", "--online-steps must be at least 1, not 0"),
+    ("sweep --workers 0 --root {out}", "--workers must be at least 1, not 0"),
+]
+
+
+@pytest.mark.parametrize("argv, message", CASES, ids=[c[0].split(" --out")[0].split(" --root")[0] for c in CASES])
+def test_out_of_range_option_is_one_line_and_makes_nothing(argv, message, tmp_path, monkeypatch, capsys):
+    out = tmp_path / "out"
+    monkeypatch.setattr("sys.argv", ["hinflow", *argv.format(out=out).split()])
+    with pytest.raises(SystemExit) as e:
+        cli.main()
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"hinflow: error: {message}"
+    assert not out.exists()
+
+
+def test_planner_horizon_other_than_the_datas_is_refused_before_loading(tmp_path):
+    from hinflow.data.hdf5 import write_episode
+    from hinflow.errors import HinflowError
+    from hinflow.planner.track_transformer import PlannerConfig
+    from hinflow.planner.train import TrainPlannerConfig, train_planner
+    from test_data_format import _episode
+
+    (tmp_path / "videos").mkdir()
+    write_episode(tmp_path / "videos" / "episode_00000.h5", _episode(kind="videos"))
+    with pytest.raises(HinflowError, match=r"--horizon 8: the planner predicts the 16 future steps .* give --horizon 16"):
+        train_planner(TrainPlannerConfig(data=(tmp_path / "videos",), out=tmp_path / "p", steps=1, progress=False,
+                                         model=PlannerConfig(image_size=32, patch_size=16, horizon=8, track_patch=4)))
+    assert not (tmp_path / "p").exists()
+
+
+def test_ctrl_c_is_one_line_and_exit_130(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "hinflow.cli", "show-flows", "--policy", "random", "--out",
+                             str(tmp_path / "f.mp4")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    time.sleep(8)  # inside the command (env construction or the episode), past Python's start-up
+    proc.send_signal(signal.SIGINT)
+    err = proc.communicate(timeout=120)[1]
+    assert proc.returncode == 130, err[-2000:]
+    assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("hinflow: interrupted;")
