@@ -89,6 +89,22 @@ def test_dataset_info_says_success_is_not_recorded_for_imports(tmp_path, capsys)
     assert "success (evaluation only): not recorded" in out and (tmp_path / "f.png").exists()
 
 
+def test_dataset_info_reads_a_read_only_dataset_and_writes_nothing_into_it(tmp_path, monkeypatch):
+    from hinflow.commands.dataset_info import DatasetInfo
+
+    src = make_folder(tmp_path, episodes=1)
+    import_videos(src, tmp_path / "d", "real/push-square", points_per_object=4, progress=False)
+    before = sorted(p.name for p in (tmp_path / "d").iterdir())
+    (tmp_path / "d").chmod(0o555)
+    monkeypatch.chdir(tmp_path)
+    try:
+        DatasetInfo(tmp_path / "d").run()
+    finally:
+        (tmp_path / "d").chmod(0o755)
+    assert sorted(p.name for p in (tmp_path / "d").iterdir()) == before
+    assert list((tmp_path / "runs" / "dataset-info").glob("d_*.png"))
+
+
 def _assert_fails(src, tmp_path, match):
     out = tmp_path / "data"
     with pytest.raises(VideoImportError, match=match):

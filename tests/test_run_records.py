@@ -66,3 +66,15 @@ def test_online_resume_refuses_other_settings(tiny_pipeline, tmp_path):
         online(replace(cfg, resume=True, env_steps=40, lr=1e-3))
     online(replace(cfg, resume=True, env_steps=40, eval_every=20_000))  # a longer run may evaluate less often
     assert json.loads((out / "config.json").read_text())["env_steps"] == 40
+    history = json.loads((out / "summary.json").read_text())["history"]
+    s = online(replace(cfg, resume=True, env_steps=40, eval_every=20_000))  # resuming a finished run changes nothing
+    assert s["history"] == history and [h["env_steps"] for h in history] == [0, 20, 40]
+
+
+def test_collect_resume_refuses_another_resolution(tmp_path):
+    from hinflow.data.collect import collect
+
+    out = tmp_path / "demos"
+    collect("maniskill/place-sphere", 1, "demos", out, image_size=64, progress=False)
+    with pytest.raises(HinflowError, match=r"holds 64 px episodes \(episode_00000\.h5\); resume it with --image-size 64"):
+        collect("maniskill/place-sphere", 2, "demos", out, resume=True, image_size=96, progress=False)

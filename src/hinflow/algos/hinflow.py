@@ -368,9 +368,10 @@ def online(cfg: OnlineConfig) -> dict:
         if workers is not None:  # its in-flight episodes are past the budget: free the core for the evaluation
             workers.close()
             workers = None
-        t = time.perf_counter()
-        run_eval()
-        timing["eval_s"] += time.perf_counter() - t
+        if not (state["history"] and state["history"][-1]["env_steps"] == state["env_steps"]):  # once per step count
+            t = time.perf_counter()
+            run_eval()
+            timing["eval_s"] += time.perf_counter() - t
     finally:  # also on errors: stop the workers and drop their in-flight episodes
         if workers is not None:
             workers.close()

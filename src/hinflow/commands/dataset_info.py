@@ -12,7 +12,7 @@ class DatasetInfo:
     """Print episodes, steps and success rate of a dataset folder; draw the flows of a random episode."""
 
     path: tyro.conf.Positional[Path]
-    out: Path | None = None  # PNG path; default <path>/flows_<episode>.png
+    out: Path | None = None  # PNG path; default runs/dataset-info/<folder>_<episode>.png (never inside the data)
     seed: int = 0
 
     def run(self) -> None:
@@ -53,6 +53,6 @@ class DatasetInfo:
                         [c for _, c in ep.point_groups] if view == "third" else [v.points.shape[1]])
                  for view, v in ep.views.items()}  # of several query-point sets per step, the first
         frames = side_by_side_overlays(views, every=ep.flow_horizon)
-        out = self.out or Path(self.path) / f"flows_{pick.stem}.png"
+        out = self.out or Path("runs") / "dataset-info" / f"{Path(self.path).resolve().name}_{pick.stem}.png"
         write_strip(out, frames)
         print(f"flows of {pick.name}: {out}")

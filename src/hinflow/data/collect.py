@@ -211,6 +211,14 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
     for p in existing:  # a damaged final-named file cannot come from our atomic writer: stop and say so
         with open_episode(p) as f:
             seeds.append(int(f["root"].attrs["seed"]))
+            held = int(f["root"].attrs["image_size"])
+        if held != image_size:  # one dataset, one resolution
+            raise HinflowError(f"{out} holds {held} px episodes ({p.name}); resume it with --image-size {held}, or "
+                               f"collect {image_size} px into another --out")
+    for key, value in (("action_noise", action_noise), ("keep_failures", keep_failures)):
+        if key in manifest and manifest[key] != value:
+            raise HinflowError(f"{out} was collected with --{key.replace('_', '-')} {manifest[key]}, not {value}: "
+                               f"resume it with the same, or collect into another --out")
     base = manifest.get("base_seed", DEFAULT_BASE_SEED[kind] if seed is None else seed)
     # A kill between an episode's rename and the manifest update leaves the manifest one attempt behind.
     attempts = max([manifest.get("attempts", 0)] + [s - base + 1 for s in seeds])
