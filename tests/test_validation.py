@@ -66,3 +66,25 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path):
     err = proc.communicate(timeout=120)[1]
     assert proc.returncode == 130, err[-2000:]
     assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("hinflow: interrupted;")
+
+
+@pytest.mark.parametrize("argv, message", [
+    ("collect --episodes abc", "hinflow: error: Error parsing --episodes: invalid literal for int() with base 10: 'abc' (see hinflow collect --help)"),
+    ("collect --nope 1", "hinflow: error: Unrecognized options: --nope, 1 (see hinflow collect --help)"),
+    ("eval", "hinflow: error: Missing from hinflow eval: --policy PATH (required) (see hinflow eval --help)"),
+    ("run --preset huge", "hinflow: error: invalid choice 'huge' for argument '--preset'. Expected one of ('default', 'cpu', "
+                          "'paper', 'demo', 'tiny'). (see hinflow run --help)"),
+])
+def test_parse_errors_are_one_line(argv, message, monkeypatch, capsys):
+    monkeypatch.setattr("sys.argv", ["hinflow", *argv.split()])
+    with pytest.raises(SystemExit) as e:
+        cli.main()
+    assert e.value.code == 2
+    assert capsys.readouterr().err.strip() == message
+
+
+def test_help_still_prints_and_exits_0(monkeypatch, capsys):
+    monkeypatch.setattr("sys.argv", ["hinflow", "collect", "--help"])
+    with pytest.raises(SystemExit) as e:
+        cli.main()
+    assert e.value.code == 0 and "--episodes" in capsys.readouterr().out

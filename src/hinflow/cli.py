@@ -23,9 +23,48 @@ COMMANDS = {
 }
 
 
+def parse(argv: list[str] | None = None):
+    """The command object for `argv`. tyro reports a bad option in a multi-line box; that becomes one line here
+    (`hinflow: error: ...`), like every other error, with `--help` as the place to look."""
+    import contextlib
+    import io
+    import re
+
+    captured = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(captured):
+            return tyro.extras.subcommand_cli_from_dict(COMMANDS, prog="hinflow", description=__doc__, args=argv)
+    except SystemExit as e:
+        text = captured.getvalue()
+        if e.code in (0, None) or not text.strip():
+            sys.stderr.write(text)
+            raise
+        # rich draws a box on a terminal (its title in the top border) and plain sections elsewhere (the title
+        # first); either way the section after the title is the message, and later ones repeat the help
+        raw = [ln.strip() for ln in text.splitlines()]
+        boxed = any(ln.startswith("╭") for ln in raw)
+        sections, current = [], []
+        for ln in raw:
+            row = re.sub(r"^[│┃|]\s*|\s*[│┃|]$", "", ln).strip()
+            if not row or ln.startswith(("╭", "╰")) or set(row) <= set("─━-"):
+                if current and (not row or set(row) <= set("─━-")) and not ln.startswith(("╭", "╰")):
+                    sections.append(current)
+                    current = []
+                continue
+            current.append(row)
+        if current:
+            sections.append(current)
+        body = sections if boxed else sections[1:] or sections
+        what = re.sub(r"\s+", " ", " ".join(body[0])).strip() if body else text.strip()
+        command = next((a for a in (argv if argv is not None else sys.argv[1:]) if a in COMMANDS), None)
+        where = f"hinflow {command} --help" if command else "hinflow --help"
+        print(f"hinflow: error: {what} (see {where})", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
 def main() -> None:
     try:  # options are checked while parsing (the configs' __post_init__), before any work or folder is made
-        cmd = tyro.extras.subcommand_cli_from_dict(COMMANDS, prog="hinflow", description=__doc__)
+        cmd = parse()
         cmd.run()
     except HinflowError as e:
         print(f"hinflow: error: {e}", file=sys.stderr)
