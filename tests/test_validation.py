@@ -88,3 +88,23 @@ def test_help_still_prints_and_exits_0(monkeypatch, capsys):
     with pytest.raises(SystemExit) as e:
         cli.main()
     assert e.value.code == 0 and "--episodes" in capsys.readouterr().out
+
+
+def test_the_committed_bad_input_table_is_current_and_every_case_passes():
+    """scripts/bad_inputs.py ran every case it lists (>= 60), all passed, and docs/reliability.md shows that run."""
+    import json
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    sys.path.insert(0, str(root / "scripts"))
+    try:
+        import bad_inputs
+    finally:
+        sys.path.pop(0)
+    result = json.loads((root / "benchmarks" / "results" / "bad_inputs.json").read_text())
+    assert [r["argv"] for r in result["rows"]] == [argv for _, _, argv in bad_inputs.CASES]
+    assert result["cases"] == len(bad_inputs.CASES) >= 60 and result["passed"] == result["cases"]
+    doc = (root / "docs" / "reliability.md").read_text()
+    assert f"{result['passed']} of {result['cases']} cases pass" in doc
+    assert all(r["stderr"].startswith("hinflow: error: ") for r in result["rows"])

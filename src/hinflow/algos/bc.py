@@ -142,6 +142,8 @@ def pretrain(cfg: PretrainConfig) -> dict:
     demos = load_episodes(cfg.demos, pcfg.image_size, cfg.max_demos)
     if not demos:
         raise HinflowError(f"{cfg.demos}: no demo episodes")
+    if any(d.actions is None for d in demos):
+        raise HinflowError(f"{cfg.demos}: holds action-free videos, not demos (pretraining needs actions)")
     if method.train_flows == "planner":
         if cfg.planner is None:
             raise HinflowError(f"method {method.name} trains on planner flows: pass --planner PATH")

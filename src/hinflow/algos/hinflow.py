@@ -215,8 +215,6 @@ def online(cfg: OnlineConfig) -> dict:
         check_new_out(out, "online run")
     elif ckpt_path.exists():
         check_resume_settings(out, cfg)
-    write_config(out, cfg)
-    buf_dir.mkdir(parents=True, exist_ok=True)
 
     # -- setup: pretrained policy, frozen planner, env, relabelling, buffer with the demos -----------
     policy, pre = load_policy(cfg.policy)
@@ -266,6 +264,8 @@ def online(cfg: OnlineConfig) -> dict:
     for demo in load_episodes(cfg.demos, pcfg.image_size):
         buffer.add_demo(demo)
     point_sets = max(d.views["third"].point_sets for d in buffer.demos)  # rollouts are labelled like the demos
+    write_config(out, cfg)  # the run's folder is made once its policy, planner and demos have loaded
+    buf_dir.mkdir(parents=True, exist_ok=True)
     opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     state = {"env_steps": 0, "episodes": 0, "updates": 0, "history": [], "buffer_files": [], "next_eval": 0}
 

@@ -151,7 +151,8 @@ def check_reuse(folder: Path, stage: str, new, keys: tuple[str, ...]) -> None:
     if old is None:  # made before stages recorded their config: nothing to compare
         return
     new = _jsonable(asdict(new))
-    diff = [f"{k} {old.get(k)!r} (this run: {new[k]!r})" for k in keys if old.get(k) != new[k]]
+    # keys the record lacks were not recorded then; paths are not compared (a root may be moved or renamed)
+    diff = [f"{k} {old[k]!r} (this run: {new[k]!r})" for k in keys if k in old and old[k] != new[k]]
     if diff:
         raise HinflowError(f"{folder} was made with {'; '.join(diff)}: give another --root, or --retrain {stage}")
 
@@ -256,8 +257,8 @@ def run(cfg: RunConfig) -> dict:
             threads=cfg.threads, policy=policy_cfg, batch_size=b["policy_batch"], device=cfg.device,
             precision=cfg.precision)
         if vpt_summary.exists():
-            check_reuse(out / "online", "online", vcfg, ("demos", "videos", "max_videos", "env_steps", "iteration_steps",
-                                                         "idm_steps", "policy_steps", "batch_size", "seed", "policy"))
+            check_reuse(out / "online", "online", vcfg, ("max_videos", "env_steps", "iteration_steps", "idm_steps",
+                                                         "policy_steps", "batch_size", "seed", "policy"))
             res = json.loads(vpt_summary.read_text())
         else:
             clear_stage(out / "online")
@@ -273,8 +274,8 @@ def run(cfg: RunConfig) -> dict:
         if "pretrain" in cfg.retrain:
             clear_stage(out / "pretrain", "--retrain")
         if policy.exists():
-            check_reuse(out / "pretrain", "pretrain", prcfg, ("demos", "method", "planner", "steps", "batch_size",
-                                                             "lr", "seed", "policy", "flow_len", "frame_stack"))
+            check_reuse(out / "pretrain", "pretrain", prcfg, ("method", "steps", "batch_size", "lr", "seed", "policy",
+                                                             "flow_len", "frame_stack"))
         else:
             clear_stage(out / "pretrain")
             stage("pretrain", lambda: pretrain(prcfg))

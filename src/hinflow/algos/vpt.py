@@ -147,8 +147,6 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     out = Path(cfg.out)
     check_new_out(out, "Online VPT run")
-    write_config(out, cfg)
-    log = RunLogger(out)
 
     # -- setup: data, IDM on the demos, pseudo-labels, BC policy (= offline VPT) -------------------
     pcfg = policy_config_for("bc", cfg.policy)
@@ -161,6 +159,8 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
             v.seg = None
     pcfg = fit_to_data(pcfg, demos)
     spec = get_task(demos[0].task)
+    write_config(out, cfg)  # the run's folder is made once its data have loaded
+    log = RunLogger(out)
     idm, policy = FlowPolicy(idm_config(pcfg)).to(device), FlowPolicy(pcfg).to(device)
     idm_opt = torch.optim.AdamW(idm.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     pol_opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)

@@ -18,8 +18,13 @@ from hinflow.errors import HinflowError
 
 def find_runs(root: Path) -> list[dict]:
     runs = []
+    if not Path(root).is_dir():
+        raise HinflowError(f"{root}: no such folder")
     for path in sorted(Path(root).rglob("summary.json")):
-        s = json.loads(path.read_text())
+        try:
+            s = json.loads(path.read_text())
+        except json.JSONDecodeError as e:
+            raise HinflowError(f"{path}: not readable JSON ({e}); the run may have been interrupted while writing it") from None
         if "eval" not in s or "method" not in s:  # a stage's own summary (online/, pretrain/), not a run's
             continue
         label = s["method"] + (f" [{s['tag']}]" if s.get("tag") else "")

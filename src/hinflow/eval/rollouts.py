@@ -148,8 +148,7 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
     if out is not None:
         from hinflow.runlog import check_new_out
 
-        check_new_out(out, "evaluation")
-        out.mkdir(parents=True, exist_ok=True)
+        check_new_out(out, "evaluation")  # the folder itself is made once the policy has loaded
     if helpers is not None and on_episode is not None:
         raise ValueError("on_episode sees only this process's episodes: do not combine it with helpers")
     seeds = [seed + i for i in range(episodes)]
@@ -161,6 +160,8 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
         load_policy(policy_path)  # a bad checkpoint stops here with its one-line error, not inside a worker
         if planner_path is not None:
             load_planner(planner_path)
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
         pool = EvalWorkers(workers, policy_path, planner_path)
         try:
             futs = pool.submit(seeds, out, video_seeds)
@@ -177,6 +178,8 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
             actor = build_actor(policy_path, planner_path, env, np.random.default_rng(seed), policy=policy, ckpt=ckpt,
                                 device=dev)
             actor.precision = acting_precision(precision, dev)
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
         remote = helpers.submit(seeds[1::2], out, video_seeds, weights) if helpers is not None else []
         local = seeds[0::2] if helpers is not None else seeds
         rows = [_eval_episode(env, actor, s, out, s in video_seeds, on_episode)
