@@ -1,5 +1,4 @@
 """No stage writes into a folder that already holds files; `hinflow run` clears only what it owns and left unfinished."""
-import shutil
 import subprocess
 import sys
 
@@ -63,26 +62,3 @@ def test_online_vpt_on_a_hinflow_folder_names_what_is_there(tiny_pipeline, tmp_p
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "already exists and holds checkpoint.pt: choose another --out for this Online VPT run" in r.stderr
     assert (out / "checkpoint.pt").read_bytes() == b"a HinFlow online run"
-
-
-@pytest.mark.sim
-def test_run_clears_an_interrupted_stage_folder_before_redoing_it(tiny_pipeline, tmp_path):
-    """A pretraining killed before its policy.pt leaves metrics; the retry starts that folder afresh."""
-    from hinflow.algos.run import RunConfig, run
-
-    root = tmp_path / "root"
-    for kind in ("videos", "demos"):
-        shutil.copytree(tiny_pipeline["demos"], root / "data" / "place-sphere" / kind)
-    (root / "planner" / "place-sphere").mkdir(parents=True)
-    shutil.copy(tiny_pipeline["planner"], root / "planner" / "place-sphere" / "planner.pt")
-    stale = root / "runs" / "place-sphere" / "bc_seed0" / "pretrain"
-    stale.mkdir(parents=True)
-    (stale / "metrics.csv").write_text("step,tag,value\n999999,losses/action_mse,123.0\n")
-    s = run(RunConfig(method="bc", preset="tiny", root=root, threads=1, eval_workers=0, collect_workers=1))
-    assert s["eval"]["episodes"] == 1
-    assert "999999" not in (stale / "metrics.csv").read_text() and (stale / "policy.pt").exists()
-    # run again: the finished pretraining is reused, the final evaluation redone into a fresh folder
-    before = (stale / "policy.pt").read_bytes()
-    run(RunConfig(method="bc", preset="tiny", root=root, threads=1, eval_workers=0, collect_workers=1))
-    assert (stale / "policy.pt").read_bytes() == before
-    assert len((stale.parent / "eval" / "episodes.csv").read_text().splitlines()) == 2

@@ -9,7 +9,7 @@ import torch
 pytestmark = pytest.mark.sim
 
 TINY = ["--videos", "3", "--demos", "2", "--planner-steps", "5", "--pretrain-steps", "5", "--online-steps", "150",
-        "--online-eval-every", "1000", "--eval-episodes", "1", "--threads", "1", "--point-sets", "2",
+        "--online-eval-every", "1000", "--online-eval-episodes", "1", "--eval-episodes", "1", "--threads", "1", "--point-sets", "2",
         "--demo-fraction", "0.5"]
 
 
@@ -26,7 +26,7 @@ def run_tiny(root, method: str) -> tuple:
     return run_dir, json.loads((run_dir / "summary.json").read_text())
 
 
-def test_run_hinflow_end_to_end_then_reuse(tmp_path):
+def test_run_hinflow_end_to_end_then_reuse_for_bc_and_online_vpt(tmp_path):
     run_dir, s = run_tiny(tmp_path, "hinflow")
     assert set(s["stage_s"]) == {"collect videos", "collect demos", "train planner", "pretrain", "online", "evaluate"}
     assert s["online"]["env_steps"] == 150 and s["eval"]["episodes"] == 1
@@ -42,10 +42,8 @@ def test_run_hinflow_end_to_end_then_reuse(tmp_path):
     r = _run(tmp_path, "bc", "--point-sets", "1", "--seed", "1")
     assert r.returncode == 2 and "holds demos with 2 query-point sets per step, not 1" in r.stderr
     assert not (tmp_path / "runs" / "place-sphere" / "bc_seed1").exists()
-
-
-def test_run_online_vpt_end_to_end(tmp_path):
+    # Online VPT on the same data: its own pretraining and online phase, no planner
     run_dir, s = run_tiny(tmp_path, "online-vpt")
-    assert set(s["stage_s"]) == {"collect videos", "collect demos", "online-vpt", "evaluate"}  # no planner
+    assert set(s["stage_s"]) == {"online-vpt", "evaluate"}
     assert s["online"]["env_steps"] == 150 and [h["env_steps"] for h in s["online"]["history"]] == [0, 150]
     assert (run_dir / "online" / "idm.pt").exists() and (run_dir / "eval" / "episodes.csv").exists()

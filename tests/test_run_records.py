@@ -29,9 +29,12 @@ def test_run_reuses_only_matching_stages_and_reports_what_it_used(tiny_pipeline,
     from hinflow.algos.run import run
 
     root = _root(tiny_pipeline, tmp_path)
-    s = run(_cfg(root))
-    assert s["used"] == {"videos": 2, "demos": 2, "planner_steps": None, "pretrain_steps": 5, "online_steps": None}
     pre = root / "runs" / "place-sphere" / "bc_seed0" / "pretrain"
+    pre.mkdir(parents=True)  # a pretraining killed before its policy.pt: the retry starts this folder afresh
+    (pre / "metrics.csv").write_text("step,tag,value\n999999,losses/action_mse,123.0\n")
+    s = run(_cfg(root))
+    assert "999999" not in (pre / "metrics.csv").read_text()
+    assert s["used"] == {"videos": 2, "demos": 2, "planner_steps": None, "pretrain_steps": 5, "online_steps": None}
     assert json.loads((pre / "config.json").read_text())["steps"] == 5
     before = (pre / "policy.pt").read_bytes()
     with pytest.raises(HinflowError, match=r"pretrain was made with steps 5 \(this run: 7\): give another --root, or --retrain pretrain"):
@@ -39,6 +42,7 @@ def test_run_reuses_only_matching_stages_and_reports_what_it_used(tiny_pipeline,
     assert (pre / "policy.pt").read_bytes() == before
     s = run(_cfg(root, pretrain_steps=7, retrain=("pretrain",)))
     assert s["used"]["pretrain_steps"] == 7 and s["budget"]["pretrain_steps"] == 7
+    assert len((pre.parent / "eval" / "episodes.csv").read_text().splitlines()) == 2  # re-evaluated afresh
     with pytest.raises(HinflowError, match=r"holds 2 demos, this run asks for 1: give --demos 2, or another --root"):
         run(_cfg(root, demos=1, pretrain_steps=7))
 
