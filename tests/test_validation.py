@@ -53,19 +53,27 @@ def test_planner_horizon_other_than_the_datas_is_refused_before_loading(tmp_path
 
 
 def test_ctrl_c_is_one_line_and_exit_130(tmp_path):
+    """Interrupted mid-collection (once its progress bar shows): exit 130, the last line says what to do."""
     import signal
     import subprocess
     import sys
     import time
 
-    proc = subprocess.Popen([sys.executable, "-m", "hinflow.cli", "show-flows", "--policy", "random", "--out",
-                             str(tmp_path / "f.mp4")],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    time.sleep(8)  # inside the command (env construction or the episode), past Python's start-up
-    proc.send_signal(signal.SIGINT)
-    err = proc.communicate(timeout=120)[1]
+    err_path = tmp_path / "stderr.txt"
+    with open(err_path, "w") as err_file:
+        proc = subprocess.Popen([sys.executable, "-m", "hinflow.cli", "collect", "--kind", "demos", "--episodes", "50",
+                                 "--image-size", "64", "--out", str(tmp_path / "demos")],
+                                stdout=subprocess.DEVNULL, stderr=err_file)
+        deadline = time.time() + 240
+        while "collect demos" not in err_path.read_text() and time.time() < deadline:
+            time.sleep(0.2)
+        time.sleep(1.0)  # inside an episode
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=120)
+    err = err_path.read_text()
     assert proc.returncode == 130, err[-2000:]
-    assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("hinflow: interrupted;")
+    lines = [ln for ln in err.replace("\r", "\n").splitlines() if ln.strip()]
+    assert "Traceback" not in err and lines[-1].startswith("hinflow: interrupted;"), err[-2000:]
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -70,7 +70,11 @@ def main() -> None:
         print(f"hinflow: error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
     except KeyboardInterrupt:
-        print("hinflow: interrupted; what was written is kept (checkpoints and episode files are written atomically): "
+        from tqdm import tqdm
+
+        for bar in list(getattr(tqdm, "_instances", [])):  # their last redraw would otherwise follow this line
+            bar.close()
+        print("\nhinflow: interrupted; what was written is kept (checkpoints and episode files are written atomically): "
               "collect and online continue with --resume, hinflow run reuses finished stages", file=sys.stderr)
         raise SystemExit(130) from None
 

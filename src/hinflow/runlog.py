@@ -29,11 +29,11 @@ def check_new_out(out: str | Path, what: str) -> Path:
     return out
 
 
-def _jsonable(x):
+def jsonable(x):
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, Path):
         return str(x)
     return x if isinstance(x, (str, int, float, bool, type(None))) else str(x)
@@ -46,7 +46,7 @@ def write_config(out: str | Path, cfg) -> Path:
     path = Path(out) / "config.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_jsonable(asdict(cfg)), indent=2) + "\n")
+    tmp.write_text(json.dumps(jsonable(asdict(cfg)), indent=2) + "\n")
     os.replace(tmp, path)
     return path
 

@@ -142,19 +142,20 @@ def relabel_in_hindsight(ep, spec, body_names, samplers, tracker, rng, env_image
     return load_episodes([data], image_size)[0]
 
 
-# What a resumed run may change: its length, how often it evaluates and checkpoints, and where it computes.
+# What a resumed run may change: its length, how often it evaluates and checkpoints, where it computes, and
+# whether a weight average starts (from the resumed weights).
 RESUME_MAY_DIFFER = {"env_steps", "eval_every", "eval_episodes", "checkpoint_every", "threads", "env_workers", "device",
-                     "precision", "progress", "resume"}
+                     "precision", "progress", "resume", "ema_decay"}
 
 
 def check_resume_settings(out: Path, cfg: OnlineConfig) -> None:
     """Refuse to resume a run with other data, models or learning settings than it was started with."""
-    from hinflow.runlog import _jsonable, read_config
+    from hinflow.runlog import jsonable, read_config
 
     old = read_config(out)
     if old is None:  # a run from before config.json was written
         return
-    new = _jsonable(asdict(cfg))
+    new = jsonable(asdict(cfg))
 
     def norm(k, v):
         return str(Path(v).resolve()) if k in ("policy", "planner", "demos", "tracker_checkpoint") and v else v

@@ -145,12 +145,12 @@ def check_reuse(folder: Path, stage: str, new, keys: tuple[str, ...]) -> None:
     from dataclasses import asdict
 
     from hinflow.errors import HinflowError
-    from hinflow.runlog import _jsonable, read_config
+    from hinflow.runlog import jsonable, read_config
 
     old = read_config(folder)
     if old is None:  # made before stages recorded their config: nothing to compare
         return
-    new = _jsonable(asdict(new))
+    new = jsonable(asdict(new))
     # keys the record lacks were not recorded then; paths are not compared (a root may be moved or renamed)
     diff = [f"{k} {old[k]!r} (this run: {new[k]!r})" for k in keys if k in old and old[k] != new[k]]
     if diff:
@@ -281,10 +281,11 @@ def run(cfg: RunConfig) -> dict:
             stage("pretrain", lambda: pretrain(prcfg))
         final_policy = policy
     if method.pipeline == "hinflow":
-        done = read_config(out / "online") if (out / "online" / "checkpoint.pt").exists() else None
-        if done is None:
+        started = (out / "online" / "checkpoint.pt").exists()
+        done = read_config(out / "online") if started else None  # None for a run from before config.json
+        if not started:
             clear_stage(out / "online")
-        elif done.get("env_steps", 0) > b["online_steps"]:
+        elif done is not None and done.get("env_steps", 0) > b["online_steps"]:
             raise HinflowError(f"{out / 'online'} ran {done['env_steps']} online steps, this run asks for "
                                f"{b['online_steps']}: give --online-steps {done['env_steps']} or more, or --retrain online")
         ocfg = OnlineConfig(policy=policy, planner=planner, demos=data / "demos", out=out / "online",
