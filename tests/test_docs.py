@@ -38,7 +38,7 @@ def test_no_work_period_labels_or_private_run_folders_anywhere():
     found = []
     for path, text in _tracked_text_files():
         for i, line in enumerate(text.splitlines(), 1):
-            line = line.replace('scope="' + 'session"', "")  # pytest's fixture scope is not a label
+            line = re.sub(r'scope="\w+"', "", line)  # a pytest fixture's scope argument, not a label
             if any(p.search(line) for p in _WORK_LABELS):
                 found.append(f"{path.relative_to(ROOT)}:{i}: {line.strip()[:120]}")
     assert not found, "\n".join(found[:20])

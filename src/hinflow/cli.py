@@ -46,12 +46,12 @@ def parse(argv: list[str] | None = None):
         sections, current = [], []
         for ln in raw:
             row = re.sub(r"^[│┃|]\s*|\s*[│┃|]$", "", ln).strip()
-            if not row or ln.startswith(("╭", "╰")) or set(row) <= set("─━-"):
-                if current and (not row or set(row) <= set("─━-")) and not ln.startswith(("╭", "╰")):
+            if not row or ln.startswith(("╭", "╰")) or set(row) <= set("─━-"):  # a border, rule or blank line
+                if current:
                     sections.append(current)
-                    current = []
-                continue
-            current.append(row)
+                current = []
+            else:
+                current.append(row)
         if current:
             sections.append(current)
         body = sections if boxed else sections[1:] or sections

@@ -21,7 +21,7 @@ def check_loss(loss: torch.Tensor, update: int, what: str) -> None:
 def first_non_finite(obj, prefix: str = "") -> str | None:
     """The key path of the first tensor in a (nested) checkpoint payload holding a NaN or an infinity, if any."""
     if isinstance(obj, torch.Tensor):
-        return prefix or "tensor" if obj.is_floating_point() and not torch.isfinite(obj).all() else None
+        return (prefix or "tensor") if obj.is_floating_point() and not torch.isfinite(obj).all() else None
     if isinstance(obj, dict):
         items = obj.items()
     elif isinstance(obj, (list, tuple)):

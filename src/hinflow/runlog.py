@@ -51,6 +51,14 @@ def write_config(out: str | Path, cfg) -> Path:
     return path
 
 
+def config_differences(old: dict, cfg, keys, normalize=lambda key, value: value) -> list[tuple[str, object, object]]:
+    """(key, recorded, now) for each of `keys` whose recorded value (a config.json's) differs from `cfg`'s."""
+    from dataclasses import asdict
+
+    new = jsonable(asdict(cfg))
+    return [(k, old.get(k), new[k]) for k in keys if normalize(k, old.get(k)) != normalize(k, new[k])]
+
+
 def read_config(folder: str | Path) -> dict | None:
     """A stage folder's config.json, or None where the folder predates it."""
     path = Path(folder) / "config.json"

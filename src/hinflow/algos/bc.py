@@ -16,10 +16,10 @@ from hinflow.algos.methods import get_method
 from hinflow.compute import (Device, Precision, autocast, choose_precision, cpu_state_dict, loader_options, resolve_device,
                              threads_for, to_device)
 from hinflow.data.augment import AugmentConfig, augment, flow_noise
+from hinflow.errors import check_at_least, check_positive
 from hinflow.guards import check_loss
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.policy.modeling import FlowPolicy
-from hinflow.errors import check_at_least, check_positive
 
 
 @dataclass

@@ -25,8 +25,8 @@ import torch
 
 from hinflow.compute import Device, Precision
 from hinflow.data.augment import AugmentConfig
-from hinflow.tracking.factory import TrackerName
 from hinflow.errors import HinflowError, check_at_least, check_positive, check_within
+from hinflow.tracking.factory import TrackerName
 
 
 @dataclass
@@ -150,18 +150,19 @@ RESUME_MAY_DIFFER = {"env_steps", "eval_every", "eval_episodes", "checkpoint_eve
 
 def check_resume_settings(out: Path, cfg: OnlineConfig) -> None:
     """Refuse to resume a run with other data, models or learning settings than it was started with."""
-    from hinflow.runlog import jsonable, read_config
+    from dataclasses import fields
+
+    from hinflow.runlog import config_differences, read_config
 
     old = read_config(out)
     if old is None:  # a run from before config.json was written
         return
-    new = jsonable(asdict(cfg))
 
     def norm(k, v):
         return str(Path(v).resolve()) if k in ("policy", "planner", "demos", "tracker_checkpoint") and v else v
 
-    diff = [f"{k} {old.get(k)!r} (now {new[k]!r})" for k in new
-            if k not in RESUME_MAY_DIFFER and norm(k, old.get(k)) != norm(k, new[k])]
+    keys = [f.name for f in fields(cfg) if f.name not in RESUME_MAY_DIFFER]
+    diff = [f"{k} {was!r} (now {now!r})" for k, was, now in config_differences(old, cfg, keys, norm)]
     if diff:
         raise HinflowError(f"{out} was started with other settings: {'; '.join(diff)}. Resume with the same ones, or "
                            f"choose another --out")
@@ -204,10 +205,6 @@ def online(cfg: OnlineConfig) -> dict:
 
     torch.set_num_threads(threads_for(1 + cfg.env_workers + (cfg.env_workers > 0), cfg.threads))
     device = resolve_device(cfg.device)
-    if not 0 <= cfg.ema_decay < 1:
-        raise HinflowError(f"--ema-decay must be in [0, 1) (0 = off), not {cfg.ema_decay}")
-    if not 0 <= cfg.demo_fraction <= 1:  # before any folder, env or worker is made
-        raise HinflowError(f"--demo-fraction must be in [0, 1] (0 = uniform over all steps), not {cfg.demo_fraction}")
     out, buf_dir = Path(cfg.out), Path(cfg.out) / "buffer"
     ckpt_path = out / "checkpoint.pt"
     if ckpt_path.exists() and not cfg.resume:

@@ -16,9 +16,9 @@ from pathlib import Path
 from typing import Literal
 
 from hinflow.compute import Device, Precision, threads_for
+from hinflow.errors import HinflowError, check_at_least, check_positive, check_within
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.tracking.factory import TrackerName
-from hinflow.errors import check_at_least, check_positive, check_within
 
 
 @dataclass
@@ -123,7 +123,6 @@ def run_dir(cfg: RunConfig) -> Path:
 def check_planner_task(planner: Path, task: str) -> None:
     """A planner found in a run root must have been trained on the task's own videos (planners from before
     tasks were recorded are taken as they are: their root's data folders were checked first)."""
-    from hinflow.errors import HinflowError
     from hinflow.runlog import load_checkpoint
 
     tasks = load_checkpoint(planner, "planner").get("tasks")
@@ -142,17 +141,13 @@ def clear_stage(folder: Path, why: str = "an interrupted stage's remains") -> No
 
 def check_reuse(folder: Path, stage: str, new, keys: tuple[str, ...]) -> None:
     """A finished stage is reused only if its recorded config (config.json) asked for what this run asks for."""
-    from dataclasses import asdict
-
-    from hinflow.errors import HinflowError
-    from hinflow.runlog import jsonable, read_config
+    from hinflow.runlog import config_differences, read_config
 
     old = read_config(folder)
     if old is None:  # made before stages recorded their config: nothing to compare
         return
-    new = jsonable(asdict(new))
     # keys the record lacks were not recorded then; paths are not compared (a root may be moved or renamed)
-    diff = [f"{k} {old[k]!r} (this run: {new[k]!r})" for k in keys if k in old and old[k] != new[k]]
+    diff = [f"{k} {was!r} (this run: {now!r})" for k, was, now in config_differences(old, new, [k for k in keys if k in old])]
     if diff:
         raise HinflowError(f"{folder} was made with {'; '.join(diff)}: give another --root, or --retrain {stage}")
 
@@ -190,8 +185,6 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
         check_point_sets(data / kind, kind, sets)  # also when nothing is collected: no silent reuse
         check_task_variant(data / kind, spec.name)
         if have > n:  # every stage reads the whole folder: more episodes than asked would change the experiment
-            from hinflow.errors import HinflowError
-
             raise HinflowError(f"{data / kind} holds {have} {kind}, this run asks for {n}: give --{kind} {have}, or "
                                f"another --root")
         if have < n:
@@ -217,7 +210,6 @@ def run(cfg: RunConfig) -> dict:
     from hinflow.algos.hinflow import OnlineConfig, online
     from hinflow.algos.methods import get_method
     from hinflow.algos.vpt import OnlineVPTConfig, online_vpt
-    from hinflow.errors import HinflowError
     from hinflow.eval.rollouts import evaluate
     from hinflow.runlog import read_config
     from hinflow.tasks import get_task

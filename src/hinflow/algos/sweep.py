@@ -16,8 +16,7 @@ from typing import Literal
 
 from hinflow.algos.run import RunConfig
 from hinflow.compute import Device, Precision
-from hinflow.errors import HinflowError
-from hinflow.errors import check_at_least
+from hinflow.errors import HinflowError, check_at_least
 
 
 @dataclass

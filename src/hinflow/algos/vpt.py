@@ -22,8 +22,8 @@ from torch.utils.data import Dataset, default_collate
 
 from hinflow.compute import Device, Precision, cpu_state_dict, resolve_device, threads_for, to_device
 from hinflow.data.augment import AugmentConfig
-from hinflow.policy.configuration import PolicyConfig
 from hinflow.errors import check_at_least, check_positive
+from hinflow.policy.configuration import PolicyConfig
 
 
 @dataclass

@@ -13,8 +13,8 @@ from hinflow.algos.hinflow import OnlineConfig
 from hinflow.algos.run import RunConfig
 from hinflow.algos.vpt import OnlineVPTConfig
 from hinflow.compute import Device, Precision
-from hinflow.planner.train import TrainPlannerConfig
 from hinflow.errors import check_at_least
+from hinflow.planner.train import TrainPlannerConfig
 
 
 @dataclass

@@ -75,19 +75,24 @@ class EpisodeData:
         return int(next(iter(self.views.values())).video.shape[1])
 
 
+def non_finite(arr) -> tuple[int, int] | None:
+    """(how many, first row) of the NaN or infinite entries of a float array; None if it has none (or is not float)."""
+    if arr is None or np.asarray(arr).dtype.kind != "f":
+        return None
+    bad = ~np.isfinite(arr)
+    return (int(bad.sum()), int(np.argwhere(bad)[0][0])) if bad.any() else None
+
+
 def check_finite(ep: EpisodeData, where: str | Path) -> None:
     """Refuse NaN or infinite numbers, naming the file and key: one would silently train a NaN model."""
     arrays = {"actions": ep.actions, "proprio": ep.proprio, "task_emb": ep.task_emb}
     for view, v in ep.views.items():
         arrays.update({f"{view}/points": v.points, f"{view}/tracks": v.tracks, f"{view}/past": v.past})
     for key, arr in arrays.items():
-        if arr is None or np.asarray(arr).dtype.kind != "f":
-            continue
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            step = int(np.argwhere(bad)[0][0])
-            raise DatasetError(f"{where}: non-finite values in '{key}' ({int(bad.sum())} of {bad.size}, the first at "
-                               f"step {step})")
+        found = non_finite(arr)
+        if found:
+            raise DatasetError(f"{where}: non-finite values in '{key}' ({found[0]} of {np.size(arr)}, the first at "
+                               f"step {found[1]})")
 
 
 def write_episode(path: str | Path, ep: EpisodeData) -> Path:

@@ -151,10 +151,12 @@ def read_raw_episode(folder: Path, views: tuple[str, ...], size: int) -> RawEpis
     proprio, ppath = _read_array(folder, "proprio")
     if proprio is not None and len(proprio) != T:
         raise VideoImportError(f"{ppath}: {len(proprio)} rows for {T} video frames")
+    from hinflow.data.hdf5 import non_finite
+
     for arr, path in ((actions, apath), (proprio, ppath)):
-        if arr is not None and not np.isfinite(arr).all():
-            bad = ~np.isfinite(arr)
-            raise VideoImportError(f"{path}: non-finite values ({int(bad.sum())}, the first in row {int(np.argwhere(bad)[0][0])})")
+        found = non_finite(arr)
+        if found:
+            raise VideoImportError(f"{path}: non-finite values ({found[0]}, the first in row {found[1]})")
     return RawEpisode(folder.name, frames, actions, proprio, objects)
 
 

@@ -57,9 +57,9 @@ def episode_following(ep, planner, k: int) -> dict:
 
 def episode_list(run: Path, max_episodes: int) -> list[Path]:
     from hinflow.data.hdf5 import episode_files
+    from hinflow.diagnose.rollout_stats import rollout_files
 
-    buf = next((b for b in (run / "buffer", run / "online" / "buffer") if b.is_dir()), None)
-    files = sorted(buf.glob("rollout_*.h5")) if buf else (episode_files(run)[:max_episodes] if run.is_dir() else [])
+    files = rollout_files(run) or (episode_files(run)[:max_episodes] if run.is_dir() else [])
     if not files:
         raise HinflowError(f"{run}: no buffer/rollout_*.h5 and no episode files")
     return files

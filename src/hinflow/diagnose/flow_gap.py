@@ -32,12 +32,6 @@ class FlowGapConfig:
     out: Path | None = None  # JSON file to write (default: print only)
 
 
-def model_inputs(actor) -> dict:
-    """What the policy sees at this step: the actor's stacked frames and proprio (call after actor._push)."""
-    return {"images": np.stack([np.stack(actor.frames[v]).transpose(0, 3, 1, 2) for v in VIEWS]),
-            "proprio": np.stack(actor.proprio).astype(np.float32)}
-
-
 def episode_gap(env, actor, policy, ep) -> dict:
     from hinflow.data.datasets import PolicyDataset, load_episodes
 
@@ -52,7 +46,7 @@ def episode_gap(env, actor, policy, ep) -> dict:
         for a in ep.actions:
             actor._push(obs)
             flows = actor.plan(obs)
-            x = {**model_inputs(actor), "flows": flows}
+            x = actor.model_inputs(flows)
             plan_pred.append(policy.predict_chunk({k: torch.as_tensor(v)[None] for k, v in x.items()})[0, 0].numpy())
             plans.append(flows)
             obs, *_ = env.step(a)

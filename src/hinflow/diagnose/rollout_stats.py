@@ -21,9 +21,14 @@ class RolloutStatsConfig:
     out: Path | None = None  # JSON file to write (default: print only)
 
 
-def buffer_files(run: Path) -> list[Path]:
+def rollout_files(run: Path) -> list[Path]:
+    """An online run's relabelled episodes in order: <run>/buffer/ or, given the run's parent, <run>/online/buffer/."""
     buf = next((b for b in (run / "buffer", run / "online" / "buffer") if b.is_dir()), None)
-    files = sorted(buf.glob("rollout_*.h5")) if buf else []
+    return sorted(buf.glob("rollout_*.h5")) if buf else []
+
+
+def buffer_files(run: Path) -> list[Path]:
+    files = rollout_files(run)
     if not files:
         raise HinflowError(f"{run}: no buffer/rollout_*.h5 (give an online run folder)")
     return files

@@ -13,9 +13,9 @@ import torch
 from hinflow.compute import (Device, Precision, autocast, choose_precision, cpu_state_dict, loader_options, resolve_device,
                              threads_for, to_device)
 from hinflow.data.augment import AugmentConfig, augment
+from hinflow.errors import check_at_least, check_positive, check_within
 from hinflow.guards import check_loss
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
-from hinflow.errors import check_at_least, check_positive, check_within
 
 
 @dataclass
