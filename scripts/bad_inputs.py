@@ -58,6 +58,8 @@ CASES = [
     ("train-planner", "--horizon 8 (the data holds 16)", "train-planner --data {ws}/videos --out {ws}/new/a --horizon 8"),
     ("train-planner", "a patch size that does not divide the image", "train-planner --data {ws}/videos --out {ws}/new/a --patch-size 7"),
     ("train-planner", "an --out holding a planner", "train-planner --data {ws}/videos --out {ws}/planner"),
+    ("train-planner", "--checkpoint-every 0", "train-planner --data {ws}/videos --out {ws}/new/a --checkpoint-every 0"),
+    ("train-planner", "--resume of a finished planner", "train-planner --data {ws}/videos --out {ws}/planner --resume"),
     ("pretrain", "--steps -1", "pretrain --demos {ws}/demos --out {ws}/new/a --steps -1"),
     ("pretrain", "--batch-size 0", "pretrain --demos {ws}/demos --out {ws}/new/a --batch-size 0"),
     ("pretrain", "a demos folder that does not exist", "pretrain --demos {ws}/new/d --out {ws}/new/a"),
@@ -67,6 +69,9 @@ CASES = [
     ("pretrain", "an unknown --method", "pretrain --demos {ws}/demos --out {ws}/new/a --method gail"),
     ("pretrain", "atm-grid without --planner", "pretrain --demos {ws}/demos --out {ws}/new/a --method atm-grid"),
     ("pretrain", "an --out holding a policy", "pretrain --demos {ws}/demos --out {ws}/policy --method bc"),
+    ("pretrain", "--checkpoint-every 0", "pretrain --demos {ws}/demos --out {ws}/new/a --checkpoint-every 0"),
+    ("pretrain", "--resume of a finished pretraining", "pretrain --demos {ws}/demos --out {ws}/policy --resume"),
+    ("pretrain", "--resume with another learning rate", "pretrain --demos {ws}/demos --out {ws}/pretrain_cut --method bc --resume --lr 0.1"),
     ("online", "--batch-size 0", "online --policy {ws}/policy/policy.pt --planner {ws}/planner/planner.pt --demos {ws}/demos --out {ws}/new/a --batch-size 0"),
     ("online", "--env-steps -1", "online --policy {ws}/policy/policy.pt --planner {ws}/planner/planner.pt --demos {ws}/demos --out {ws}/new/a --env-steps -1"),
     ("online", "--checkpoint-every 0", "online --policy {ws}/policy/policy.pt --planner {ws}/planner/planner.pt --demos {ws}/demos --out {ws}/new/a --checkpoint-every 0"),
@@ -136,7 +141,7 @@ def make_workspace(ws: Path) -> None:
     from hinflow.planner.track_transformer import PlannerConfig
     from hinflow.planner.train import TrainPlannerConfig, train_planner
     from hinflow.policy.configuration import PolicyConfig
-    from hinflow.runlog import save_checkpoint
+    from hinflow.runlog import save_checkpoint, write_config
 
     for kind, folder in (("demos", "demos"), ("videos", "videos"), ("demos", "nan_actions"), ("videos", "nan_tracks")):
         (ws / folder).mkdir()
@@ -165,6 +170,7 @@ def make_workspace(ws: Path) -> None:
     torch.save(ck, ws / "nan_policy.pt")  # as an older hinflow would have written it
     blob = (ws / "policy" / "policy.pt").read_bytes()
     (ws / "truncated.pt").write_bytes(blob[: len(blob) // 3])
+    write_config(ws / "pretrain_cut", PretrainConfig(demos=ws / "demos", out=ws / "pretrain_cut", method="bc"))  # stopped early
     (ws / "online_run").mkdir()
     save_checkpoint(ws / "online_run" / "checkpoint.pt", {"kind": "online", "state": {}})
     (ws / "eval_done").mkdir()

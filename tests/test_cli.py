@@ -82,3 +82,49 @@ def test_every_option_has_its_own_help_text(capsys):
         shared = {text[:60]: opts for text, opts in owners.items() if len(opts) > 1}
         assert not shared, f"hinflow {name}: options share one help text: {shared}"
     assert checked > 50  # the parser really read the option lines
+
+
+def _help_pages(capsys):
+    """(command, --help text) for every command and every diagnose probe."""
+    import tyro
+
+    from hinflow.cli import COMMANDS
+    from hinflow.commands.diagnose import PROBES
+
+    pages = []
+    for name, command in COMMANDS.items():
+        with pytest.raises(SystemExit):
+            tyro.cli(command, args=["--help"], prog=f"hinflow {name}")
+        pages.append((name, capsys.readouterr().out))
+    for probe in PROBES:
+        with pytest.raises(SystemExit):
+            tyro.cli(COMMANDS["diagnose"], args=[probe, "--help"], prog="hinflow diagnose")
+        pages.append((f"diagnose {probe}", capsys.readouterr().out))
+    return pages
+
+
+# Commands that draw no progress bar (they print a few lines, or JSON).
+NO_BARS = {"dataset-info", "report", "diagnose"}
+
+
+def test_help_names_types_tasks_units_and_a_progress_switch(capsys):
+    import re
+
+    from hinflow.cli import COMMANDS
+    from hinflow.tasks import TASKS
+
+    pages = _help_pages(capsys)
+    for name, text in pages:
+        assert "{None}" not in text, f"hinflow {name}: an option prints as {{None}}|TYPE"
+        assert "(default: None)" not in text, f"hinflow {name}: the default of an unset option prints as None"
+        for opt, help_ in _option_help(text).items():
+            if not opt.startswith("--no-"):
+                assert help_, f"hinflow {name} {opt} has no help text"
+        if "--task " in text or "--tasks " in text:  # the valid tasks are listed, not left to a failing run
+            flat = re.sub(r"[\s│]+", " ", text)
+            assert all(t in flat for t in TASKS), f"hinflow {name}: --task does not list the tasks"
+    by_name = dict(pages)
+    for name in COMMANDS:
+        if name not in NO_BARS:
+            assert "--no-progress" in by_name[name], f"hinflow {name} draws progress bars but has no --no-progress"
+    assert "env steps between evaluations" in by_name["online"]

@@ -115,5 +115,8 @@ def test_same_seed_same_rollout(libero_butter_env):
         return np.stack([env.step(a)[0]["proprio"] for _ in range(8)])
 
     first = rollout(2)
-    rollout(7)  # something else in between
+    env.reset(seed=7)  # something else in between, ending with the gripper closing
+    for _ in range(10):
+        env.step(np.array([0.0, 0.0, 0.0, -1.0], np.float32))
+    # robosuite's gripper ramps its command; left as the last episode ended, the next reset opened it 3.8 mm less
     np.testing.assert_array_equal(rollout(2), first)

@@ -21,18 +21,23 @@ def test_light_meshes_are_small_and_reproducible(tmp_path):
 
 
 @pytest.mark.sim
-def test_same_kinematics_as_stock_robot():
+def test_expert_episode_with_contacts_stays_within_a_tenth_of_a_millimetre_of_the_stock_robot():
+    """The bound docs/performance.md states for PlaceSphere and PokeCube (scripts/sim_reproducibility.py measures
+    it over 10 seeds per task; PokeCube seed 2 is the largest there, 0.04 mm): the whole scripted episode, the
+    poke's contacts included, not only free-space steps."""
     from hinflow.envs import make_env
+    from hinflow.envs.rollout import run_episode
+    from hinflow.experts import make_expert
 
-    actions = np.random.default_rng(0).uniform(-1, 1, (25, 4)).astype(np.float32)
-    traj = {}
+    tcp, success = {}, {}
     for light in (False, True):
         env = make_env("maniskill/poke-cube", light_robot=light, image_size=64)
-        obs, _ = env.reset(seed=7)
-        q = [env.sim.agent.robot.get_qpos().numpy()[0]]
-        for a in actions:
-            obs, *_ = env.step(a)
-            q.append(env.sim.agent.robot.get_qpos().numpy()[0])
-        traj[light] = np.array(q)
+        holder, rng = {}, np.random.default_rng(2)
+        ep = run_episode(env, lambda o: holder["e"].act(), seed=2,
+                         on_reset=lambda o: holder.update(e=make_expert(env.spec_.name, env, rng)),
+                         stop_when=lambda ep: holder["e"].done)
+        tcp[light], success[light] = np.stack([o["tcp_pos"] for o in ep.observations]), ep.succeeded
         env.close()
-    np.testing.assert_allclose(traj[True], traj[False], atol=1e-5)
+    assert len(tcp[True]) == len(tcp[False]) > 50 and success[True] == success[False] is True
+    gap = np.linalg.norm(tcp[True] - tcp[False], axis=1)
+    assert gap.max() < 1e-4  # metres

@@ -79,7 +79,7 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path):
 @pytest.mark.parametrize("argv, message", [
     ("collect --episodes abc", "hinflow: error: Error parsing --episodes: invalid literal for int() with base 10: 'abc' (see hinflow collect --help)"),
     ("collect --nope 1", "hinflow: error: Unrecognized options: --nope, 1 (see hinflow collect --help)"),
-    ("eval", "hinflow: error: Missing from hinflow eval: --policy PATH (required) (see hinflow eval --help)"),
+    ("eval", "hinflow: error: Missing from hinflow eval: --policy PATH a policy checkpoint (pretrain's or online's policy.pt) (required) (see hinflow eval --help)"),
     ("run --preset huge", "hinflow: error: invalid choice 'huge' for argument '--preset'. Expected one of ('default', 'cpu', "
                           "'paper', 'demo', 'tiny'). (see hinflow run --help)"),
 ])

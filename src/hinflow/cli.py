@@ -63,19 +63,28 @@ def parse(argv: list[str] | None = None):
 
 
 def main() -> None:
+    from hinflow.resume import catch_interrupts
+
+    catch_interrupts()
     try:  # options are checked while parsing (the configs' __post_init__), before any work or folder is made
         cmd = parse()
         cmd.run()
     except HinflowError as e:
         print(f"hinflow: error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         from tqdm import tqdm
+
+        from hinflow.resume import Interrupted
 
         for bar in list(getattr(tqdm, "_instances", [])):  # their last redraw would otherwise follow this line
             bar.close()
-        print("\nhinflow: interrupted; what was written is kept (checkpoints and episode files are written atomically): "
-              "collect and online continue with --resume, hinflow run reuses finished stages", file=sys.stderr)
+        if isinstance(e, Interrupted):  # a stage that knows where it stopped
+            print(f"\nhinflow: {e.message}", file=sys.stderr)
+        else:
+            print("\nhinflow: interrupted; what was written is kept (checkpoints and episode files are written "
+                  "atomically): collect, train-planner, pretrain and online continue with --resume, hinflow run "
+                  "reuses finished stages and resumes interrupted ones", file=sys.stderr)
         raise SystemExit(130) from None
 
 

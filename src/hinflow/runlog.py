@@ -73,10 +73,16 @@ def read_config(folder: str | Path) -> dict | None:
 
 
 class RunLogger:
-    def __init__(self, out_dir: str | Path, tensorboard: bool = True):
+    """`resume_step`: a stage resumed from its checkpoint at that step drops what it logged after it (the CSV rows
+    and TensorBoard events past it, and rows `drop(step, tag)` names), so the redone steps are not logged twice."""
+
+    def __init__(self, out_dir: str | Path, tensorboard: bool = True, resume_step: int | None = None,
+                 drop=lambda step, tag: False):
         self.dir = Path(out_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         self._csv_path = self.dir / "metrics.csv"
+        if resume_step is not None and self._csv_path.exists():
+            self._keep_rows(lambda step, tag: step <= resume_step and not drop(step, tag))
         new = not self._csv_path.exists()
         self._csv = open(self._csv_path, "a", newline="")
         self._w = csv.writer(self._csv)
@@ -86,7 +92,16 @@ class RunLogger:
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter
 
-            self.tb = SummaryWriter(str(self.dir / "tb"))
+            self.tb = SummaryWriter(str(self.dir / "tb"), purge_step=None if resume_step is None else resume_step + 1)
+
+    def _keep_rows(self, keep) -> None:
+        with open(self._csv_path, newline="") as f:
+            rows = list(csv.reader(f))
+        kept = rows[:1] + [r for r in rows[1:] if len(r) == 3 and keep(int(float(r[0])), r[1])]
+        tmp = self._csv_path.with_name(self._csv_path.name + ".tmp")
+        with open(tmp, "w", newline="") as f:
+            csv.writer(f).writerows(kept)
+        os.replace(tmp, self._csv_path)
 
     def scalar(self, tag: str, value: float, step: int) -> None:
         value = float(value)

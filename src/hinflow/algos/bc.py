@@ -12,42 +12,46 @@ from pathlib import Path
 
 import torch
 
-from hinflow.algos.methods import get_method
+from hinflow.algos.methods import PretrainMethod, get_method
 from hinflow.compute import (Device, Precision, autocast, choose_precision, cpu_state_dict, loader_options, resolve_device,
                              threads_for, to_device)
 from hinflow.data.augment import AugmentConfig, augment, flow_noise
 from hinflow.errors import check_at_least, check_positive
 from hinflow.guards import check_loss
+from hinflow.options import MaybeInt, MaybePath
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.policy.modeling import FlowPolicy
 
 
 @dataclass
 class PretrainConfig:
-    demos: Path = Path("runs/data/place-sphere/demos")
-    method: str = "hinflow"  # hinflow | atm-seg | atm-grid | bc
-    planner: Path | None = None  # needed by atm-grid (it trains on predicted flows)
-    out: Path = Path("runs/pretrain")
-    steps: int = 3000  # paper: 10k
-    batch_size: int = 32  # paper: 64
-    lr: float = 5e-4
-    weight_decay: float = 1e-4
-    grad_clip: float = 100.0
-    max_demos: int | None = None
-    frame_stack: int | None = None  # default: the method's
-    flow_len: int | None = None  # default: the method's (hinflow 8, ATM 16)
-    log_every: int = 50
-    seed: int = 0
+    demos: Path = Path("runs/data/place-sphere/demos")  # folder of demo episodes (collect --kind demos)
+    method: PretrainMethod = "hinflow"  # which flows the policy reads, if any
+    planner: MaybePath = None  # needed by atm-grid (it trains on predicted flows)
+    out: Path = Path("runs/pretrain")  # new folder for policy.pt, config.json, metrics.csv, tb/
+    steps: int = 3000  # updates (paper: 10k)
+    batch_size: int = 32  # samples per update (paper: 64)
+    lr: float = 5e-4  # AdamW learning rate, cosine-annealed to 0
+    weight_decay: float = 1e-4  # AdamW
+    grad_clip: float = 100.0  # max gradient norm
+    max_demos: MaybeInt = None  # use only the first N demos (default: all)
+    frame_stack: MaybeInt = None  # default: the method's
+    flow_len: MaybeInt = None  # default: the method's (hinflow 8, ATM 16)
+    log_every: int = 50  # updates between logged losses
+    checkpoint_every: int = 500  # updates between training-state checkpoints (what --resume continues from)
+    resume: bool = False  # continue the stage in --out from its last checkpoint, to the same weights
+    seed: int = 0  # weights, data order and augmentation
     threads: int = 0  # torch threads; 0 = the cores free now (hinflow.compute.threads_for)
     device: Device = "auto"  # auto: CUDA when torch sees a GPU, else the CPU
     precision: Precision = "auto"  # bf16 autocast over fp32 weights; auto: bf16 only where measured faster
     loader_workers: int = 0  # processes preparing batches ahead of the learner (for a GPU learner)
-    policy: PolicyConfig = field(default_factory=PolicyConfig)
-    augment: AugmentConfig = field(default_factory=AugmentConfig)
-    progress: bool = True
+    policy: PolicyConfig = field(default_factory=PolicyConfig)  # the policy network
+    augment: AugmentConfig = field(default_factory=AugmentConfig)  # image and flow augmentation
+    progress: bool = True  # progress bar on stderr
 
     def __post_init__(self) -> None:
-        check_at_least(self, 1, "steps", "batch_size", "log_every", "max_demos", "frame_stack", "flow_len")
+        check_at_least(self, 1, "steps", "batch_size", "log_every", "checkpoint_every", "max_demos", "frame_stack",
+                       "flow_len")
         check_at_least(self, 0, "threads", "loader_workers", "weight_decay")
         check_positive(self, "lr", "grad_clip")
 
@@ -95,12 +99,17 @@ def unaugmented_loss(policy, batch: dict) -> torch.Tensor:
 
 
 def train_steps(policy, opt, sched, batches, cfg_aug, gen, grad_clip, log=None, log_every=50, step0=0, bar=None,
-                ema=None, device: torch.device = torch.device("cpu"), precision: str = "fp32", what: str = "training"):
+                ema=None, device: torch.device = torch.device("cpu"), precision: str = "fp32", what: str = "training",
+                on_update=None):
     """The update loop shared by pretraining and the online phase. Returns the last loss.
     `ema`: a torch.optim.swa_utils.AveragedModel of `policy`, updated after every optimizer step.
-    Batches move to `device` before augmentation; the forward pass runs under `precision` (hinflow.compute)."""
+    Batches move to `device` before augmentation; the forward pass runs under `precision` (hinflow.compute).
+    `on_update(step)` runs after each finished update (pretraining checkpoints there)."""
+    from hinflow.resume import stop_if_interrupted
+
     loss = None
     for i, batch in enumerate(batches, start=1):
+        stop_if_interrupted()
         batch = augment_policy_batch(to_device(batch, device), cfg_aug, gen)
         with autocast(device, precision):
             loss, info = policy(batch)
@@ -120,21 +129,31 @@ def train_steps(policy, opt, sched, batches, cfg_aug, gen, grad_clip, log=None, 
                 log.scalars({"lr": sched.get_last_lr()[0]}, step, "charts/")
         if bar is not None:
             bar.update(1)
+        if on_update is not None:
+            on_update(step)
     return loss
 
 
+# What a resumed pretraining may change: where and how fast it computes, how often it logs and checkpoints.
+RESUME_MAY_DIFFER = {"threads", "device", "precision", "loader_workers", "progress", "resume", "log_every",
+                     "checkpoint_every"}
+
+
 def pretrain(cfg: PretrainConfig) -> dict:
-    from torch.utils.data import DataLoader, RandomSampler
+    from torch.utils.data import DataLoader
     from tqdm import tqdm
 
     from hinflow.algos.planner_flows import with_planner_flows
     from hinflow.data.datasets import PolicyDataset, load_episodes
     from hinflow.errors import HinflowError
     from hinflow.planner.train import load_planner
-    from hinflow.runlog import RunLogger, check_new_out, save_checkpoint, write_config
+    from hinflow.resume import (STATE_FILE, check_precision, interrupted, open_stage, rng_state, sample_order,
+                                set_rng_state)
+    from hinflow.runlog import RunLogger, save_checkpoint, write_config
 
     method = get_method(cfg.method)
-    check_new_out(cfg.out, "pretraining")
+    resumed = open_stage(cfg.out, cfg, "pretraining", "policy.pt", "pretrain-state", RESUME_MAY_DIFFER,
+                         ("demos", "planner"))
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(threads_for(1, cfg.threads))
     device = resolve_device(cfg.device)
@@ -150,30 +169,57 @@ def pretrain(cfg: PretrainConfig) -> dict:
         demos = with_planner_flows(demos, load_planner(cfg.planner))
     pcfg = fit_to_data(pcfg, demos)
     ds = PolicyDataset(demos, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk)
-    loader = DataLoader(ds, batch_size=cfg.batch_size, drop_last=True,
-                        sampler=RandomSampler(ds, replacement=True, num_samples=cfg.steps * cfg.batch_size,
-                                              generator=torch.Generator().manual_seed(cfg.seed)),
-                        **loader_options(device, cfg.loader_workers))
+    step0 = resumed["step"] if resumed else 0
+    order = sample_order(len(ds), cfg.steps, cfg.batch_size, cfg.seed)[step0 * cfg.batch_size:]
+    loader = DataLoader(ds, batch_size=cfg.batch_size, drop_last=True, sampler=order,
+                        generator=torch.Generator().manual_seed(cfg.seed), **loader_options(device, cfg.loader_workers))
     policy = FlowPolicy(pcfg).to(device)
     opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.steps)
-    write_config(cfg.out, cfg)
-    log = RunLogger(cfg.out)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
-    policy.train()
     batches = iter(loader)
     first = next(batches)
-    precision = choose_precision(cfg.precision, device, policy, unaugmented_loss, to_device(first, device))
+    if resumed:
+        policy.load_state_dict(resumed["state_dict"])
+        opt.load_state_dict(resumed["optimizer"])
+        sched.load_state_dict(resumed["scheduler"])
+        set_rng_state(resumed["rng"], gen)
+        precision = check_precision(cfg.precision, resumed["precision"])
+    else:
+        precision = choose_precision(cfg.precision, device, policy, unaugmented_loss, to_device(first, device))
+    write_config(cfg.out, cfg)
+    log = RunLogger(cfg.out, resume_step=step0 if cfg.resume else None)
+    saved = {"step": step0 if resumed else None, "now": step0}
+
+    def checkpoint(step: int) -> None:
+        saved["now"] = step
+        if step % cfg.checkpoint_every == 0 and step < cfg.steps:
+            save_checkpoint(cfg.out / STATE_FILE, {
+                "kind": "pretrain-state", "step": step, "state_dict": cpu_state_dict(policy),
+                "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "rng": rng_state(gen),
+                "precision": precision})
+            saved["step"] = step
+
+    policy.train()
     t0 = time.perf_counter()
-    with tqdm(total=cfg.steps, desc=f"pretrain {method.name} ({device.type}, {precision})", unit="step",
-              disable=not cfg.progress) as bar:
-        loss = train_steps(policy, opt, sched, itertools.chain([first], batches), cfg.augment, gen, cfg.grad_clip,
-                           log, cfg.log_every, bar=bar, device=device, precision=precision, what="pretrain")
+    try:
+        with tqdm(total=cfg.steps, initial=step0, desc=f"pretrain {method.name} ({device.type}, {precision})",
+                  unit="step", disable=not cfg.progress) as bar:
+            loss = train_steps(policy, opt, sched, itertools.chain([first], batches), cfg.augment, gen, cfg.grad_clip,
+                               log, cfg.log_every, step0=step0, bar=bar, device=device, precision=precision,
+                               what="pretrain", on_update=checkpoint)
+    except KeyboardInterrupt:
+        log.close()
+        raise interrupted("pretrain", f"update {saved['now'] + 1} of {cfg.steps}",
+                          saved["step"] and f"update {saved['step']}", cfg.out) from None
     wall = time.perf_counter() - t0
     ckpt = save_checkpoint(cfg.out / "policy.pt", {
         "kind": "policy", "method": method.name, "config": asdict(pcfg), "state_dict": cpu_state_dict(policy),
         "task": demos[0].task, "task_id": demos[0].task_id, "env_image_size": demos[0].recorded_image_size,
         "planner": str(cfg.planner) if cfg.planner else None, "demos": len(demos), "steps": cfg.steps})
+    (cfg.out / STATE_FILE).unlink(missing_ok=True)  # the finished policy supersedes the training state
     log.close()
-    return {"checkpoint": str(ckpt), "train_s": wall, "s_per_update": wall / cfg.steps, "final_loss": loss.item(),
+    done = cfg.steps - step0
+    return {"checkpoint": str(ckpt), "train_s": wall, "s_per_update": wall / max(done, 1),
+            "final_loss": loss.item() if loss is not None else None, "resumed_at": step0 if cfg.resume else None,
             "demos": len(demos), "device": device.type, "precision": precision, "threads": torch.get_num_threads()}

@@ -26,50 +26,51 @@ import torch
 from hinflow.compute import Device, Precision
 from hinflow.data.augment import AugmentConfig
 from hinflow.errors import HinflowError, check_at_least, check_positive, check_within
+from hinflow.options import MaybeInt, MaybePath
 from hinflow.tracking.factory import TrackerName
 
 
 @dataclass
 class OnlineConfig:
     policy: Path = Path("runs/pretrain/policy.pt")  # pretrained (BC on demos) flow-conditioned policy
-    planner: Path | None = None  # default: the planner recorded in the policy checkpoint
-    demos: Path = Path("runs/data/place-sphere/demos")
-    out: Path = Path("runs/online")
-    env_steps: int = 10_000  # paper: 80k
+    planner: MaybePath = None  # default: the planner recorded in the policy checkpoint
+    demos: Path = Path("runs/data/place-sphere/demos")  # the demos, kept in the replay buffer for good
+    out: Path = Path("runs/online")  # new folder (or one to --resume): checkpoint, buffer/, policy.pt, logs
+    env_steps: int = 10_000  # env steps of the online phase (paper: 80k)
     utd: float = 0.5  # policy updates per env step (paper: 1)
-    batch_size: int = 32  # paper: 64
-    lr: float = 2e-4
+    batch_size: int = 32  # samples per update (paper: 64)
+    lr: float = 2e-4  # AdamW learning rate (constant)
     # Exponential moving average of the weights (decay per update; 0 = off). The averaged policy is the one that
     # acts online, is evaluated and is exported, so a single update's swing does not decide what is measured.
     # Not in the paper.
-    ema_decay: float = 0.0
+    ema_decay: float = 0.0  # per update; 0 = off
     weight_decay: float = 1e-4  # AdamW, as in pretraining
     grad_clip: float = 100.0  # max gradient norm, as in pretraining
     noise_std: float = 0.1  # Gaussian exploration noise on every action dimension (paper: 0.1)
     gripper_flip_prob: float = 0.0  # per step, flip the gripper command and hold it (extra gripper exploration)
     # Sticky gripper: after the noisy gripper command changes sign, hold it this many steps. None = the task's
     # default (TaskSpec.sticky_gripper: 5 on LIBERO, 0 on ManiSkill, as in the paper).
-    sticky_gripper: int | None = None
+    sticky_gripper: MaybeInt = None  # steps (default: the task's)
     gripper_hold: int = 10  # steps a flipped gripper command is held
     tracker: TrackerName = "gt"  # relabels rollouts: simulator ground truth, or a video tracker (lk, cotracker)
-    tracker_checkpoint: Path | None = None  # CoTracker3 checkpoint file for tracker="cotracker"
+    tracker_checkpoint: MaybePath = None  # CoTracker3 checkpoint file for tracker="cotracker"
     env_workers: int = 0  # >0: episodes run in worker processes while the learner updates (hinflow.algos.rollout_workers)
     seed_steps: int = 0  # env steps collected before the first update
     capacity: int = 80_000  # online steps kept (demos are extra and permanent)
     # Share of each batch drawn from the demos, the rest from the online episodes (not in the paper). 0 = uniform
     # over all steps, as in the paper, where the demos' share shrinks as online episodes arrive.
-    demo_fraction: float = 0.0
-    episode_steps: int | None = None  # default: the task's horizon (shorter only for tests and demos)
-    eval_every: int = 2500
-    eval_episodes: int = 10
+    demo_fraction: float = 0.0  # 0..1; 0 = uniform over all steps
+    episode_steps: MaybeInt = None  # default: the task's horizon (shorter only for tests and demos)
+    eval_every: int = 2500  # env steps between evaluations
+    eval_episodes: int = 10  # episodes per evaluation (env seeds 0, 1, ...: the same each time)
     checkpoint_every: int = 1  # episodes
-    seed: int = 0
+    seed: int = 0  # online episodes' env seeds, exploration noise, batches and augmentation
     threads: int = 0  # learner's torch threads; 0 = the cores free now, less one per env / eval worker
     device: Device = "auto"  # the learner's (and in-process acting's); env workers act on the CPU
     precision: Precision = "auto"  # bf16 autocast over fp32 weights; auto: bf16 only where measured faster
-    resume: bool = False
-    augment: AugmentConfig = field(default_factory=AugmentConfig)
-    progress: bool = True
+    resume: bool = False  # continue the run in --out from its last checkpoint
+    augment: AugmentConfig = field(default_factory=AugmentConfig)  # image and flow augmentation
+    progress: bool = True  # progress bar on stderr
 
     def __post_init__(self) -> None:
         check_at_least(self, 1, "env_steps", "batch_size", "eval_every", "eval_episodes", "checkpoint_every",
@@ -150,22 +151,9 @@ RESUME_MAY_DIFFER = {"env_steps", "eval_every", "eval_episodes", "checkpoint_eve
 
 def check_resume_settings(out: Path, cfg: OnlineConfig) -> None:
     """Refuse to resume a run with other data, models or learning settings than it was started with."""
-    from dataclasses import fields
+    from hinflow.resume import check_resume_config
 
-    from hinflow.runlog import config_differences, read_config
-
-    old = read_config(out)
-    if old is None:  # a run from before config.json was written
-        return
-
-    def norm(k, v):
-        return str(Path(v).resolve()) if k in ("policy", "planner", "demos", "tracker_checkpoint") and v else v
-
-    keys = [f.name for f in fields(cfg) if f.name not in RESUME_MAY_DIFFER]
-    diff = [f"{k} {was!r} (now {now!r})" for k, was, now in config_differences(old, cfg, keys, norm)]
-    if diff:
-        raise HinflowError(f"{out} was started with other settings: {'; '.join(diff)}. Resume with the same ones, or "
-                           f"choose another --out")
+    check_resume_config(out, cfg, RESUME_MAY_DIFFER, ("policy", "planner", "demos", "tracker_checkpoint"))
 
 
 def acting_weights(ck: dict) -> dict:
@@ -198,6 +186,7 @@ def online(cfg: OnlineConfig) -> dict:
     from hinflow.envs import make_env
     from hinflow.envs.rollout import run_episode
     from hinflow.eval.rollouts import build_actor, evaluate
+    from hinflow.resume import interrupted, stop_if_interrupted
     from hinflow.runlog import RunLogger, check_new_out, load_checkpoint, save_checkpoint, write_config
     from hinflow.tasks import get_task
     from hinflow.tracking import make_tracker
@@ -304,13 +293,20 @@ def online(cfg: OnlineConfig) -> dict:
         state["next_eval"] = state["env_steps"] + cfg.eval_every
 
     # -- the loop ---------------------------------------------------------------------------------
-    log = RunLogger(out)
-    precision = None
+    resumed_at = state["env_steps"] if cfg.resume else None
+    evaluated = {h["env_steps"] for h in state["history"]}
+    # an evaluation logged after the checkpoint at its step is redone on resume: its rows go with it
+    log = RunLogger(out, resume_step=resumed_at,
+                    drop=lambda step, tag: tag.startswith("eval/") and step == resumed_at and step not in evaluated)
+    saved = {"env_steps": state["env_steps"] if ckpt_path.exists() else None}
+    # decided once, on the first real batch; a resumed run keeps it unless told otherwise
+    precision = state.get("precision") if cfg.precision == "auto" else None
     timing = {"act_env_s": 0.0, "relabel_s": 0.0, "update_s": 0.0, "eval_s": 0.0}
     policy.train()
     bar = tqdm(total=cfg.env_steps, initial=state["env_steps"], desc="online", unit="step", disable=not cfg.progress)
     try:
         while state["env_steps"] < cfg.env_steps:
+            stop_if_interrupted()
             if state["env_steps"] >= state["next_eval"]:
                 t = time.perf_counter()
                 run_eval()
@@ -350,6 +346,7 @@ def online(cfg: OnlineConfig) -> dict:
                 if precision is None:  # decided on the first real batch (the buffer's RNG is left as it was)
                     precision = choose_precision(cfg.precision, device, policy, unaugmented_loss,
                                                  to_device(buffer.peek_batch(cfg.batch_size), device))
+                    state["precision"] = precision
                 loss = train_steps(policy, opt, None, buffer.batches(n, cfg.batch_size), cfg.augment, gen, cfg.grad_clip,
                                    ema=ema, device=device, precision=precision, step0=state["updates"],
                                    what="online")
@@ -363,6 +360,7 @@ def online(cfg: OnlineConfig) -> dict:
                          "rollout_success": float(ep.succeeded)}, state["env_steps"], "charts/")
             if state["episodes"] % cfg.checkpoint_every == 0:
                 save()
+                saved["env_steps"] = state["env_steps"]
         if workers is not None:  # its in-flight episodes are past the budget: free the core for the evaluation
             workers.close()
             workers = None
@@ -370,6 +368,11 @@ def online(cfg: OnlineConfig) -> dict:
             t = time.perf_counter()
             run_eval()
             timing["eval_s"] += time.perf_counter() - t
+    except KeyboardInterrupt:
+        bar.close()
+        log.close()
+        raise interrupted("online", f"env step {state['env_steps']} of {cfg.env_steps}",
+                          saved["env_steps"] is not None and f"env step {saved['env_steps']}", out) from None
     finally:  # also on errors: stop the workers and drop their in-flight episodes
         if workers is not None:
             workers.close()

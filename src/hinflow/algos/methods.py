@@ -2,8 +2,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 from hinflow.errors import HinflowError
+
+MethodName = Literal["hinflow", "atm-seg", "atm-grid", "bc", "online-vpt"]
+PretrainMethod = Literal["hinflow", "atm-seg", "atm-grid", "bc"]  # those that pretrain by BC on the demos
 
 
 @dataclass(frozen=True)
@@ -28,6 +32,9 @@ METHODS = {
         Method("online-vpt", False, "seg", "none", flow_len=16, frame_stack=2, pipeline="online-vpt"),
     ]
 }
+
+
+assert tuple(METHODS) == get_args(MethodName), "MethodName must list the registered methods"
 
 
 def get_method(name: str) -> Method:

@@ -13,48 +13,62 @@ import shutil
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
+import tyro
+
+from hinflow.algos.methods import MethodName
 from hinflow.compute import Device, Precision, threads_for
 from hinflow.errors import HinflowError, check_at_least, check_positive, check_within
+from hinflow.options import MaybeFloat, MaybeInt, MaybePath, TaskName
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.tracking.factory import TrackerName
 
 
 @dataclass
 class RunConfig:
-    task: str = "maniskill/place-sphere"
-    method: str = "hinflow"  # hinflow | atm-seg | atm-grid | bc | online-vpt
-    seed: int = 0
-    root: Path = Path("runs")
-    # "cpu" (= "default"): sized for a 2-core CPU within the hour; "paper": the paper's sizes and schedule (a GPU);
-    # "demo": a few-minute version; "tiny": for tests
+    task: TaskName = "maniskill/place-sphere"
+    method: MethodName = "hinflow"  # the method run (docs/usage.md)
+    seed: int = 0  # training seed of every stage (the data and the planner are shared by all seeds)
+    root: Path = Path("runs")  # data/, planner/ and runs/ of every task and method go here
+    # the budget: "cpu" (= "default") is sized for a 2-core CPU within the hour; "paper" has the paper's sizes and
+    # schedule (a GPU); "demo" is a few-minute version; "tiny" is for tests (docs/usage.md)
     preset: Literal["default", "cpu", "paper", "demo", "tiny"] = "default"
-    videos: int | None = None  # overrides of the preset's budget
-    demos: int | None = None
-    planner_steps: int | None = None
-    pretrain_steps: int | None = None
-    online_steps: int | None = None
-    utd: float | None = None
-    eval_episodes: int | None = None
-    online_eval_every: int | None = None
-    online_eval_episodes: int | None = None  # episodes of each evaluation during the online phase
+    # Overrides of the preset's budget; each one unset is the preset's.
+    videos: MaybeInt = None  # action-free videos collected for the planner (default: the preset's)
+    demos: MaybeInt = None  # action-labelled demos for the policy (default: the preset's)
+    planner_steps: MaybeInt = None  # planner updates (default: the preset's)
+    pretrain_steps: MaybeInt = None  # behaviour-cloning updates (default: the preset's)
+    online_steps: MaybeInt = None  # env steps of the online phase (default: the preset's)
+    utd: MaybeFloat = None  # online policy updates per env step (default: the preset's)
+    # episodes of the final evaluation, env seeds 0, 1, ... (default: the preset's)
+    eval_episodes: MaybeInt = None
+    # env steps between evaluations during the online phase (default: the preset's)
+    online_eval_every: MaybeInt = None
+    # episodes of each evaluation during the online phase (default: the preset's)
+    online_eval_episodes: MaybeInt = None
     # stages to redo although their outputs exist (the planner is shared by the task's runs; later stages of this
     # run are redone with it)
-    retrain: tuple[Literal["planner", "pretrain", "online"], ...] = ()
+    retrain: Annotated[tuple[Literal["planner", "pretrain", "online"], ...],
+                       tyro.conf.arg(help_behavior_hint=lambda d: "(default: none)")] = ()
     tracker: TrackerName = "gt"  # relabels online rollouts (the planner's videos are labelled in simulation)
-    tracker_checkpoint: Path | None = None
-    flow_len: int | None = None  # future flow steps the policy reads (default: the method's)
-    ema_decay: float | None = None  # HinFlow online: weight average that acts, is evaluated and exported
-    demo_fraction: float | None = None  # HinFlow online: share of each batch from the demos (0 = uniform)
-    env_workers: int | None = None  # HinFlow online: episodes stepped in worker processes while the learner updates
-    point_sets: int | None = None  # query-point draws stored per demo step (collect --point-sets); rollouts follow
+    tracker_checkpoint: MaybePath = None  # CoTracker3 checkpoint file for --tracker cotracker
+    flow_len: MaybeInt = None  # future flow steps the policy reads (default: the method's)
+    # HinFlow online: a weight average that acts, is evaluated and exported (default: the preset's)
+    ema_decay: MaybeFloat = None
+    # HinFlow online: share of each batch from the demos, 0 = uniform (default: the preset's)
+    demo_fraction: MaybeFloat = None
+    # HinFlow online: episodes stepped in worker processes while the learner updates (default: the preset's)
+    env_workers: MaybeInt = None
+    # query-point draws stored per demo step (collect --point-sets); rollouts follow (default: the preset's)
+    point_sets: MaybeInt = None
     eval_workers: int = 2  # processes for the final evaluation (one per core here)
     collect_workers: int = 2  # expert processes collecting a task's videos and demos (one per core here)
     tag: str = ""  # appended to the run folder name (sweeps over config fields)
     threads: int = 0  # torch threads of the learner; 0 = the cores free when the run starts
     device: Device = "auto"  # where every stage trains and acts in-process (auto: CUDA when present)
     precision: Precision = "auto"  # bf16 autocast over fp32 weights; auto: bf16 only where measured faster
+    progress: bool = True  # progress bars of every stage on stderr
     policy: PolicyConfig = field(default_factory=PolicyConfig)  # the CPU presets' policy ("paper": its own)
 
     def __post_init__(self) -> None:
@@ -139,6 +153,23 @@ def clear_stage(folder: Path, why: str = "an interrupted stage's remains") -> No
         shutil.rmtree(folder)
 
 
+def resume_or_clear(folder: Path, cfg, may_differ: set[str]):
+    """An interrupted stage's folder: continued from its checkpoint where it was started with this run's settings
+    (returns `cfg` with resume set), else cleared to start again (returns `cfg`)."""
+    from hinflow.resume import STATE_FILE, check_resume_config
+
+    if (folder / STATE_FILE).exists():
+        try:
+            check_resume_config(folder, cfg, may_differ)
+        except HinflowError:
+            clear_stage(folder, "an interrupted stage with other settings")
+            return cfg
+        print(f"[hinflow run] resuming {folder} from its checkpoint", flush=True)
+        return replace(cfg, resume=True)
+    clear_stage(folder)
+    return cfg
+
+
 def check_reuse(folder: Path, stage: str, new, keys: tuple[str, ...]) -> None:
     """A finished stage is reused only if its recorded config (config.json) asked for what this run asks for."""
     from hinflow.runlog import config_differences, read_config
@@ -171,6 +202,7 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     from hinflow.algos.methods import get_method
     from hinflow.data.collect import check_point_sets, check_task_variant, collect
     from hinflow.data.hdf5 import episode_files
+    from hinflow.planner.train import RESUME_MAY_DIFFER as PLANNER_MAY_DIFFER
     from hinflow.planner.train import TrainPlannerConfig, train_planner
     from hinflow.tasks import get_task
 
@@ -189,23 +221,25 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
                                f"another --root")
         if have < n:
             stage(f"collect {kind}", lambda kind=kind, n=n, have=have, sets=sets: collect(
-                spec.name, n, kind, data / kind, resume=have > 0, workers=cfg.collect_workers, point_sets=sets))
+                spec.name, n, kind, data / kind, resume=have > 0, workers=cfg.collect_workers, point_sets=sets,
+                progress=cfg.progress))
     planner = planner_dir / "planner.pt"
     pcfg = TrainPlannerConfig(data=(data / "videos",), out=planner_dir, steps=b["planner_steps"], threads=cfg.threads,
                               batch_size=b["planner_batch"], lr=b["planner_lr"], model=model_configs(cfg, b)[0],
-                              device=cfg.device, precision=cfg.precision)
+                              device=cfg.device, precision=cfg.precision, progress=cfg.progress)
     if "planner" in cfg.retrain:
         clear_stage(planner_dir, "--retrain planner")
     if planner.exists():
         check_planner_task(planner, spec.name)
         check_reuse(planner_dir, "planner", pcfg, ("steps", "batch_size", "lr", "model"))
     if get_method(cfg.method).use_flows and not planner.exists():
-        clear_stage(planner_dir)
+        pcfg = resume_or_clear(planner_dir, pcfg, PLANNER_MAY_DIFFER)
         stage("train planner", lambda: train_planner(pcfg))
     return data, planner
 
 
 def run(cfg: RunConfig) -> dict:
+    from hinflow.algos.bc import RESUME_MAY_DIFFER as PRETRAIN_MAY_DIFFER
     from hinflow.algos.bc import PretrainConfig, pretrain
     from hinflow.algos.hinflow import OnlineConfig, online
     from hinflow.algos.methods import get_method
@@ -247,7 +281,7 @@ def run(cfg: RunConfig) -> dict:
             idm_finetune_steps=b["pretrain_steps"] // 6, policy_steps=b["pretrain_steps"],
             policy_finetune_steps=b["pretrain_steps"] // 3, eval_episodes=b["online_eval_episodes"], seed=cfg.seed,
             threads=cfg.threads, policy=policy_cfg, batch_size=b["policy_batch"], device=cfg.device,
-            precision=cfg.precision)
+            precision=cfg.precision, progress=cfg.progress)
         if vpt_summary.exists():
             check_reuse(out / "online", "online", vcfg, ("max_videos", "env_steps", "iteration_steps", "idm_steps",
                                                          "policy_steps", "batch_size", "seed", "policy"))
@@ -262,14 +296,15 @@ def run(cfg: RunConfig) -> dict:
         prcfg = PretrainConfig(
             demos=data / "demos", method=method.name, planner=planner if method.use_flows else None,
             out=out / "pretrain", steps=b["pretrain_steps"], seed=cfg.seed, threads=cfg.threads, policy=policy_cfg,
-            flow_len=cfg.flow_len, batch_size=b["policy_batch"], device=cfg.device, precision=cfg.precision)
+            flow_len=cfg.flow_len, batch_size=b["policy_batch"], device=cfg.device, precision=cfg.precision,
+            progress=cfg.progress)
         if "pretrain" in cfg.retrain:
             clear_stage(out / "pretrain", "--retrain")
         if policy.exists():
             check_reuse(out / "pretrain", "pretrain", prcfg, ("method", "steps", "batch_size", "lr", "seed", "policy",
                                                              "flow_len", "frame_stack"))
         else:
-            clear_stage(out / "pretrain")
+            prcfg = resume_or_clear(out / "pretrain", prcfg, PRETRAIN_MAY_DIFFER)
             stage("pretrain", lambda: pretrain(prcfg))
         final_policy = policy
     if method.pipeline == "hinflow":
@@ -288,14 +323,15 @@ def run(cfg: RunConfig) -> dict:
                             tracker_checkpoint=cfg.tracker_checkpoint, env_workers=b["env_workers"],
                             ema_decay=b["ema_decay"], demo_fraction=b["demo_fraction"],
                             batch_size=b["policy_batch"], seed_steps=b["seed_steps"], device=cfg.device,
-                            precision=cfg.precision, resume=(out / "online" / "checkpoint.pt").exists())
+                            precision=cfg.precision, resume=(out / "online" / "checkpoint.pt").exists(),
+                            progress=cfg.progress)
         res = stage("online", lambda: online(ocfg))
         summary["online"] = {k: res[k] for k in ("success_start", "success_end", "env_steps", "updates", "history")}
         final_policy = out / "online" / "policy.pt"
     clear_stage(out / "eval", "the final evaluation is redone, on the same seeds")
     ev = stage("evaluate", lambda: evaluate(final_policy, planner if method.use_flows else None,
                                             b["eval_episodes"], 0, out / "eval", videos=2,
-                                            workers=cfg.eval_workers))
+                                            workers=cfg.eval_workers, progress=cfg.progress))
     summary["eval"] = ev
     summary["used"] = used_budget(data, planner if method.use_flows else None, out)
     summary["stage_s"] = times

@@ -12,27 +12,32 @@ import json
 import os
 from dataclasses import dataclass, fields, is_dataclass, replace
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
+import tyro
+
+from hinflow.algos.methods import MethodName
 from hinflow.algos.run import RunConfig
 from hinflow.compute import Device, Precision
 from hinflow.errors import HinflowError, check_at_least
+from hinflow.options import MaybeInt, TaskNames
 
 
 @dataclass
 class SweepConfig:
-    tasks: tuple[str, ...] = ("maniskill/place-sphere",)
-    methods: tuple[str, ...] = ("hinflow", "atm-seg", "bc")
-    seeds: tuple[int, ...] = (0, 1, 2)
+    tasks: TaskNames = ("maniskill/place-sphere",)
+    methods: tuple[MethodName, ...] = ("hinflow", "atm-seg", "bc")  # methods to run
+    seeds: tuple[int, ...] = (0, 1, 2)  # training seeds of each (task, method)
     grid: tuple[str, ...] = ()  # config fields of `hinflow run`, e.g. flow_len=4,8,12,16 or policy.dim=32,64
-    root: Path = Path("runs/sweep")
+    root: Path = Path("runs/sweep")  # as `hinflow run --root`; the report goes to <root>/report/
     preset: Literal["default", "cpu", "paper", "demo", "tiny"] = "default"  # as `hinflow run --preset`
     device: Device = "auto"  # every run's (auto: CUDA when present)
     precision: Precision = "auto"  # every run's: bf16 autocast over fp32 weights where measured faster
-    address: str | None = None  # an existing Ray cluster ("auto", "ray://host:10001"); default: start one here
-    workers: int | None = None  # runs at a time on a local instance (default: one per core)
-    threads_per_run: int | None = None  # torch threads per run (default: cores / workers; 1 if the machine is shared)
+    address: Annotated[str | None, tyro.conf.arg(metavar="STR", help_behavior_hint=lambda d: "")] = None  # an existing Ray cluster ("auto", "ray://host:10001"); default: start one here
+    workers: MaybeInt = None  # runs at a time on a local instance (default: one per core)
+    threads_per_run: MaybeInt = None  # torch threads per run (default: cores / workers; 1 if the machine is shared)
     report: bool = True  # write <root>/report/ at the end
+    progress: bool = True  # progress bars of the shared data and planner stages (each run logs without bars)
 
     def __post_init__(self) -> None:
         check_at_least(self, 1, "workers", "threads_per_run")
@@ -89,7 +94,7 @@ def sweep_configs(cfg: SweepConfig, threads: int) -> list[RunConfig]:
     for task, method, seed, point in itertools.product(cfg.tasks, cfg.methods, cfg.seeds, parse_grid(cfg.grid)):
         rc = RunConfig(task=task, method=method, seed=seed, root=cfg.root, preset=cfg.preset, threads=threads,
                        eval_workers=threads,  # runs already share the cores
-                       device=cfg.device, precision=cfg.precision,
+                       device=cfg.device, precision=cfg.precision, progress=False,
                        tag="_".join(f"{k.split('.')[-1]}={v}" for k, v in point.items()))
         for k, v in point.items():
             rc = set_field(rc, k, v)
@@ -132,7 +137,7 @@ def sweep(cfg: SweepConfig) -> dict:
     t0 = time.perf_counter()
     if todo:
         for rc in todo:  # data and planner are shared per task: made here, serially; later calls only check
-            prepare_task(replace(rc, threads=cores))
+            prepare_task(replace(rc, threads=cores, progress=cfg.progress))
         if cfg.address:
             ray.init(address=cfg.address, log_to_driver=False)
         else:

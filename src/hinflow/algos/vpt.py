@@ -23,36 +23,37 @@ from torch.utils.data import Dataset, default_collate
 from hinflow.compute import Device, Precision, cpu_state_dict, resolve_device, threads_for, to_device
 from hinflow.data.augment import AugmentConfig
 from hinflow.errors import check_at_least, check_positive
+from hinflow.options import MaybeInt
 from hinflow.policy.configuration import PolicyConfig
 
 
 @dataclass
 class OnlineVPTConfig:
-    demos: Path = Path("runs/data/place-sphere/demos")
-    videos: Path = Path("runs/data/place-sphere/videos")
-    out: Path = Path("runs/online-vpt")
-    max_videos: int | None = None
+    demos: Path = Path("runs/data/place-sphere/demos")  # action-labelled demos (train the IDM)
+    videos: Path = Path("runs/data/place-sphere/videos")  # action-free videos (pseudo-labelled by the IDM)
+    out: Path = Path("runs/online-vpt")  # new folder for the run
+    max_videos: MaybeInt = None  # use only the first N videos (default: all)
     env_steps: int = 10_000  # online budget, as HinFlow's
     iteration_steps: int = 2500  # env steps between IDM/policy refits (and evaluations)
     idm_steps: int = 2000  # IDM training on the demos
     idm_finetune_steps: int = 500  # per iteration
     policy_steps: int = 3000  # BC on demos + pseudo-labelled videos
     policy_finetune_steps: int = 1000  # per iteration
-    batch_size: int = 32
-    lr: float = 5e-4
-    finetune_lr: float = 2e-4
-    weight_decay: float = 1e-4
-    grad_clip: float = 100.0
+    batch_size: int = 32  # samples per update
+    lr: float = 5e-4  # AdamW learning rate of the first IDM and policy training
+    finetune_lr: float = 2e-4  # AdamW learning rate of each online iteration's fine-tuning
+    weight_decay: float = 1e-4  # AdamW
+    grad_clip: float = 100.0  # max gradient norm
     noise_std: float = 0.1  # exploration noise on the rollouts, as HinFlow's
-    episode_steps: int | None = None  # default: the task's horizon
-    eval_episodes: int = 10
-    seed: int = 0
+    episode_steps: MaybeInt = None  # default: the task's horizon
+    eval_episodes: int = 10  # episodes per evaluation (env seeds 0, 1, ...)
+    seed: int = 0  # weights, data order, exploration and online env seeds
     threads: int = 0  # torch threads; 0 = the cores free now (hinflow.compute.threads_for)
     device: Device = "auto"  # auto: CUDA when torch sees a GPU, else the CPU
     precision: Precision = "auto"  # bf16 autocast over fp32 weights; auto: bf16 only where measured faster
-    policy: PolicyConfig = field(default_factory=PolicyConfig)
-    augment: AugmentConfig = field(default_factory=AugmentConfig)
-    progress: bool = True
+    policy: PolicyConfig = field(default_factory=PolicyConfig)  # the policy network (the IDM shares its encoder design)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)  # image augmentation
+    progress: bool = True  # progress bars on stderr
 
     def __post_init__(self) -> None:
         check_at_least(self, 1, "env_steps", "iteration_steps", "idm_steps", "policy_steps", "batch_size",

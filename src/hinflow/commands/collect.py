@@ -6,25 +6,27 @@ from pathlib import Path
 from typing import Literal
 
 from hinflow.errors import check_at_least
+from hinflow.options import MaybeInt, TaskName
 
 
 @dataclass
 class Collect:
     """Collect action-free videos (planner data) or action-labelled demos (policy data) with a scripted expert."""
 
-    task: str = "maniskill/place-sphere"
-    episodes: int = 10
-    kind: Literal["videos", "demos"] = "videos"
-    out: Path = Path("runs/data/place-sphere/videos")
-    seed: int | None = None  # base env seed; default 1000000 for videos, 2000000 for demos (eval uses 0, 1, ...)
+    task: TaskName = "maniskill/place-sphere"
+    episodes: int = 10  # episodes to write (failed expert attempts are retried with fresh seeds)
+    kind: Literal["videos", "demos"] = "videos"  # videos: action-free (planner data); demos: with actions (policy data)
+    out: Path = Path("runs/data/place-sphere/videos")  # new dataset folder (or one to --resume)
+    seed: MaybeInt = None  # base env seed; default 1000000 for videos, 2000000 for demos (eval uses 0, 1, ...)
     resume: bool = False  # continue an interrupted collection in --out
-    image_size: int = 128
+    image_size: int = 128  # camera resolution in pixels (square); training resizes
     action_noise: float = 0.0  # Gaussian noise on the expert's translation actions (videos only, for diversity)
     keep_failures: bool = False  # also store episodes where the expert failed
     workers: int = 1  # expert processes, each with its own env (same seeds and order for any number)
     # Independent draws of query points stored per step; training picks one per sample (demos: more flows from
     # the same few episodes; the authors' code keeps 16)
     point_sets: int = 1
+    progress: bool = True  # progress bar on stderr
 
     def __post_init__(self) -> None:
         check_at_least(self, 1, "episodes", "workers", "point_sets")
@@ -34,6 +36,7 @@ class Collect:
         from hinflow.data.collect import collect
 
         m = collect(self.task, self.episodes, self.kind, self.out, self.seed, self.resume, self.image_size,
-                    self.action_noise, self.keep_failures, workers=self.workers, point_sets=self.point_sets)
+                    self.action_noise, self.keep_failures, progress=self.progress, workers=self.workers,
+                    point_sets=self.point_sets)
         print(f"{self.out}: {m['written']} {self.kind} episodes of {m['task']}; expert success "
               f"{m['successes']}/{m['attempts']} = {m['expert_success_rate']:.1%}")

@@ -6,14 +6,16 @@ from pathlib import Path
 
 import tyro
 
+from hinflow.options import MaybePath
+
 
 @dataclass
 class DatasetInfo:
     """Print episodes, steps and success rate of a dataset folder; draw the flows of a random episode."""
 
-    path: tyro.conf.Positional[Path]
-    out: Path | None = None  # PNG path; default runs/dataset-info/<folder>_<episode>.png (never inside the data)
-    seed: int = 0
+    path: tyro.conf.Positional[Path]  # a dataset folder (of episode files)
+    out: MaybePath = None  # PNG path; default runs/dataset-info/<folder>_<episode>.png (never inside the data)
+    seed: int = 0  # picks the episode drawn
 
     def run(self) -> None:
         import numpy as np

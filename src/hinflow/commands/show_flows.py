@@ -8,19 +8,21 @@ from typing import Literal
 import numpy as np
 
 from hinflow.errors import check_at_least
+from hinflow.options import MaybeInt, TaskName
 
 
 @dataclass
 class ShowFlows:
     """Render one episode with its tracked query points (tails of past positions; rings = occluded)."""
 
-    task: str = "maniskill/place-sphere"
-    out: Path = Path("runs/flows.mp4")
-    policy: Literal["expert", "random"] = "expert"
-    seed: int = 0
-    image_size: int = 128
+    task: TaskName = "maniskill/place-sphere"
+    out: Path = Path("runs/flows.mp4")  # the MP4; the PNG strip goes beside it
+    policy: Literal["expert", "random"] = "expert"  # who acts: the scripted expert or uniform random actions
+    seed: int = 0  # env seed of the episode
+    image_size: int = 128  # camera resolution in pixels (square)
     every: int = 16  # re-sample query points every this many steps
-    max_steps: int | None = None  # default: until the expert is done, or the task horizon
+    max_steps: MaybeInt = None  # default: until the expert is done, or the task horizon
+    progress: bool = True  # progress bar on stderr
 
     def __post_init__(self) -> None:
         check_at_least(self, 1, "every", "max_steps")
@@ -50,7 +52,8 @@ class ShowFlows:
                 return holder["expert"].act()
             return env.action_space.sample()
 
-        bar = tqdm(total=self.max_steps or spec.horizon, desc=f"{spec.name} episode", unit="step")
+        bar = tqdm(total=self.max_steps or spec.horizon, desc=f"{spec.name} episode", unit="step",
+                   disable=not self.progress)
 
         def stop(ep):
             bar.update(1)

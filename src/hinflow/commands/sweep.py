@@ -8,6 +8,7 @@ from typing import Annotated
 import tyro
 
 from hinflow.algos.sweep import SweepConfig
+from hinflow.options import MaybePath
 
 
 @dataclass
@@ -31,7 +32,7 @@ class Report:
     """Curves (mean ± std over seeds, aligned on env steps) and a final-success table from finished runs."""
 
     runs_dir: tyro.conf.Positional[Path]
-    out: Path | None = None  # default: <runs_dir>/../report
+    out: MaybePath = None  # default: <runs_dir>/../report
 
     def run(self) -> None:
         from hinflow.eval.report import report

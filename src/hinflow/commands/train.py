@@ -14,6 +14,7 @@ from hinflow.algos.run import RunConfig
 from hinflow.algos.vpt import OnlineVPTConfig
 from hinflow.compute import Device, Precision
 from hinflow.errors import check_at_least
+from hinflow.options import MaybePath
 from hinflow.planner.train import TrainPlannerConfig
 
 
@@ -45,15 +46,16 @@ class Pretrain:
 class Eval:
     """Roll a policy out over fixed seeds; writes episodes.csv, summary.json and MP4s with its flows."""
 
-    policy: Path
-    planner: Path | None = None  # default: the planner recorded in the policy checkpoint
-    episodes: int = 50
-    seed: int = 0
-    out: Path = Path("runs/eval")
-    videos: int = 2
+    policy: Path  # a policy checkpoint (pretrain's or online's policy.pt)
+    planner: MaybePath = None  # default: the planner recorded in the policy checkpoint
+    episodes: int = 50  # evaluation episodes, env seeds --seed, --seed + 1, ...
+    seed: int = 0  # first env seed
+    out: Path = Path("runs/eval")  # new folder for episodes.csv, summary.json and the videos
+    videos: int = 2  # episodes saved as MP4 with their flows drawn (the first ones)
     workers: int = 0  # >1: episodes spread over this many processes (one per core)
     device: Device = "cpu"  # where this process acts (auto|cpu|cuda); worker processes act on the CPU
     precision: Precision = "auto"  # of acting: auto = bf16 on a CUDA GPU with bf16, fp32 on the CPU
+    progress: bool = True  # progress bar on stderr
 
     def __post_init__(self) -> None:
         check_at_least(self, 1, "episodes")
@@ -63,7 +65,8 @@ class Eval:
         from hinflow.eval.rollouts import evaluate
 
         print(json.dumps(evaluate(self.policy, self.planner, self.episodes, self.seed, self.out, self.videos,
-                                  workers=self.workers, device=self.device, precision=self.precision), indent=2))
+                                  workers=self.workers, device=self.device, precision=self.precision,
+                                  progress=self.progress), indent=2))
 
 
 @dataclass

@@ -16,7 +16,7 @@ class AugmentConfig:
     aug_prob: float = 0.9  # chance that a sample is augmented (paper: 0.9)
     aug_shift: int = 8  # max random shift in pixels of a 128 px image (scaled to the actual size)
     aug_jitter: float = 0.3  # brightness, contrast and saturation factors drawn from [1 - j, 1 + j]
-    augment: bool = True
+    augment: bool = True  # --no-augment: train on the images and flows as they are
     # Gaussian noise (pixels of a 128 px image) on the future flow positions the policy trains on. Hindsight
     # flows are exact but the planner's are not; noise keeps the policy from trusting every pixel of a plan.
     # Not in the paper (0 = off); applied to every sample (not gated by aug_prob), off with augment=False.

@@ -17,6 +17,7 @@ import torch
 
 from hinflow.diagnose.output import check_out, write_result
 from hinflow.errors import HinflowError
+from hinflow.options import MaybePath
 
 KEYS = ("planner_vs_achieved_px", "zero_motion_px", "requested_px")
 
@@ -28,7 +29,7 @@ class FlowFollowingConfig:
     k: int = 8  # the future step compared (1..the planner's horizon)
     window: int = 10  # episodes averaged at the start and at the end of each run
     max_episodes: int = 20  # of an episode folder
-    out: Path | None = None  # JSON file to write (default: print only)
+    out: MaybePath = None  # JSON file to write (default: print only)
 
 
 def episode_following(ep, planner, k: int) -> dict:

@@ -18,6 +18,7 @@ import torch
 
 from hinflow.diagnose.output import check_out, write_result
 from hinflow.errors import HinflowError
+from hinflow.options import MaybePath
 
 VIEWS = ("third", "wrist")
 
@@ -25,11 +26,11 @@ VIEWS = ("third", "wrist")
 @dataclass
 class FlowGapConfig:
     policy: Path  # a policy.pt (pretrained or after the online phase)
-    planner: Path | None = None  # default: the planner recorded in the policy
+    planner: MaybePath = None  # default: the planner recorded in the policy
     demos: Path = Path("runs/data/place-sphere/demos")  # demo episodes (with actions) of the policy's task
     episodes: int = 3  # how many demos to replay
     skip: int = 0  # skip the first demos (e.g. those the policy trained on)
-    out: Path | None = None  # JSON file to write (default: print only)
+    out: MaybePath = None  # JSON file to write (default: print only)
 
 
 def episode_gap(env, actor, policy, ep) -> dict:

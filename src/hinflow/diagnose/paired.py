@@ -14,6 +14,7 @@ from pathlib import Path
 
 from hinflow.diagnose.output import check_out, write_result
 from hinflow.errors import HinflowError
+from hinflow.options import MaybePath
 
 
 @dataclass
@@ -21,7 +22,7 @@ class PairedConfig:
     before: tuple[Path, ...]  # `hinflow eval` output folders, one per training seed
     after: tuple[Path, ...]  # the same number, in the same order
     label: str = ""  # what was compared, stored in the JSON
-    out: Path | None = None  # JSON file to write (default: print only)
+    out: MaybePath = None  # JSON file to write (default: print only)
 
 
 def outcomes(eval_dir: Path) -> dict[int, int]:

@@ -22,19 +22,20 @@ import torch
 from hinflow.diagnose.output import check_out, write_result
 from hinflow.diagnose.stages import check_place_sphere, sphere_state
 from hinflow.errors import HinflowError
+from hinflow.options import MaybePath
 
 
 @dataclass
 class ReleaseProbeConfig:
     policies: tuple[Path, ...]  # the first one acts (unless expert); all are asked
     seeds: tuple[int, ...]  # evaluation seeds of the episodes
-    planner: Path | None = None  # default: the one recorded in the first policy
+    planner: MaybePath = None  # default: the one recorded in the first policy
     steps: tuple[int, ...] = ()  # steps t at which to ask
     expert: bool = False  # the scripted expert acts instead of the first policy
     over_bin: int = 0  # ask at this many evenly spaced steps of each episode holding the sphere over the bin
     around_grasp: tuple[int, ...] = ()  # with expert: also ask at these offsets from the step it closes the gripper
     around_release: tuple[int, ...] = ()  # with expert: also ask at these offsets from the step it opens the gripper
-    out: Path | None = None  # JSON file to write (default: print only)
+    out: MaybePath = None  # JSON file to write (default: print only)
 
 
 HORIZON = 16

@@ -13,12 +13,13 @@ import numpy as np
 
 from hinflow.diagnose.output import check_out, write_result
 from hinflow.errors import HinflowError
+from hinflow.options import MaybePath
 
 
 @dataclass
 class RolloutStatsConfig:
     runs: tuple[Path, ...]  # online run folders (holding buffer/), or their parents (holding online/buffer/)
-    out: Path | None = None  # JSON file to write (default: print only)
+    out: MaybePath = None  # JSON file to write (default: print only)
 
 
 def rollout_files(run: Path) -> list[Path]:

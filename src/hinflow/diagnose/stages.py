@@ -15,6 +15,7 @@ import numpy as np
 
 from hinflow.diagnose.output import check_out, write_result
 from hinflow.errors import HinflowError
+from hinflow.options import MaybePath
 
 STAGES = ("not reached", "reached, not lifted", "lifted, not over the bin", "over the bin, not placed", "success")
 
@@ -22,11 +23,11 @@ STAGES = ("not reached", "reached, not lifted", "lifted, not over the bin", "ove
 @dataclass
 class StagesConfig:
     policies: tuple[Path, ...]  # PlaceSphere policy.pt files (either variant)
-    planner: Path | None = None  # default: the one recorded in each policy
+    planner: MaybePath = None  # default: the one recorded in each policy
     episodes: int = 20  # evaluation episodes per policy
     seed: int = 0  # first evaluation seed
     trace: bool = False  # record each episode's sphere, TCP and fingers every 10 steps
-    out: Path | None = None  # JSON file to write (default: print only)
+    out: MaybePath = None  # JSON file to write (default: print only)
 
 
 def sphere_state(obs, body_names) -> dict:

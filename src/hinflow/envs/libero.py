@@ -147,6 +147,12 @@ class LiberoEnv(gym.Env):
         # noise also sets the controller's first goal, so seed it even when an init state overrides the scene.
         np.random.seed(seed % 2**32)
         self._env.reset()
+        # robosuite's grippers ramp their command (`current_action`) and only a hard reset (6-12 s) clears it: left
+        # as the last episode ended, the settling steps open the gripper by a different amount, and an episode
+        # would depend on the one before it in this env
+        for robot in self._env.env.robots:
+            if getattr(robot, "has_gripper", False):
+                robot.gripper.current_action = np.zeros_like(robot.gripper.current_action)
         if 0 <= seed < min(NUM_INIT_STATES, len(self._init_states)):
             self._env.set_init_state(self._init_states[seed])
         for _ in range(SETTLE_STEPS):

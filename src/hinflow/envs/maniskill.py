@@ -100,6 +100,11 @@ class ManiSkillEnv(gym.Env):
             robot_uids="panda_wristcam",
             sensor_configs=sensor_configs(spec, self.image_size),
             max_episode_steps=spec.horizon,
+            # Rebuild the scene at every reset: PhysX keeps solver state across a plain reset that no state
+            # setter clears, and episodes then depend on the ones run before them in the same env (a PullCubeTool
+            # expert episode failed first and succeeded after 19 others). Costs ~0.23 s per reset; see
+            # docs/reliability.md.
+            reconfiguration_freq=1,
             **({"layout": spec.layout} if spec.env_id in VARIANTS else {}),
         )
         self.u = self._env.unwrapped
@@ -182,6 +187,10 @@ class ManiSkillEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options=None):
         super().reset(seed=seed)
         raw, info = self._env.reset(seed=seed, options=options)
+        names = self.body_names
+        self._index_bodies()  # the rebuilt scene has new body objects (the same names at the same ids)
+        if self.body_names != names:
+            raise RuntimeError(f"{self.spec_.name}: the rebuilt scene numbers its bodies differently")
         if self.spec_.hide_camera_body and self._hide_camera_body():  # only after a reconfigure rebuilt it
             raw = self.u.get_obs()
         if self.spec_.init_gripper_yaw:

@@ -21,21 +21,21 @@ from hinflow.layers import transformer
 
 @dataclass
 class PlannerConfig:
-    image_size: int = 64
-    patch_size: int = 16
+    image_size: int = 64  # input pixels (square); frames are resized
+    patch_size: int = 16  # pixels per image patch token (image_size / patch_size squared tokens)
     horizon: int = 16  # future positions predicted per point
     track_patch: int = 16  # future steps per track token (paper/ATM: 4)
-    num_points: int = 32
-    dim: int = 128
-    depth: int = 4
-    heads: int = 4
-    mlp_ratio: float = 4.0
-    dropout: float = 0.0
-    num_tasks: int = 8
-    num_views: int = 2
-    mask_ratio: float = 0.5
-    lambda_track: float = 10.0
-    lambda_image: float = 1.0
+    num_points: int = 32  # query points per view and sample
+    dim: int = 128  # transformer width
+    depth: int = 4  # transformer layers
+    heads: int = 4  # attention heads
+    mlp_ratio: float = 4.0  # MLP hidden width / dim
+    dropout: float = 0.0  # in attention and MLPs (paper: 0.2)
+    num_tasks: int = 8  # task-embedding rows (at least the registered tasks)
+    num_views: int = 2  # camera-embedding rows
+    mask_ratio: float = 0.5  # share of image patches masked for the reconstruction loss (ATM)
+    lambda_track: float = 10.0  # weight of the track loss
+    lambda_image: float = 1.0  # weight of the masked-image reconstruction loss
     invisible_weight: float = 0.1  # ATM weights the loss of occluded positions by 0.1
 
     @classmethod

@@ -15,33 +15,36 @@ from hinflow.compute import (Device, Precision, autocast, choose_precision, cpu_
 from hinflow.data.augment import AugmentConfig, augment
 from hinflow.errors import check_at_least, check_positive, check_within
 from hinflow.guards import check_loss
+from hinflow.options import MaybeInt
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
 
 
 @dataclass
 class TrainPlannerConfig:
     data: tuple[Path, ...] = (Path("runs/data/place-sphere/videos"),)  # folders of video episodes
-    out: Path = Path("runs/planner")
-    steps: int = 12_000  # 4,000 beat the reference predictors but steered PlaceSphere to 0 %; see README
-    batch_size: int = 32
-    lr: float = 5e-4
-    weight_decay: float = 1e-4
-    warmup: int = 100
-    grad_clip: float = 10.0
+    out: Path = Path("runs/planner")  # new folder for planner.pt, planner_eval.json, config.json, logs
+    steps: int = 12_000  # updates (4,000 beat the reference predictors but steered PlaceSphere to 0 %)
+    batch_size: int = 32  # samples per update
+    lr: float = 5e-4  # AdamW peak learning rate (linear warm-up, then cosine to 0)
+    weight_decay: float = 1e-4  # AdamW
+    warmup: int = 100  # updates of linear learning-rate warm-up
+    grad_clip: float = 10.0  # max gradient norm
     val_fraction: float = 0.1  # episodes held out for the accuracy table
-    max_episodes: int | None = None
-    log_every: int = 50
-    seed: int = 0
+    max_episodes: MaybeInt = None  # use only the first N episodes (default: all)
+    log_every: int = 50  # updates between logged losses
+    checkpoint_every: int = 1000  # updates between training-state checkpoints (what --resume continues from)
+    resume: bool = False  # continue the stage in --out from its last checkpoint, to the same weights
+    seed: int = 0  # weights, the held-out split, data order and augmentation
     threads: int = 0  # torch threads; 0 = the cores free now (hinflow.compute.threads_for)
     device: Device = "auto"  # auto: CUDA when torch sees a GPU, else the CPU
     precision: Precision = "auto"  # bf16 autocast over fp32 weights; auto: bf16 only where measured faster
     loader_workers: int = 0  # processes preparing batches ahead of the learner (for a GPU learner)
-    model: PlannerConfig = field(default_factory=PlannerConfig)
-    augment: AugmentConfig = field(default_factory=AugmentConfig)
-    progress: bool = True
+    model: PlannerConfig = field(default_factory=PlannerConfig)  # the track transformer
+    augment: AugmentConfig = field(default_factory=AugmentConfig)  # image augmentation (tracks move along)
+    progress: bool = True  # progress bar on stderr
 
     def __post_init__(self) -> None:
-        check_at_least(self, 1, "steps", "batch_size", "log_every", "max_episodes")
+        check_at_least(self, 1, "steps", "batch_size", "log_every", "checkpoint_every", "max_episodes")
         check_at_least(self, 0, "warmup", "threads", "loader_workers", "weight_decay")
         check_positive(self, "lr", "grad_clip")
         check_within(self, "val_fraction", 0, 1, high_open=True)
@@ -70,18 +73,25 @@ def load_planner(path) -> TrackTransformer:
     return model.eval()
 
 
+# What a resumed planner training may change: where and how fast it computes, how often it logs and checkpoints.
+RESUME_MAY_DIFFER = {"threads", "device", "precision", "loader_workers", "progress", "resume", "log_every",
+                     "checkpoint_every"}
+
+
 def train_planner(cfg: TrainPlannerConfig) -> dict:
-    from torch.utils.data import DataLoader, RandomSampler
+    from torch.utils.data import DataLoader
     from tqdm import tqdm
 
     from hinflow.data.datasets import PlannerDataset, load_episodes
     from hinflow.data.hdf5 import episode_files, open_episode
     from hinflow.errors import HinflowError
     from hinflow.planner.evaluate import evaluate_planner
-    from hinflow.runlog import RunLogger, check_new_out, save_checkpoint, write_config
+    from hinflow.resume import (STATE_FILE, check_precision, interrupted, open_stage, rng_state, sample_order,
+                                set_rng_state, stop_if_interrupted)
+    from hinflow.runlog import RunLogger, save_checkpoint, write_config
     from hinflow.tasks import TASKS
 
-    check_new_out(cfg.out, "planner")
+    resumed = open_stage(cfg.out, cfg, "planner", "planner.pt", "planner-state", RESUME_MAY_DIFFER, ("data",))
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(threads_for(1, cfg.threads))
     device = resolve_device(cfg.device)
@@ -106,40 +116,65 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: min(1.0, (s + 1) / cfg.warmup) * 0.5 * (1 + np.cos(np.pi * min(s, cfg.steps) / cfg.steps)))
     train_ds = PlannerDataset(train_eps)
-    loader = DataLoader(train_ds, batch_size=cfg.batch_size, drop_last=True,
-                        sampler=RandomSampler(train_ds, replacement=True, num_samples=cfg.steps * cfg.batch_size,
-                                              generator=torch.Generator().manual_seed(cfg.seed)),
-                        **loader_options(device, cfg.loader_workers))
-    write_config(cfg.out, cfg)
-    log = RunLogger(cfg.out)  # the folder was checked to be new before any work
+    step0 = resumed["step"] if resumed else 0
+    order = sample_order(len(train_ds), cfg.steps, cfg.batch_size, cfg.seed)[step0 * cfg.batch_size:]
+    loader = DataLoader(train_ds, batch_size=cfg.batch_size, drop_last=True, sampler=order,
+                        generator=torch.Generator().manual_seed(cfg.seed), **loader_options(device, cfg.loader_workers))
     gen = torch.Generator().manual_seed(cfg.seed + 1)
-    model.train()
     batches = iter(loader)
     first = to_device(next(batches), device)
-    precision = choose_precision(cfg.precision, device, model, lambda m, b: m.loss(_augmented(b, cfg, gen=None))[0],
-                                 first)
+    if resumed:
+        model.load_state_dict(resumed["state_dict"])
+        opt.load_state_dict(resumed["optimizer"])
+        sched.load_state_dict(resumed["scheduler"])
+        set_rng_state(resumed["rng"], gen)
+        precision = check_precision(cfg.precision, resumed["precision"])
+    else:
+        precision = choose_precision(cfg.precision, device, model,
+                                     lambda m, b: m.loss(_augmented(b, cfg, gen=None))[0], first)
+    write_config(cfg.out, cfg)
+    log = RunLogger(cfg.out, resume_step=step0 if cfg.resume else None)  # the folder was checked before any work
+    model.train()
     t0 = time.perf_counter()
-    bar = tqdm(itertools.chain([first], batches), total=cfg.steps, desc=f"train planner ({device.type}, {precision})",
-               unit="step", disable=not cfg.progress)
-    for step, batch in enumerate(bar, start=1):
-        batch = _augmented(to_device(batch, device), cfg, gen)
-        with autocast(device, precision):
-            loss, info = model.loss(batch)
-        check_loss(loss, step, "train-planner")
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-        opt.step()
-        sched.step()
-        if step % cfg.log_every == 0 or step == cfg.steps:
-            log.scalars({"total": loss.item(), "track": info["track"], "image": info["image"]}, step, "losses/")
-            log.scalars({"lr": sched.get_last_lr()[0], "updates_per_s": step / (time.perf_counter() - t0)}, step, "charts/")
-            bar.set_postfix(track_px=f"{np.sqrt(info['track']) * 128:.2f}")
+    bar = tqdm(itertools.chain([first], batches), total=cfg.steps, initial=step0,
+               desc=f"train planner ({device.type}, {precision})", unit="step", disable=not cfg.progress)
+    saved, step = (step0 if resumed else None), step0
+    try:
+        for step, batch in enumerate(bar, start=step0 + 1):
+            stop_if_interrupted()
+            batch = _augmented(to_device(batch, device), cfg, gen)
+            with autocast(device, precision):
+                loss, info = model.loss(batch)
+            check_loss(loss, step, "train-planner")
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+            opt.step()
+            sched.step()
+            if step % cfg.log_every == 0 or step == cfg.steps:
+                log.scalars({"total": loss.item(), "track": info["track"], "image": info["image"]}, step, "losses/")
+                log.scalars({"lr": sched.get_last_lr()[0],
+                             "updates_per_s": (step - step0) / (time.perf_counter() - t0)}, step, "charts/")
+                bar.set_postfix(track_px=f"{np.sqrt(info['track']) * 128:.2f}")
+            if step % cfg.checkpoint_every == 0 and step < cfg.steps:
+                save_checkpoint(cfg.out / STATE_FILE, {
+                    "kind": "planner-state", "step": step, "state_dict": cpu_state_dict(model),
+                    "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "rng": rng_state(gen),
+                    "precision": precision})
+                saved = step
+    except KeyboardInterrupt:
+        bar.close()
+        log.close()
+        raise interrupted("train-planner", f"update {step + 1} of {cfg.steps}", saved and f"update {saved}",
+                          cfg.out) from None
+    bar.close()
     train_s = time.perf_counter() - t0
     ckpt = save_checkpoint(cfg.out / "planner.pt", {"kind": "planner", "config": asdict(model_cfg),
                                                     "state_dict": cpu_state_dict(model), "step": cfg.steps,
                                                     "tasks": sorted({ep.task for ep in train_eps + val_eps})})
-    result = {"train_s": train_s, "s_per_update": train_s / cfg.steps, "steps": cfg.steps,
+    (cfg.out / STATE_FILE).unlink(missing_ok=True)  # the finished planner supersedes the training state
+    result = {"train_s": train_s, "s_per_update": train_s / max(cfg.steps - step0, 1), "steps": cfg.steps,
+              "resumed_at": step0 if cfg.resume else None,
               "device": device.type, "precision": precision, "threads": torch.get_num_threads(),
               "train_episodes": len(train_files), "val_episodes": len(val_files), "checkpoint": str(ckpt)}
     if val_eps:

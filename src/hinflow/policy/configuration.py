@@ -9,8 +9,8 @@ import tyro
 
 @dataclass
 class PolicyConfig:
-    image_size: int = 64
-    views: int = 2
+    image_size: int = 64  # input pixels (square); frames are resized
+    views: int = 2  # cameras: third-person and wrist
     frame_stack: tyro.conf.Suppress[int] = 2  # set by the method (see hinflow.algos.methods)
     proprio_dim: tyro.conf.Suppress[int] = 8  # read from the demos by pretrain (ManiSkill 8, LIBERO 9)
     action_dim: tyro.conf.Suppress[int] = 4  # read from the demos (translation + allowed rotations + gripper)
@@ -25,13 +25,13 @@ class PolicyConfig:
     flow_disp_scale: float = 10.0  # displacements in image-width units are ~0.01-0.1; scale them to ~0.1-1
     encoder: str = "conv"  # "conv": strided-conv stem (CPU); "patch": ViT patch embedding (paper)
     patch_size: int = 16  # for encoder="patch"
-    conv_channels: int = 32
-    dim: int = 64
-    spatial_depth: int = 2
-    temporal_depth: int = 1
-    heads: int = 4
-    head_hidden: int = 256
-    dropout: float = 0.0
+    conv_channels: int = 32  # width of the image stem
+    dim: int = 64  # transformer width
+    spatial_depth: int = 2  # layers mixing one step's image, flow and proprio tokens
+    temporal_depth: int = 1  # layers mixing the frame stack's steps
+    heads: int = 4  # attention heads
+    head_hidden: int = 256  # hidden width of the action head
+    dropout: float = 0.0  # in attention and MLPs
     ensemble_m: float = 0.01  # temporal ensemble weights exp(-m * i), i = 0 for the oldest prediction
 
     @classmethod
