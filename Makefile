@@ -7,7 +7,7 @@ export HINFLOW_CACHE ?= $(CURDIR)/.cache/hinflow
 # TMPDIR, which may be a small tmpfs: keep it on the project's disk, and keep no second copy of them in pip's cache.
 PIP    := mkdir -p .cache/tmp && TMPDIR=$(CURDIR)/.cache/tmp $(PY) -m pip
 
-.PHONY: setup libero demo test test-slow bench clean
+.PHONY: setup libero demo test test-fast bench clean
 
 setup: $(STAMP)
 
@@ -36,10 +36,11 @@ demo: setup
 	@echo "What to run next: 'hinflow run --task maniskill/place-sphere' (the CPU default: about 45 min on 2 cores, 68 % after pretraining), or read docs/index.md."
 
 test: setup libero
-	$(PY) -m pytest -q -m "not slow" tests
+	$(PY) -m pytest -q tests
 
-test-slow: setup
-	$(PY) -m pytest -q -m slow tests
+# The unit tier: no simulator, under 2 minutes.
+test-fast: setup
+	$(PY) -m pytest -q -m unit tests
 
 bench: setup
 	$(PY) benchmarks/env_throughput.py

@@ -43,7 +43,7 @@ def main() -> None:
                                         out=Path(d) / "run", env_steps=args.env_steps, utd=args.utd, eval_every=10**9,
                                         eval_episodes=1, threads=args.threads, env_workers=n, progress=False))
                 runs[n] = (s, time.perf_counter() - t0)
-    from hinflow.algos.bc import load_policy
+    from hinflow.policy.checkpoint import load_policy
 
     task = load_policy(args.policy)[1]["task"]
     raw = json.loads((RESULTS / "env_throughput.json").read_text())["per_task"].get(task, {}).get("raw_steps_per_s")

@@ -5,6 +5,39 @@ import pytest
 
 os.environ.setdefault("HINFLOW_CACHE", os.path.join(os.path.dirname(__file__), "..", ".cache", "hinflow"))
 
+# Tiers, applied from the fixtures a test uses (and its own marks): `unit` needs no simulator, `sim` builds
+# ManiSkill or LIBERO envs, `e2e` runs whole commands end to end (also `sim`), `libero` needs `make libero`.
+# `make test` runs every tier; `make test-fast` runs `unit`.
+SIM_FIXTURES = {"place_sphere_env", "expert_episode", "tiny_pipeline", "tiny_run_root", "libero_butter_env",
+                "libero_butter_episode"}
+LIBERO_FIXTURES = {"libero_butter_env", "libero_butter_episode"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        names = set(item.fixturenames)
+        if names & LIBERO_FIXTURES and not item.get_closest_marker("libero"):
+            item.add_marker(pytest.mark.libero)
+        needs_sim = names & SIM_FIXTURES or any(item.get_closest_marker(m) for m in ("libero", "e2e"))
+        if needs_sim and not item.get_closest_marker("sim"):
+            item.add_marker(pytest.mark.sim)
+        if not any(item.get_closest_marker(m) for m in ("sim", "e2e", "libero")):
+            item.add_marker(pytest.mark.unit)
+
+
+@pytest.fixture(autouse=True)
+def _unit_tests_build_no_env(request, monkeypatch):
+    """A test in the `unit` tier that builds an env is in the wrong tier: it fails, naming the mark it needs."""
+    if request.node.get_closest_marker("unit"):
+        def refuse(*args, **kwargs):
+            raise RuntimeError("a unit-tier test built a simulator env: mark it @pytest.mark.sim")
+
+        import hinflow.envs
+        import hinflow.envs.factory
+
+        monkeypatch.setattr(hinflow.envs.factory, "make_env", refuse)
+        monkeypatch.setattr(hinflow.envs, "make_env", refuse)
+
 
 @pytest.fixture(scope="session")
 def place_sphere_env():
@@ -54,6 +87,32 @@ def tiny_pipeline(tmp_path_factory):
     pretrain(PretrainConfig(demos=demos, out=root / "policy", steps=5, batch_size=8, policy=policy_cfg,
                             planner=root / "planner" / "planner.pt", progress=False, threads=1))
     return {"root": root, "demos": demos, "planner": root / "planner" / "planner.pt", "policy": root / "policy" / "policy.pt"}
+
+
+@pytest.fixture(scope="session")
+def tiny_run_root(tmp_path_factory):
+    """A root made by `hinflow run --preset tiny --method atm-seg` on PlaceSphere, once per pytest run: every stage
+    from an empty folder through the CLI (2 videos and 2 demos collected, a planner trained, ATM (seg) pretrained
+    and evaluated). End-to-end tests copy it (`copy_root`) instead of collecting and training their own."""
+    import json
+    import subprocess
+    import sys
+
+    root = tmp_path_factory.mktemp("tiny_root")
+    r = subprocess.run([sys.executable, "-m", "hinflow.cli", "run", "--task", "maniskill/place-sphere", "--method",
+                        "atm-seg", "--preset", "tiny", "--root", str(root), "--threads", "1", "--no-progress"],
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    summary = json.loads((root / "runs" / "place-sphere" / "atm-seg_seed0" / "summary.json").read_text())
+    assert set(summary["stage_s"]) == {"collect videos", "collect demos", "train planner", "pretrain", "evaluate"}
+    return root
+
+
+def copy_root(root, dest):
+    import shutil
+
+    shutil.copytree(root, dest, dirs_exist_ok=True)
+    return dest
 
 
 @pytest.fixture(scope="session")

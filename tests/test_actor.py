@@ -1,7 +1,7 @@
 import numpy as np
 import torch
 
-from hinflow.algos.actor import FlowActor
+from hinflow.agent import HinFlowAgent, with_exploration
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.policy.modeling import FlowPolicy
 from hinflow.tracking.samplers import GridSampler
@@ -12,7 +12,8 @@ def _actor(**kw):
     cfg = PolicyConfig(image_size=32, use_flows=False, dim=32, spatial_depth=1, temporal_depth=1, heads=2,
                        head_hidden=32, conv_channels=8)
     samplers = {"third": GridSampler(64), "wrist": GridSampler(64)}
-    return FlowActor(FlowPolicy(cfg), None, samplers, 0, np.random.default_rng(0), env_image_size=64, **kw)
+    return with_exploration(HinFlowAgent(FlowPolicy(cfg), None, samplers, 0, np.random.default_rng(0), env_image_size=64),
+                            **kw)
 
 
 def _obs(rng):

@@ -170,7 +170,7 @@ def test_sigkill_then_resume_restores_checkpoint_state(tiny_pipeline, tmp_path):
     for k, v in ck["policy"].items():
         torch.testing.assert_close(after["policy"][k], v, rtol=0, atol=0)
     # the run leaves its weights as an ordinary policy checkpoint for `hinflow eval`
-    from hinflow.algos.bc import load_policy
+    from hinflow.policy.checkpoint import load_policy
 
     exported, _ = load_policy(out / "policy.pt")
     for k, v in exported.state_dict().items():
@@ -180,7 +180,7 @@ def test_sigkill_then_resume_restores_checkpoint_state(tiny_pipeline, tmp_path):
 @pytest.mark.sim
 def test_weight_average_acts_is_exported_and_resumes(tiny_pipeline, tmp_path):
     """With --ema-decay the averaged weights are what the run saves as its policy, and resuming keeps them."""
-    from hinflow.algos.bc import load_policy
+    from hinflow.policy.checkpoint import load_policy
     from hinflow.algos.hinflow import acting_weights, online
 
     out = tmp_path / "run"

@@ -100,7 +100,7 @@ def test_displacement_flow_encoding_keeps_start_and_scales_motion():
 def test_checkpoint_without_flow_encoding_loads_as_positions(tmp_path):
     from dataclasses import asdict
 
-    from hinflow.algos.bc import load_policy
+    from hinflow.policy.checkpoint import load_policy
     from hinflow.runlog import save_checkpoint
 
     cfg = asdict(_tiny())

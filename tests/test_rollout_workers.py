@@ -16,7 +16,7 @@ def _local_episode(env, actor, policy, state_dict, k, max_steps):
 
 @pytest.mark.sim
 def test_worker_episodes_match_local_rollouts_with_one_episode_lag(tiny_pipeline):
-    from hinflow.algos.bc import load_policy
+    from hinflow.policy.checkpoint import load_policy
     from hinflow.algos.hinflow import online_seed
     from hinflow.algos.rollout_workers import RolloutWorkers
     from hinflow.envs import make_env

@@ -6,10 +6,12 @@ import sys
 import pytest
 import torch
 
-pytestmark = pytest.mark.sim
+from conftest import copy_root
 
-TINY = ["--videos", "3", "--demos", "2", "--planner-steps", "5", "--pretrain-steps", "5", "--online-steps", "150",
-        "--online-eval-every", "1000", "--online-eval-episodes", "1", "--eval-episodes", "1", "--threads", "1", "--point-sets", "2",
+pytestmark = [pytest.mark.sim, pytest.mark.e2e]
+
+# the tiny preset's data and planner (the shared root's), a longer online phase
+TINY = ["--preset", "tiny", "--online-steps", "150", "--online-eval-every", "1000", "--threads", "1",
         "--demo-fraction", "0.5"]
 
 
@@ -26,21 +28,30 @@ def run_tiny(root, method: str) -> tuple:
     return run_dir, json.loads((run_dir / "summary.json").read_text())
 
 
-def test_run_hinflow_end_to_end_then_reuse_for_bc_and_online_vpt(tmp_path):
+def test_run_hinflow_end_to_end_then_reuse_for_bc_and_online_vpt(tmp_path, place_sphere_env, tiny_run_root):
+    from test_agent import assert_acts_like_its_evaluation, observations
+
+    copy_root(tiny_run_root, tmp_path)  # its data and planner (the fixture checks the stages that made them)
     run_dir, s = run_tiny(tmp_path, "hinflow")
-    assert set(s["stage_s"]) == {"collect videos", "collect demos", "train planner", "pretrain", "online", "evaluate"}
+    assert set(s["stage_s"]) == {"pretrain", "online", "evaluate"}
     assert s["online"]["env_steps"] == 150 and s["eval"]["episodes"] == 1
     for f in ("online/success_curve.png", "online/eval.csv", "online/metrics.csv", "eval/episodes.csv",
               "eval/rollout_seed0.mp4", "pretrain/policy.pt", "online/policy.pt"):
         assert (run_dir / f).exists(), f
+    # the run's deployable agent: the online policy and the planner, loaded in a fresh process with no training code
+    assert s["agent"] == str(run_dir / "agent")
+    size = json.loads((run_dir / "agent" / "config.json").read_text())["env_image_size"]
+    (tmp_path / "acting").mkdir()
+    assert_acts_like_its_evaluation(run_dir / "agent", run_dir / "online" / "policy.pt", place_sphere_env,
+                                    observations(place_sphere_env, size), tmp_path / "acting")
     online_ck = torch.load(run_dir / "online" / "checkpoint.pt", weights_only=False)
     assert s["budget"]["demo_fraction"] == 0.5 and online_ck["config"]["demo_fraction"] == 0.5  # the override arrives
     # BC reuses the collected data and needs no planner; nothing is collected twice
     _, s = run_tiny(tmp_path, "bc")
     assert set(s["stage_s"]) == {"pretrain", "evaluate"}
-    # demos labelled with 2 query-point sets are not silently reused by a run that wants another count
-    r = _run(tmp_path, "bc", "--point-sets", "1", "--seed", "1")
-    assert r.returncode == 2 and "holds demos with 2 query-point sets per step, not 1" in r.stderr
+    # demos labelled with 1 query-point set are not silently reused by a run that wants another count
+    r = _run(tmp_path, "bc", "--point-sets", "2", "--seed", "1")
+    assert r.returncode == 2 and "query-point sets per step, not 2" in r.stderr, r.stderr
     assert not (tmp_path / "runs" / "place-sphere" / "bc_seed1").exists()
     # Online VPT on the same data: its own pretraining and online phase, no planner
     run_dir, s = run_tiny(tmp_path, "online-vpt")

@@ -31,8 +31,14 @@ def test_curves_with_different_eval_schedules_align_on_env_steps():
     assert np.allclose(y, [[0, 0.5, 1.0], [0, 0.5, 0.5]])
 
 
-@pytest.mark.sim
-def test_two_by_two_sweep_on_local_ray_then_skips_finished_runs(tmp_path):
+@pytest.mark.e2e
+def test_two_by_two_sweep_on_local_ray_then_skips_finished_runs(tmp_path, tiny_run_root):
+    from conftest import copy_root
+
+    import shutil
+
+    copy_root(tiny_run_root, tmp_path)  # the tiny preset's data and planner
+    shutil.rmtree(tmp_path / "runs")  # but not its run: the sweep makes its own
     cfg = SweepConfig(methods=("bc", "atm-seg"), seeds=(0, 1), root=tmp_path, preset="tiny", workers=2)
     s = sweep(cfg)
     assert [r["status"] for r in s["runs"]] == ["done"] * 4, s["failed"]

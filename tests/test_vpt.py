@@ -61,7 +61,7 @@ def test_tiny_online_vpt_run(tiny_pipeline, tmp_path):
     assert len(s["idm_loss"]) == 3 and len(s["policy_loss"]) == 3
     assert (out / "policy.pt").exists() and (out / "success_curve.png").exists()
     assert json.loads((out / "summary.json").read_text())["videos"] == 2
-    from hinflow.algos.bc import load_policy
+    from hinflow.policy.checkpoint import load_policy
 
     policy, ck = load_policy(out / "policy.pt")
     assert ck["method"] == "online-vpt" and not policy.cfg.use_flows

@@ -10,6 +10,7 @@ from hinflow.errors import HinflowError
 from hinflow.commands.collect import Collect
 from hinflow.commands.dataset_info import DatasetInfo
 from hinflow.commands.diagnose import Diagnose
+from hinflow.commands.export_agent import ExportAgent
 from hinflow.commands.import_videos import ImportVideos
 from hinflow.commands.show_flows import ShowFlows
 from hinflow.commands.sweep import Report, Sweep
@@ -19,7 +20,7 @@ from hinflow.commands.train import Eval, Online, OnlineVPT, Pretrain, Run, Train
 COMMANDS = {
     "collect": Collect, "import-videos": ImportVideos, "dataset-info": DatasetInfo, "show-flows": ShowFlows,
     "train-planner": TrainPlanner, "pretrain": Pretrain, "online": Online, "online-vpt": OnlineVPT, "eval": Eval, "run": Run,
-    "sweep": Sweep, "report": Report, "diagnose": Diagnose,
+    "export-agent": ExportAgent, "sweep": Sweep, "report": Report, "diagnose": Diagnose,
 }
 
 

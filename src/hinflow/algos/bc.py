@@ -7,12 +7,12 @@ from __future__ import annotations
 
 import itertools
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import torch
 
-from hinflow.algos.methods import PretrainMethod, get_method
+from hinflow.methods import PretrainMethod, get_method
 from hinflow.compute import (Device, Precision, autocast, choose_precision, cpu_state_dict, loader_options, resolve_device,
                              threads_for, to_device)
 from hinflow.data.augment import AugmentConfig, augment, flow_noise
@@ -69,16 +69,6 @@ def fit_to_data(pcfg: PolicyConfig, demos) -> PolicyConfig:
     third = ep.views["third"]
     return replace(pcfg, points_per_view=third.tracks.shape[2] // third.point_sets, proprio_dim=ep.proprio.shape[-1],
                    action_dim=ep.actions.shape[-1] if ep.actions is not None else pcfg.action_dim)
-
-
-def load_policy(path) -> tuple[FlowPolicy, dict]:
-    from hinflow.runlog import load_checkpoint
-
-    ckpt = load_checkpoint(path, "policy")
-    # Checkpoints older than PolicyConfig.flow_encoding read raw positions.
-    policy = FlowPolicy(PolicyConfig(**{"flow_encoding": "positions", **ckpt["config"]}))
-    policy.load_state_dict(ckpt["state_dict"])
-    return policy.eval(), ckpt
 
 
 def augment_policy_batch(batch: dict, cfg: AugmentConfig, gen: torch.Generator) -> dict:
@@ -146,7 +136,8 @@ def pretrain(cfg: PretrainConfig) -> dict:
     from hinflow.algos.planner_flows import with_planner_flows
     from hinflow.data.datasets import PolicyDataset, load_episodes
     from hinflow.errors import HinflowError
-    from hinflow.planner.train import load_planner
+    from hinflow.planner.checkpoint import load_planner
+    from hinflow.policy.checkpoint import policy_record
     from hinflow.resume import (STATE_FILE, check_precision, interrupted, open_stage, rng_state, sample_order,
                                 set_rng_state)
     from hinflow.runlog import RunLogger, save_checkpoint, write_config
@@ -213,10 +204,9 @@ def pretrain(cfg: PretrainConfig) -> dict:
         raise interrupted("pretrain", f"update {saved['now'] + 1} of {cfg.steps}",
                           saved["step"] and f"update {saved['step']}", cfg.out) from None
     wall = time.perf_counter() - t0
-    ckpt = save_checkpoint(cfg.out / "policy.pt", {
-        "kind": "policy", "method": method.name, "config": asdict(pcfg), "state_dict": cpu_state_dict(policy),
-        "task": demos[0].task, "task_id": demos[0].task_id, "env_image_size": demos[0].recorded_image_size,
-        "planner": str(cfg.planner) if cfg.planner else None, "demos": len(demos), "steps": cfg.steps})
+    ckpt = save_checkpoint(cfg.out / "policy.pt", policy_record(
+        pcfg, policy.state_dict(), method.name, demos[0].task, demos[0].task_id, demos[0].recorded_image_size,
+        cfg.planner, demos[0].body_names, demos=len(demos), steps=cfg.steps))
     (cfg.out / STATE_FILE).unlink(missing_ok=True)  # the finished policy supersedes the training state
     log.close()
     done = cfg.steps - step0

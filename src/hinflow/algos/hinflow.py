@@ -166,18 +166,19 @@ def acting_weights(ck: dict) -> dict:
 
 def export_policy(online_ckpt: Path, dest: Path) -> Path:
     """Write an online checkpoint's current weights as an ordinary policy checkpoint (for `hinflow eval`)."""
+    from hinflow.policy.checkpoint import policy_record
     from hinflow.runlog import load_checkpoint, save_checkpoint
 
     ck = load_checkpoint(online_ckpt, "online")
-    return save_checkpoint(dest, {"kind": "policy", "method": ck["method"], "config": ck["policy_config"],
-                                  "state_dict": acting_weights(ck), "task": ck["task"], "task_id": ck["task_id"],
-                                  "env_image_size": ck["env_image_size"], "planner": ck["planner"]})
+    return save_checkpoint(dest, policy_record(ck["policy_config"], acting_weights(ck), ck["method"], ck["task"],
+                                               ck["task_id"], ck["env_image_size"], ck["planner"], ck.get("body_names")))
 
 
 def online(cfg: OnlineConfig) -> dict:
     from tqdm import tqdm
 
-    from hinflow.algos.bc import load_policy, train_steps, unaugmented_loss
+    from hinflow.algos.bc import train_steps, unaugmented_loss
+    from hinflow.policy.checkpoint import load_policy
     from hinflow.compute import choose_precision, cpu_state_dict, resolve_device, threads_for, to_device
     from hinflow.data.collect import check_task_variant
     from hinflow.data.datasets import load_episodes
@@ -280,6 +281,7 @@ def online(cfg: OnlineConfig) -> dict:
                                     "state": state, "rng": _rng_state(rng, gen), "buffer_rng": buffer.rng.bit_generator.state,
                                     "policy_config": asdict(pcfg), "method": pre["method"], "task": spec.name,
                                     "task_id": pre["task_id"], "env_image_size": pre["env_image_size"],
+                                    "body_names": pre.get("body_names"),
                                     "planner": str(cfg.planner or pre.get("planner")), "config": json.loads(json.dumps(asdict(cfg), default=str))})
 
     def run_eval():

@@ -6,7 +6,7 @@ import copy
 import numpy as np
 import torch
 
-from hinflow.algos.actor import resize
+from hinflow.agent.agent import resize
 from hinflow.data.datasets import VIEW_ORDER
 from hinflow.tracking.samplers import GridSampler
 

@@ -17,7 +17,7 @@ from typing import Annotated, Literal
 
 import tyro
 
-from hinflow.algos.methods import MethodName
+from hinflow.methods import MethodName
 from hinflow.compute import Device, Precision, threads_for
 from hinflow.errors import HinflowError, check_at_least, check_positive, check_within
 from hinflow.options import MaybeFloat, MaybeInt, MaybePath, TaskName
@@ -199,7 +199,7 @@ def used_budget(data: Path, planner: Path | None, out: Path) -> dict:
 def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     """The data and planner a task's runs share: collect videos + demos if missing, train the planner if missing
     (sweeps call this once per task before starting runs in parallel). Returns (data folder, planner path)."""
-    from hinflow.algos.methods import get_method
+    from hinflow.methods import get_method
     from hinflow.data.collect import check_point_sets, check_task_variant, collect
     from hinflow.data.hdf5 import episode_files
     from hinflow.planner.train import RESUME_MAY_DIFFER as PLANNER_MAY_DIFFER
@@ -239,10 +239,11 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
 
 
 def run(cfg: RunConfig) -> dict:
+    from hinflow.agent import HinFlowAgent
     from hinflow.algos.bc import RESUME_MAY_DIFFER as PRETRAIN_MAY_DIFFER
     from hinflow.algos.bc import PretrainConfig, pretrain
     from hinflow.algos.hinflow import OnlineConfig, online
-    from hinflow.algos.methods import get_method
+    from hinflow.methods import get_method
     from hinflow.algos.vpt import OnlineVPTConfig, online_vpt
     from hinflow.eval.rollouts import evaluate
     from hinflow.runlog import read_config
@@ -333,6 +334,9 @@ def run(cfg: RunConfig) -> dict:
                                             b["eval_episodes"], 0, out / "eval", videos=2,
                                             workers=cfg.eval_workers, progress=cfg.progress))
     summary["eval"] = ev
+    clear_stage(out / "agent", "the agent is saved again from the final policy")
+    summary["agent"] = str(HinFlowAgent.from_checkpoint(final_policy, planner if method.use_flows else None)
+                           .save_pretrained(out / "agent"))
     summary["used"] = used_budget(data, planner if method.use_flows else None, out)
     summary["stage_s"] = times
     summary["wall_s"] = sum(times.values())

@@ -16,7 +16,7 @@ from typing import Annotated, Literal
 
 import tyro
 
-from hinflow.algos.methods import MethodName
+from hinflow.methods import MethodName
 from hinflow.algos.run import RunConfig
 from hinflow.compute import Device, Precision
 from hinflow.errors import HinflowError, check_at_least

@@ -130,8 +130,10 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
 
     from hinflow.algos.bc import fit_to_data, policy_config_for
     from hinflow.algos.hinflow import EVAL_SEED0, ONLINE_SEED0, record_eval
-    from hinflow.algos.actor import FlowActor, make_query_samplers
-    from hinflow.algos.methods import get_method
+    from hinflow.agent import HinFlowAgent, with_exploration
+    from hinflow.policy.checkpoint import policy_record
+    from hinflow.agent.agent import make_query_samplers
+    from hinflow.methods import get_method
     from hinflow.data.datasets import PolicyDataset, load_episodes
     from hinflow.envs import make_env
     from hinflow.envs.rollout import run_episode
@@ -190,8 +192,9 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
     env = make_env(spec.name, image_size=demos[0].recorded_image_size or 128)
     samplers = make_query_samplers(get_method("bc"), spec, env.body_names, env.image_size)
 
-    def actor(noise: float, seed: int) -> FlowActor:
-        return FlowActor(policy, None, samplers, demos[0].task_id, np.random.default_rng(seed), noise, env.image_size)
+    def actor(noise: float, seed: int):
+        agent = HinFlowAgent(policy, None, samplers, demos[0].task_id, np.random.default_rng(seed), env.image_size)
+        return with_exploration(agent, noise)
 
     def run_eval() -> None:
         t = time.perf_counter()
@@ -227,9 +230,8 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
         bar.set_postfix(success=state["history"][-1]["success_rate"])
     bar.close()
     env.close()
-    save_checkpoint(out / "policy.pt", {
-        "kind": "policy", "method": "online-vpt", "config": asdict(pcfg), "state_dict": cpu_state_dict(policy),
-        "task": spec.name, "task_id": demos[0].task_id, "env_image_size": env.image_size, "planner": None})
+    save_checkpoint(out / "policy.pt", policy_record(pcfg, policy.state_dict(), "online-vpt", spec.name,
+                                                     demos[0].task_id, env.image_size, None, env.body_names))
     save_checkpoint(out / "idm.pt", {"kind": "idm", "config": asdict(idm.cfg), "state_dict": cpu_state_dict(idm)})
     log.close()
     hist = state["history"]

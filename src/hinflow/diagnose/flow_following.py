@@ -33,7 +33,7 @@ class FlowFollowingConfig:
 
 
 def episode_following(ep, planner, k: int) -> dict:
-    from hinflow.algos.actor import resize  # the actor's own resizing, so the planner sees what it saw acting
+    from hinflow.agent.agent import resize  # the actor's own resizing, so the planner sees what it saw acting
 
     out = {}
     for v, view in enumerate(("third", "wrist")):
@@ -68,7 +68,7 @@ def episode_list(run: Path, max_episodes: int) -> list[Path]:
 
 def flow_following(cfg: FlowFollowingConfig) -> dict:
     from hinflow.data.hdf5 import read_episode
-    from hinflow.planner.train import load_planner
+    from hinflow.planner.checkpoint import load_planner
 
     if not cfg.runs:
         raise HinflowError("give at least one run or episode folder")

@@ -75,7 +75,7 @@ def episode_gap(env, actor, policy, ep) -> dict:
 
 
 def flow_gap(cfg: FlowGapConfig) -> dict:
-    from hinflow.algos.bc import load_policy
+    from hinflow.policy.checkpoint import load_policy
     from hinflow.data.hdf5 import episode_files, read_episode
     from hinflow.envs import make_env
     from hinflow.eval.rollouts import build_actor

@@ -178,7 +178,7 @@ def opens_summary(rows: list[dict]) -> dict:
 
 
 def release_probe(cfg: ReleaseProbeConfig) -> dict:
-    from hinflow.algos.bc import load_policy
+    from hinflow.policy.checkpoint import load_policy
     from hinflow.envs import make_env
     from hinflow.eval.rollouts import build_actor
 

@@ -64,7 +64,7 @@ def check_place_sphere(path: Path, task: str) -> None:
 
 
 def stages(cfg: StagesConfig) -> dict:
-    from hinflow.algos.bc import load_policy
+    from hinflow.policy.checkpoint import load_policy
     from hinflow.envs import make_env
     from hinflow.eval.rollouts import evaluate
 

@@ -3,7 +3,10 @@
 Why: rendering on CPU (lavapipe) is triangle-bound. The stock robot carries a 425k-triangle RealSense mesh and
 135k triangles of links, which caps both-camera rendering at ~2 steps/s. This module writes a copy of the robot
 URDF whose *visual* meshes are decimated (the camera becomes a box of its collision size); kinematics,
-collision shapes and the camera mount are untouched, so physics and trajectories are identical.
+collision shapes and the camera mount are untouched. The simulation is close to the stock robot's but not
+bit-identical: over full scripted episodes the TCP stays within 0.04 mm of the stock path on PlaceSphere and
+PokeCube, and up to 7.2 mm on PullCubeTool once the tool's contacts amplify the difference, with the same
+outcomes (scripts/sim_reproducibility.py, docs/reliability.md).
 
 The build is deterministic and takes a few seconds; it runs once per machine into the cache directory
 (`$HINFLOW_CACHE`, default `~/.cache/hinflow`). `python -m hinflow.envs.light_panda` builds it explicitly.
@@ -77,7 +80,7 @@ def build(out_dir: Path | None = None, keep: float = KEEP_FRACTION) -> Path:
         (tmp / "visual").mkdir(parents=True)
         for glb in sorted((src_dir / "franka_description" / "meshes" / "visual").glob("*.glb")):
             _decimate_glb(glb, tmp / "visual" / glb.name, keep)
-        # Collision meshes are linked, not copied: physics must be bit-identical to the stock robot.
+        # Collision meshes are linked, not copied: the collision geometry is the stock robot's file for file.
         os.symlink(src_dir / "franka_description" / "meshes" / "collision", tmp / "collision")
         urdf = (src_dir / "panda_v3.urdf").read_text()
         urdf = urdf.replace("franka_description/meshes/visual/", "visual/")

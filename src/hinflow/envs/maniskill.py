@@ -102,7 +102,7 @@ class ManiSkillEnv(gym.Env):
             max_episode_steps=spec.horizon,
             # Rebuild the scene at every reset: PhysX keeps solver state across a plain reset that no state
             # setter clears, and episodes then depend on the ones run before them in the same env (a PullCubeTool
-            # expert episode failed first and succeeded after 19 others). Costs ~0.23 s per reset; see
+            # expert episode failed first and succeeded after 19 others). Costs ~0.25-0.4 s per reset; see
             # docs/reliability.md.
             reconfiguration_freq=1,
             **({"layout": spec.layout} if spec.env_id in VARIANTS else {}),

@@ -11,16 +11,17 @@ from pathlib import Path
 
 import numpy as np
 
-from hinflow.algos.actor import FlowActor, make_query_samplers
-from hinflow.algos.bc import load_policy
-from hinflow.algos.methods import get_method
+from hinflow.agent import HinFlowAgent, with_exploration
+from hinflow.policy.checkpoint import load_policy
+from hinflow.methods import get_method
 
 
 def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, policy=None, ckpt=None,
                 gripper_flip_prob: float = 0.0, gripper_hold: int = 10, sticky_gripper: int = 0,
-                device=None) -> FlowActor:
-    """`device`: where the policy (if loaded here) and the planner act; None = the CPU."""
-    from hinflow.planner.train import load_planner
+                device=None):
+    """The agent of a policy checkpoint (and its planner) in `env`'s scene, exploring where asked.
+    `device`: where the policy (if loaded here) and the planner act; None = the CPU."""
+    from hinflow.planner.checkpoint import load_planner
 
     if policy is None:
         policy, ckpt = load_policy(policy_path)
@@ -33,13 +34,11 @@ def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, pol
 
             raise HinflowError(f"method {method.name} acts on planner flows: pass --planner PATH")
         planner = load_planner(planner_path)
-        if device is not None:
-            planner.to(device)
+    agent = HinFlowAgent.build(policy, planner, method.name, env.spec_.name, env.body_names, env.image_size,
+                               ckpt["task_id"], rng)
     if device is not None:
-        policy.to(device)
-    samplers = make_query_samplers(method, env.spec_, env.body_names, env.image_size)
-    return FlowActor(policy, planner, samplers, ckpt["task_id"], rng, noise_std, env.image_size,
-                     gripper_flip_prob, gripper_hold, sticky_gripper)
+        agent.to(device)
+    return with_exploration(agent, noise_std, gripper_flip_prob, gripper_hold, sticky_gripper)
 
 
 def flow_frames(observations, flows, scale: int = 4) -> list[np.ndarray]:
@@ -155,7 +154,7 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
     video_seeds = set(seeds[:videos])
     own_env = False
     if workers > 1 and env is None and actor is None and on_episode is None:
-        from hinflow.planner.train import load_planner
+        from hinflow.planner.checkpoint import load_planner
 
         load_policy(policy_path)  # a bad checkpoint stops here with its one-line error, not inside a worker
         if planner_path is not None:

@@ -64,15 +64,6 @@ def split_episodes(files: list, val_fraction: float, seed: int):
     return [files[i] for i in sorted(order[n_val:])], [files[i] for i in sorted(order[:n_val])]
 
 
-def load_planner(path) -> TrackTransformer:
-    from hinflow.runlog import load_checkpoint
-
-    ckpt = load_checkpoint(path, "planner")
-    model = TrackTransformer(PlannerConfig(**ckpt["config"]))
-    model.load_state_dict(ckpt["state_dict"])
-    return model.eval()
-
-
 # What a resumed planner training may change: where and how fast it computes, how often it logs and checkpoints.
 RESUME_MAY_DIFFER = {"threads", "device", "precision", "loader_workers", "progress", "resume", "log_every",
                      "checkpoint_every"}

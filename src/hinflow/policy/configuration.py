@@ -11,7 +11,7 @@ import tyro
 class PolicyConfig:
     image_size: int = 64  # input pixels (square); frames are resized
     views: int = 2  # cameras: third-person and wrist
-    frame_stack: tyro.conf.Suppress[int] = 2  # set by the method (see hinflow.algos.methods)
+    frame_stack: tyro.conf.Suppress[int] = 2  # set by the method (see hinflow.methods)
     proprio_dim: tyro.conf.Suppress[int] = 8  # read from the demos by pretrain (ManiSkill 8, LIBERO 9)
     action_dim: tyro.conf.Suppress[int] = 4  # read from the demos (translation + allowed rotations + gripper)
     chunk: int = 5  # action chunk (paper: 5)
