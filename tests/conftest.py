@@ -91,20 +91,23 @@ def tiny_pipeline(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def tiny_run_root(tmp_path_factory):
-    """A root made by `hinflow run --preset tiny --method atm-seg` on PlaceSphere, once per pytest run: every stage
-    from an empty folder through the CLI (2 videos and 2 demos collected, a planner trained, ATM (seg) pretrained
-    and evaluated). End-to-end tests copy it (`copy_root`) instead of collecting and training their own."""
+    """A root made by `hinflow run --preset tiny --method hinflow` on PlaceSphere, once per pytest run: every stage
+    from an empty folder through the CLI (2 videos and 2 demos collected, a planner trained, the policy pretrained,
+    40 online steps, an evaluation, the agent saved). End-to-end tests copy it (`copy_root`) instead of collecting
+    and training their own."""
     import json
     import subprocess
     import sys
 
     root = tmp_path_factory.mktemp("tiny_root")
     r = subprocess.run([sys.executable, "-m", "hinflow.cli", "run", "--task", "maniskill/place-sphere", "--method",
-                        "atm-seg", "--preset", "tiny", "--root", str(root), "--threads", "1", "--no-progress"],
+                        "hinflow", "--preset", "tiny", "--root", str(root), "--threads", "1", "--no-progress"],
                        capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
-    summary = json.loads((root / "runs" / "place-sphere" / "atm-seg_seed0" / "summary.json").read_text())
-    assert set(summary["stage_s"]) == {"collect videos", "collect demos", "train planner", "pretrain", "evaluate"}
+    summary = json.loads((root / "runs" / "place-sphere" / "hinflow_seed0" / "summary.json").read_text())
+    assert set(summary["stage_s"]) == {"collect videos", "collect demos", "train planner", "pretrain", "online",
+                                       "evaluate"}
+    assert (root / "runs" / "place-sphere" / "hinflow_seed0" / "agent" / "model.safetensors").exists()
     return root
 
 

@@ -156,14 +156,11 @@ def _help(argv: list[str]) -> str:
 @pytest.mark.e2e
 def test_readme_quickstart_runs_at_tiny_size(tmp_path, tiny_run_root):
     """The README's Python snippet, then its CLI quickstart at tiny size in the same folder (the sweep line is
-    only parsed, above: it would repeat the runs nine times). The tiny preset's data and planner come from the
-    shared root, whose fixture ran every stage from an empty folder."""
-    import shutil
-
+    only parsed, above: it would repeat the runs nine times). It starts from the shared root, whose fixture ran
+    the same tiny HinFlow run through every stage from an empty folder: the snippet reuses it."""
     from conftest import copy_root
 
     copy_root(tiny_run_root, tmp_path / "runs")
-    shutil.rmtree(tmp_path / "runs" / "runs")  # the quickstart's atm-seg run is its own
     text = (ROOT / "README.md").read_text()
     snippet = re.search(r"```python\n(.*?)```", text, re.S).group(1)
     assert 'preset="tiny"' in snippet

@@ -140,3 +140,21 @@ def test_online_interrupted_then_resumed_matches_an_uninterrupted_run(tiny_pipel
     assert a["state"]["updates"] == b["state"]["updates"] == 100
     _assert_same(a["policy"], b["policy"])
     assert [h["success_rate"] for h in a["state"]["history"]] == [h["success_rate"] for h in b["state"]["history"]]
+
+
+def test_a_root_moved_as_a_whole_resumes_but_other_data_is_refused(tmp_path):
+    """Paths are compared as seen from the stage's folder: data, models and stage folders moved together keep
+    them; a stage pointed at another data folder does not."""
+    from hinflow.algos.bc import RESUME_MAY_DIFFER, PretrainConfig
+    from hinflow.resume import check_resume_config
+    from hinflow.runlog import write_config
+
+    old = PretrainConfig(demos=tmp_path / "a" / "data" / "demos", out=tmp_path / "a" / "runs" / "pre")
+    write_config(old.out, old)
+    moved = tmp_path / "b"
+    (tmp_path / "a").rename(moved)
+    check_resume_config(moved / "runs" / "pre", replace(old, demos=moved / "data" / "demos", out=moved / "runs" / "pre"),
+                        RESUME_MAY_DIFFER, ("demos", "planner"))
+    with pytest.raises(HinflowError, match="other settings: demos"):
+        check_resume_config(moved / "runs" / "pre", replace(old, demos=moved / "data" / "other", out=moved / "runs" / "pre"),
+                            RESUME_MAY_DIFFER, ("demos", "planner"))

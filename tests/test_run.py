@@ -12,7 +12,7 @@ pytestmark = [pytest.mark.sim, pytest.mark.e2e]
 
 # the tiny preset's data and planner (the shared root's), a longer online phase
 TINY = ["--preset", "tiny", "--online-steps", "150", "--online-eval-every", "1000", "--threads", "1",
-        "--demo-fraction", "0.5"]
+        "--demo-fraction", "0.5", "--seed", "1"]  # seed 0 is the shared root's own run
 
 
 def _run(root, method: str, *extra) -> subprocess.CompletedProcess:
@@ -24,7 +24,7 @@ def run_tiny(root, method: str) -> tuple:
     """`hinflow run` on the tiny budget; returns the run folder and its summary."""
     r = _run(root, method)
     assert r.returncode == 0, r.stderr[-3000:]
-    run_dir = root / "runs" / "place-sphere" / f"{method}_seed0"
+    run_dir = root / "runs" / "place-sphere" / f"{method}_seed1"
     return run_dir, json.loads((run_dir / "summary.json").read_text())
 
 
@@ -50,9 +50,9 @@ def test_run_hinflow_end_to_end_then_reuse_for_bc_and_online_vpt(tmp_path, place
     _, s = run_tiny(tmp_path, "bc")
     assert set(s["stage_s"]) == {"pretrain", "evaluate"}
     # demos labelled with 1 query-point set are not silently reused by a run that wants another count
-    r = _run(tmp_path, "bc", "--point-sets", "2", "--seed", "1")
+    r = _run(tmp_path, "bc", "--point-sets", "2", "--seed", "2")
     assert r.returncode == 2 and "query-point sets per step, not 2" in r.stderr, r.stderr
-    assert not (tmp_path / "runs" / "place-sphere" / "bc_seed1").exists()
+    assert not (tmp_path / "runs" / "place-sphere" / "bc_seed2").exists()
     # Online VPT on the same data: its own pretraining and online phase, no planner
     run_dir, s = run_tiny(tmp_path, "online-vpt")
     assert set(s["stage_s"]) == {"online-vpt", "evaluate"}

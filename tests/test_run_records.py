@@ -82,3 +82,47 @@ def test_collect_resume_refuses_another_resolution(tmp_path):
     collect("maniskill/place-sphere", 1, "demos", out, image_size=64, progress=False)
     with pytest.raises(HinflowError, match=r"holds 64 px episodes \(episode_00000\.h5\); resume it with --image-size 64"):
         collect("maniskill/place-sphere", 2, "demos", out, resume=True, image_size=96, progress=False)
+
+
+def test_run_resumes_an_interrupted_pretraining_to_the_weights_of_an_uninterrupted_one(tiny_pipeline, tmp_path,
+                                                                                        monkeypatch):
+    import torch
+
+    import hinflow.resume
+    from hinflow.algos.run import run
+    from hinflow.resume import Interrupted
+
+    calls = {"n": 0}
+    real = hinflow.resume.stop_if_interrupted
+
+    def ctrl_c_at_update_8():
+        calls["n"] += 1
+        if calls["n"] == 8:
+            raise KeyboardInterrupt
+        real()
+
+    cfg = _cfg(_root(tiny_pipeline, tmp_path), pretrain_steps=12)
+    pre = cfg.root / "runs" / "place-sphere" / "bc_seed0" / "pretrain"
+    monkeypatch.setattr(hinflow.resume, "stop_if_interrupted", ctrl_c_at_update_8)  # Ctrl-C during update 8
+    with pytest.raises(Interrupted, match="update 8 of 12"):
+        run(cfg)
+    monkeypatch.setattr(hinflow.resume, "stop_if_interrupted", real)
+    assert torch.load(pre / "checkpoint.pt", weights_only=False)["step"] == 5  # the tiny preset saves every 5
+    run(cfg)  # the same run again: it continues the stage from update 5
+    resumed = torch.load(pre / "policy.pt", weights_only=False)["state_dict"]
+    straight = _cfg(_root(tiny_pipeline, tmp_path / "b"), pretrain_steps=12)
+    run(straight)
+    for k, v in torch.load(straight.root / "runs" / "place-sphere" / "bc_seed0" / "pretrain" / "policy.pt",
+                           weights_only=False)["state_dict"].items():
+        torch.testing.assert_close(resumed[k], v, rtol=0, atol=0)
+
+
+def test_stages_log_their_resolved_config_to_tensorboard(tiny_pipeline):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    for stage, key in (("planner", "data"), ("policy", "demos")):
+        acc = EventAccumulator(str(tiny_pipeline["root"] / stage / "tb"))
+        acc.Reload()
+        assert "config/text_summary" in acc.Tags()["tensors"], stage
+        text = acc.Tensors("config/text_summary")[0].tensor_proto.string_val[0].decode()
+        assert f'"{key}"' in text and '"steps": 5' in text

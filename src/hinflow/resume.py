@@ -8,6 +8,7 @@ stage skips the batches already used without loading them.
 """
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from dataclasses import fields
@@ -74,25 +75,38 @@ def set_rng_state(state: dict, gen: torch.Generator | None = None) -> None:
         torch.cuda.set_rng_state_all(state["cuda"])
 
 
-def _norm_path(key: str, value, path_keys: tuple[str, ...]):
-    if key in path_keys and value:
-        if isinstance(value, (list, tuple)):
-            return [str(Path(v).resolve()) for v in value]
-        return str(Path(value).resolve())
-    return value
+def _from_out(value, out):
+    """A recorded path as seen from the stage's own folder: a root moved or copied as a whole (data, models and
+    stage folders together) keeps it, another data folder does not."""
+    def rel(v):
+        return os.path.relpath(os.path.abspath(v), os.path.abspath(out))
+
+    if not value or not out:
+        return value
+    return [rel(v) for v in value] if isinstance(value, (list, tuple)) else rel(value)
 
 
 def check_resume_config(out: Path, cfg, may_differ: set[str], path_keys: tuple[str, ...] = ()) -> None:
     """Refuse to resume a stage with other data, models or learning settings than it was started with
-    (its config.json); `may_differ` names what a resumed stage may change (threads, device, progress, ...)."""
-    from hinflow.runlog import config_differences, read_config
+    (its config.json); `may_differ` names what a resumed stage may change (threads, device, progress, ...). Paths
+    (`path_keys`) are compared as seen from the stage's folder, so a root moved as a whole still resumes."""
+    from dataclasses import asdict
+
+    from hinflow.runlog import jsonable, read_config
 
     old = read_config(out)
     if old is None:  # a stage from before config.json was written
         return
-    keys = [f.name for f in fields(cfg) if f.name not in may_differ and f.name in old]
-    diff = [f"{k} {was!r} (now {now!r})"
-            for k, was, now in config_differences(old, cfg, keys, lambda k, v: _norm_path(k, v, path_keys))]
+    new = jsonable(asdict(cfg))
+    diff = []
+    for k in (f.name for f in fields(cfg)):
+        if k in may_differ or k == "out" or k not in old:
+            continue
+        was, now = old[k], new[k]
+        if k in path_keys:
+            was, now = _from_out(was, old.get("out")), _from_out(now, new["out"])
+        if was != now:
+            diff.append(f"{k} {old[k]!r} (now {new[k]!r})")
     if diff:
         raise HinflowError(f"{out} was started with other settings: {'; '.join(diff)}. Resume with the same ones, or "
                            f"choose another --out")

@@ -51,12 +51,12 @@ def write_config(out: str | Path, cfg) -> Path:
     return path
 
 
-def config_differences(old: dict, cfg, keys, normalize=lambda key, value: value) -> list[tuple[str, object, object]]:
+def config_differences(old: dict, cfg, keys) -> list[tuple[str, object, object]]:
     """(key, recorded, now) for each of `keys` whose recorded value (a config.json's) differs from `cfg`'s."""
     from dataclasses import asdict
 
     new = jsonable(asdict(cfg))
-    return [(k, old.get(k), new[k]) for k in keys if normalize(k, old.get(k)) != normalize(k, new[k])]
+    return [(k, old.get(k), new[k]) for k in keys if old.get(k) != new[k]]
 
 
 def read_config(folder: str | Path) -> dict | None:
@@ -74,10 +74,11 @@ def read_config(folder: str | Path) -> dict | None:
 
 class RunLogger:
     """`resume_step`: a stage resumed from its checkpoint at that step drops what it logged after it (the CSV rows
-    and TensorBoard events past it, and rows `drop(step, tag)` names), so the redone steps are not logged twice."""
+    and TensorBoard events past it, and rows `drop(step, tag)` names), so the redone steps are not logged twice.
+    `config`: the stage's config dataclass, logged to TensorBoard as text."""
 
     def __init__(self, out_dir: str | Path, tensorboard: bool = True, resume_step: int | None = None,
-                 drop=lambda step, tag: False):
+                 drop=lambda step, tag: False, config=None):
         self.dir = Path(out_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         self._csv_path = self.dir / "metrics.csv"
@@ -93,6 +94,11 @@ class RunLogger:
             from torch.utils.tensorboard import SummaryWriter
 
             self.tb = SummaryWriter(str(self.dir / "tb"), purge_step=None if resume_step is None else resume_step + 1)
+            if config is not None:  # the stage's resolved options, beside its curves (TensorBoard's Text tab)
+                from dataclasses import asdict
+
+                text = json.dumps(jsonable(asdict(config)), indent=2)
+                self.tb.add_text("config", "\n".join("    " + line for line in text.splitlines()), 0)
 
     def _keep_rows(self, keep) -> None:
         with open(self._csv_path, newline="") as f:

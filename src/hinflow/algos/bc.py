@@ -179,7 +179,7 @@ def pretrain(cfg: PretrainConfig) -> dict:
     else:
         precision = choose_precision(cfg.precision, device, policy, unaugmented_loss, to_device(first, device))
     write_config(cfg.out, cfg)
-    log = RunLogger(cfg.out, resume_step=step0 if cfg.resume else None)
+    log = RunLogger(cfg.out, resume_step=step0 if cfg.resume else None, config=cfg)
     saved = {"step": step0 if resumed else None, "now": step0}
 
     def checkpoint(step: int) -> None:

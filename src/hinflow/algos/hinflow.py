@@ -299,7 +299,8 @@ def online(cfg: OnlineConfig) -> dict:
     evaluated = {h["env_steps"] for h in state["history"]}
     # an evaluation logged after the checkpoint at its step is redone on resume: its rows go with it
     log = RunLogger(out, resume_step=resumed_at,
-                    drop=lambda step, tag: tag.startswith("eval/") and step == resumed_at and step not in evaluated)
+                    drop=lambda step, tag: tag.startswith("eval/") and step == resumed_at and step not in evaluated,
+                    config=cfg)
     saved = {"env_steps": state["env_steps"] if ckpt_path.exists() else None}
     # decided once, on the first real batch; a resumed run keeps it unless told otherwise
     precision = state.get("precision") if cfg.precision == "auto" else None

@@ -17,9 +17,9 @@ from typing import Annotated, Literal
 
 import tyro
 
-from hinflow.methods import MethodName
 from hinflow.compute import Device, Precision, threads_for
 from hinflow.errors import HinflowError, check_at_least, check_positive, check_within
+from hinflow.methods import MethodName
 from hinflow.options import MaybeFloat, MaybeInt, MaybePath, TaskName
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.tracking.factory import TrackerName
@@ -62,6 +62,8 @@ class RunConfig:
     env_workers: MaybeInt = None
     # query-point draws stored per demo step (collect --point-sets); rollouts follow (default: the preset's)
     point_sets: MaybeInt = None
+    # updates between the planner's and pretraining's training-state checkpoints (default: the preset's)
+    checkpoint_every: MaybeInt = None
     eval_workers: int = 2  # processes for the final evaluation (one per core here)
     collect_workers: int = 2  # expert processes collecting a task's videos and demos (one per core here)
     tag: str = ""  # appended to the run folder name (sweeps over config fields)
@@ -73,7 +75,8 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         check_at_least(self, 1, "videos", "demos", "planner_steps", "pretrain_steps", "online_steps", "eval_episodes",
-                       "online_eval_every", "online_eval_episodes", "point_sets", "collect_workers", "flow_len")
+                       "online_eval_every", "online_eval_episodes", "point_sets", "collect_workers", "flow_len",
+                       "checkpoint_every")
         check_at_least(self, 0, "env_workers", "eval_workers", "threads")
         check_positive(self, "utd")
         check_within(self, "ema_decay", 0, 1, high_open=True)
@@ -90,7 +93,7 @@ PRESETS = {
     # streams: the outcome is luck at this budget (docs/experiments/2026-12-14-place-sphere-v1-*).
     "cpu": dict(videos=300, demos=5, planner_steps=12_000, pretrain_steps=3000, online_steps=20_000, utd=0.5,
                 ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=50, online_eval_every=5000, online_eval_episodes=10,
-                point_sets=1, **_CPU_MODELS),
+                point_sets=1, checkpoint_every=500, **_CPU_MODELS),
     # The paper's sizes and schedule (appendix; the authors' conf/): planner 128 px, dim 384, depth 8, dropout 0.2,
     # batch 64, lr 1e-4; policy at the paper's size, batch 64, 10k pretraining updates; 80k online steps with one
     # update per step after 4,000 seed steps, 10-episode evaluations every 2,500 steps. The authors train the
@@ -98,14 +101,14 @@ PRESETS = {
     # keeps a GPU learner fed. For a GPU: on this 2-core CPU one paper planner update takes seconds.
     "paper": dict(videos=300, demos=5, planner_steps=100_000, pretrain_steps=10_000, online_steps=80_000, utd=1.0,
                   ema_decay=0.0, demo_fraction=0.0, env_workers=4, eval_episodes=50, online_eval_every=2500, online_eval_episodes=10,
-                  point_sets=16, models="paper", planner_batch=64, planner_lr=1e-4, policy_batch=64,
+                  point_sets=16, checkpoint_every=1000, models="paper", planner_batch=64, planner_lr=1e-4, policy_batch=64,
                   seed_steps=4000),
     "demo": dict(videos=20, demos=5, planner_steps=300, pretrain_steps=600, online_steps=1500, utd=0.5,
                  ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=10, online_eval_every=750, online_eval_episodes=10,
-                 point_sets=1, **_CPU_MODELS),
+                 point_sets=1, checkpoint_every=100, **_CPU_MODELS),
     "tiny": dict(videos=2, demos=2, planner_steps=5, pretrain_steps=5, online_steps=40, utd=0.5,
                  ema_decay=0.0, demo_fraction=0.0, env_workers=0, eval_episodes=1, online_eval_every=20, online_eval_episodes=1,
-                 point_sets=1, **_CPU_MODELS),
+                 point_sets=1, checkpoint_every=5, **_CPU_MODELS),
 }
 PRESETS["default"] = PRESETS["cpu"]  # the CPU preset's earlier name
 
@@ -226,7 +229,8 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     planner = planner_dir / "planner.pt"
     pcfg = TrainPlannerConfig(data=(data / "videos",), out=planner_dir, steps=b["planner_steps"], threads=cfg.threads,
                               batch_size=b["planner_batch"], lr=b["planner_lr"], model=model_configs(cfg, b)[0],
-                              device=cfg.device, precision=cfg.precision, progress=cfg.progress)
+                              device=cfg.device, precision=cfg.precision, progress=cfg.progress,
+                              checkpoint_every=b["checkpoint_every"])
     if "planner" in cfg.retrain:
         clear_stage(planner_dir, "--retrain planner")
     if planner.exists():
@@ -298,7 +302,7 @@ def run(cfg: RunConfig) -> dict:
             demos=data / "demos", method=method.name, planner=planner if method.use_flows else None,
             out=out / "pretrain", steps=b["pretrain_steps"], seed=cfg.seed, threads=cfg.threads, policy=policy_cfg,
             flow_len=cfg.flow_len, batch_size=b["policy_batch"], device=cfg.device, precision=cfg.precision,
-            progress=cfg.progress)
+            progress=cfg.progress, checkpoint_every=b["checkpoint_every"])
         if "pretrain" in cfg.retrain:
             clear_stage(out / "pretrain", "--retrain")
         if policy.exists():

@@ -16,10 +16,10 @@ from typing import Annotated, Literal
 
 import tyro
 
-from hinflow.methods import MethodName
 from hinflow.algos.run import RunConfig
 from hinflow.compute import Device, Precision
 from hinflow.errors import HinflowError, check_at_least
+from hinflow.methods import MethodName
 from hinflow.options import MaybeInt, TaskNames
 
 

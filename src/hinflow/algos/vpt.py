@@ -163,7 +163,7 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
     pcfg = fit_to_data(pcfg, demos)
     spec = get_task(demos[0].task)
     write_config(out, cfg)  # the run's folder is made once its data have loaded
-    log = RunLogger(out)
+    log = RunLogger(out, config=cfg)
     idm, policy = FlowPolicy(idm_config(pcfg)).to(device), FlowPolicy(pcfg).to(device)
     idm_opt = torch.optim.AdamW(idm.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     pol_opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)

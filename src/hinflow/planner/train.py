@@ -124,7 +124,7 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
         precision = choose_precision(cfg.precision, device, model,
                                      lambda m, b: m.loss(_augmented(b, cfg, gen=None))[0], first)
     write_config(cfg.out, cfg)
-    log = RunLogger(cfg.out, resume_step=step0 if cfg.resume else None)  # the folder was checked before any work
+    log = RunLogger(cfg.out, resume_step=step0 if cfg.resume else None, config=cfg)  # the folder was checked first
     model.train()
     t0 = time.perf_counter()
     bar = tqdm(itertools.chain([first], batches), total=cfg.steps, initial=step0,
