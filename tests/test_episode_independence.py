@@ -35,7 +35,7 @@ def _assert_identical(a: dict, b: dict, what: str) -> None:
 
 @pytest.mark.sim
 def test_maniskill_episode_is_the_same_first_after_others_and_in_a_worker(place_sphere_env):
-    """PlaceSphere seed 5 drifted by 1e-6 after one other episode when the scene was only reset, not rebuilt (the
+    """PlaceSphere seed 5 drifted by up to 6e-6 after one other episode when the scene was only reset, not rebuilt (the
     bodies' solver state carried over); PullCubeTool seed 100019 flipped from failure to success after 19."""
     env = place_sphere_env
     names = list(env.body_names)
