@@ -36,14 +36,9 @@ DRIFT_TASKS = ["maniskill/place-sphere", "maniskill/pull-cube-tool", "maniskill/
 
 
 def expert_episode(env, seed: int) -> dict:
-    from hinflow.envs.rollout import run_episode
-    from hinflow.experts import make_expert
+    from hinflow.experts import expert_episode as run_expert
 
-    holder = {}
-    rng = np.random.default_rng(seed)
-    ep = run_episode(env, lambda o: holder["e"].act(), seed=seed,
-                     on_reset=lambda o: holder.update(e=make_expert(env.spec_.name, env, rng)),
-                     stop_when=lambda ep: holder["e"].done)
+    ep = run_expert(env, seed)
     tcp = [o["tcp_pos"] for o in ep.observations] if "tcp_pos" in ep.observations[0] else []
     return {"proprio": np.stack([o["proprio"] for o in ep.observations]), "actions": np.stack(ep.actions),
             "tcp": np.stack(tcp) if tcp else None, "success": ep.succeeded}

@@ -50,14 +50,9 @@ def place_sphere_env():
 
 
 def _expert_episode(env, seed: int):
-    from hinflow.envs.rollout import run_episode
-    from hinflow.experts import make_expert
+    from hinflow.experts import expert_episode
 
-    holder = {}
-    rng = np.random.default_rng(0)
-    return run_episode(env, lambda o: holder["e"].act(), seed=seed,
-                       on_reset=lambda o: holder.update(e=make_expert(env.spec_.name, env, rng)),
-                       stop_when=lambda ep: holder["e"].done)
+    return expert_episode(env, seed, rng=np.random.default_rng(0))
 
 
 @pytest.fixture(scope="session")

@@ -6,14 +6,9 @@ import pytest
 
 
 def _expert_episode(env, seed: int) -> dict:
-    from hinflow.envs.rollout import run_episode
-    from hinflow.experts import make_expert
+    from hinflow.experts import expert_episode
 
-    holder = {}
-    rng = np.random.default_rng(seed)
-    ep = run_episode(env, lambda o: holder["e"].act(), seed=seed,
-                     on_reset=lambda o: holder.update(e=make_expert(env.spec_.name, env, rng)),
-                     stop_when=lambda ep: holder["e"].done)
+    ep = expert_episode(env, seed)
     return {"proprio": np.stack([o["proprio"] for o in ep.observations]), "actions": np.stack(ep.actions),
             "poses": np.stack([o["body_poses"] for o in ep.observations])}
 

@@ -26,16 +26,12 @@ def test_expert_episode_with_contacts_stays_within_a_tenth_of_a_millimetre_of_th
     it over 10 seeds per task; PokeCube seed 2 is the largest there, 0.04 mm): the whole scripted episode, the
     poke's contacts included, not only free-space steps."""
     from hinflow.envs import make_env
-    from hinflow.envs.rollout import run_episode
-    from hinflow.experts import make_expert
+    from hinflow.experts import expert_episode
 
     tcp, success = {}, {}
     for light in (False, True):
         env = make_env("maniskill/poke-cube", light_robot=light, image_size=64)
-        holder, rng = {}, np.random.default_rng(2)
-        ep = run_episode(env, lambda o: holder["e"].act(), seed=2,
-                         on_reset=lambda o: holder.update(e=make_expert(env.spec_.name, env, rng)),
-                         stop_when=lambda ep: holder["e"].done)
+        ep = expert_episode(env, 2)
         tcp[light], success[light] = np.stack([o["tcp_pos"] for o in ep.observations]), ep.succeeded
         env.close()
     assert len(tcp[True]) == len(tcp[False]) > 50 and success[True] == success[False] is True

@@ -146,3 +146,34 @@ def sample_order(dataset_len: int, steps: int, batch_size: int, seed: int) -> li
 
     gen = torch.Generator().manual_seed(seed)
     return list(RandomSampler(range(dataset_len), replacement=True, num_samples=steps * batch_size, generator=gen))
+
+
+def resumable_loader(dataset, steps: int, batch_size: int, seed: int, step0: int, device: torch.device,
+                     workers: int = 0):
+    """The batches of updates step0 + 1 .. steps of a stage, in the order an uninterrupted stage draws them."""
+    from torch.utils.data import DataLoader
+
+    from hinflow.compute import loader_options
+
+    order = sample_order(len(dataset), steps, batch_size, seed)[step0 * batch_size:]
+    return DataLoader(dataset, batch_size=batch_size, drop_last=True, sampler=order,
+                      generator=torch.Generator().manual_seed(seed), **loader_options(device, workers))
+
+
+def save_training_state(path: Path, kind: str, step: int, model, opt, sched, gen: torch.Generator,
+                        precision: str) -> None:
+    from hinflow.compute import cpu_state_dict
+    from hinflow.runlog import save_checkpoint
+
+    save_checkpoint(path, {"kind": kind, "step": step, "state_dict": cpu_state_dict(model),
+                           "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "rng": rng_state(gen),
+                           "precision": precision})
+
+
+def restore_training_state(state: dict, model, opt, sched, gen: torch.Generator, asked_precision: str) -> str:
+    """Put a stage back where its checkpoint left it; returns the arithmetic it continues in."""
+    model.load_state_dict(state["state_dict"])
+    opt.load_state_dict(state["optimizer"])
+    sched.load_state_dict(state["scheduler"])
+    set_rng_state(state["rng"], gen)
+    return check_precision(asked_precision, state["precision"])

@@ -13,8 +13,7 @@ from pathlib import Path
 import torch
 
 from hinflow.methods import PretrainMethod, get_method
-from hinflow.compute import (Device, Precision, autocast, choose_precision, cpu_state_dict, loader_options, resolve_device,
-                             threads_for, to_device)
+from hinflow.compute import Device, Precision, autocast, choose_precision, resolve_device, threads_for, to_device
 from hinflow.data.augment import AugmentConfig, augment, flow_noise
 from hinflow.errors import check_at_least, check_positive
 from hinflow.guards import check_loss
@@ -130,7 +129,6 @@ RESUME_MAY_DIFFER = {"threads", "device", "precision", "loader_workers", "progre
 
 
 def pretrain(cfg: PretrainConfig) -> dict:
-    from torch.utils.data import DataLoader
     from tqdm import tqdm
 
     from hinflow.algos.planner_flows import with_planner_flows
@@ -138,8 +136,8 @@ def pretrain(cfg: PretrainConfig) -> dict:
     from hinflow.errors import HinflowError
     from hinflow.planner.checkpoint import load_planner
     from hinflow.policy.checkpoint import policy_record
-    from hinflow.resume import (STATE_FILE, check_precision, interrupted, open_stage, rng_state, sample_order,
-                                set_rng_state)
+    from hinflow.resume import (STATE_FILE, interrupted, open_stage, restore_training_state, resumable_loader,
+                                save_training_state)
     from hinflow.runlog import RunLogger, save_checkpoint, write_config
 
     method = get_method(cfg.method)
@@ -161,9 +159,7 @@ def pretrain(cfg: PretrainConfig) -> dict:
     pcfg = fit_to_data(pcfg, demos)
     ds = PolicyDataset(demos, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk)
     step0 = resumed["step"] if resumed else 0
-    order = sample_order(len(ds), cfg.steps, cfg.batch_size, cfg.seed)[step0 * cfg.batch_size:]
-    loader = DataLoader(ds, batch_size=cfg.batch_size, drop_last=True, sampler=order,
-                        generator=torch.Generator().manual_seed(cfg.seed), **loader_options(device, cfg.loader_workers))
+    loader = resumable_loader(ds, cfg.steps, cfg.batch_size, cfg.seed, step0, device, cfg.loader_workers)
     policy = FlowPolicy(pcfg).to(device)
     opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.steps)
@@ -171,11 +167,7 @@ def pretrain(cfg: PretrainConfig) -> dict:
     batches = iter(loader)
     first = next(batches)
     if resumed:
-        policy.load_state_dict(resumed["state_dict"])
-        opt.load_state_dict(resumed["optimizer"])
-        sched.load_state_dict(resumed["scheduler"])
-        set_rng_state(resumed["rng"], gen)
-        precision = check_precision(cfg.precision, resumed["precision"])
+        precision = restore_training_state(resumed, policy, opt, sched, gen, cfg.precision)
     else:
         precision = choose_precision(cfg.precision, device, policy, unaugmented_loss, to_device(first, device))
     write_config(cfg.out, cfg)
@@ -185,10 +177,7 @@ def pretrain(cfg: PretrainConfig) -> dict:
     def checkpoint(step: int) -> None:
         saved["now"] = step
         if step % cfg.checkpoint_every == 0 and step < cfg.steps:
-            save_checkpoint(cfg.out / STATE_FILE, {
-                "kind": "pretrain-state", "step": step, "state_dict": cpu_state_dict(policy),
-                "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "rng": rng_state(gen),
-                "precision": precision})
+            save_training_state(cfg.out / STATE_FILE, "pretrain-state", step, policy, opt, sched, gen, precision)
             saved["step"] = step
 
     policy.train()

@@ -23,3 +23,15 @@ def make_expert(task_name: str, env, rng: np.random.Generator, diverse: bool = F
     sim = env.sim
     return WaypointFollower(EXPERTS[spec.name](sim, rng, diverse), tcp=lambda: mod.tcp(sim), rng=rng, diverse=diverse,
                             action_scale=mod.ACTION_SCALE, rotation_dofs=len(spec.rotation_dofs))
+
+
+def expert_episode(env, seed: int, rng: np.random.Generator | None = None):
+    """The scripted expert's episode in `env` from env seed `seed`, stopped once the expert is done (no settling
+    steps, no noise). `rng`: the expert's generator, by default one seeded by `seed`."""
+    from hinflow.envs.rollout import run_episode
+
+    rng = np.random.default_rng(seed) if rng is None else rng
+    holder = {}
+    return run_episode(env, lambda o: holder["e"].act(), seed=seed,
+                       on_reset=lambda o: holder.update(e=make_expert(env.spec_.name, env, rng)),
+                       stop_when=lambda ep: holder["e"].done)

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hinflow.compute import (Device, Precision, autocast, choose_precision, cpu_state_dict, loader_options, resolve_device,
-                             threads_for, to_device)
+from hinflow.compute import (Device, Precision, autocast, choose_precision, cpu_state_dict, resolve_device, threads_for,
+                             to_device)
 from hinflow.data.augment import AugmentConfig, augment
 from hinflow.errors import check_at_least, check_positive, check_within
 from hinflow.guards import check_loss
@@ -70,15 +70,14 @@ RESUME_MAY_DIFFER = {"threads", "device", "precision", "loader_workers", "progre
 
 
 def train_planner(cfg: TrainPlannerConfig) -> dict:
-    from torch.utils.data import DataLoader
     from tqdm import tqdm
 
     from hinflow.data.datasets import PlannerDataset, load_episodes
     from hinflow.data.hdf5 import episode_files, open_episode
     from hinflow.errors import HinflowError
     from hinflow.planner.evaluate import evaluate_planner
-    from hinflow.resume import (STATE_FILE, check_precision, interrupted, open_stage, rng_state, sample_order,
-                                set_rng_state, stop_if_interrupted)
+    from hinflow.resume import (STATE_FILE, interrupted, open_stage, restore_training_state, resumable_loader,
+                                save_training_state, stop_if_interrupted)
     from hinflow.runlog import RunLogger, save_checkpoint, write_config
     from hinflow.tasks import TASKS
 
@@ -108,18 +107,12 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
         opt, lambda s: min(1.0, (s + 1) / cfg.warmup) * 0.5 * (1 + np.cos(np.pi * min(s, cfg.steps) / cfg.steps)))
     train_ds = PlannerDataset(train_eps)
     step0 = resumed["step"] if resumed else 0
-    order = sample_order(len(train_ds), cfg.steps, cfg.batch_size, cfg.seed)[step0 * cfg.batch_size:]
-    loader = DataLoader(train_ds, batch_size=cfg.batch_size, drop_last=True, sampler=order,
-                        generator=torch.Generator().manual_seed(cfg.seed), **loader_options(device, cfg.loader_workers))
+    loader = resumable_loader(train_ds, cfg.steps, cfg.batch_size, cfg.seed, step0, device, cfg.loader_workers)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     batches = iter(loader)
     first = to_device(next(batches), device)
     if resumed:
-        model.load_state_dict(resumed["state_dict"])
-        opt.load_state_dict(resumed["optimizer"])
-        sched.load_state_dict(resumed["scheduler"])
-        set_rng_state(resumed["rng"], gen)
-        precision = check_precision(cfg.precision, resumed["precision"])
+        precision = restore_training_state(resumed, model, opt, sched, gen, cfg.precision)
     else:
         precision = choose_precision(cfg.precision, device, model,
                                      lambda m, b: m.loss(_augmented(b, cfg, gen=None))[0], first)
@@ -148,10 +141,7 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
                              "updates_per_s": (step - step0) / (time.perf_counter() - t0)}, step, "charts/")
                 bar.set_postfix(track_px=f"{np.sqrt(info['track']) * 128:.2f}")
             if step % cfg.checkpoint_every == 0 and step < cfg.steps:
-                save_checkpoint(cfg.out / STATE_FILE, {
-                    "kind": "planner-state", "step": step, "state_dict": cpu_state_dict(model),
-                    "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "rng": rng_state(gen),
-                    "precision": precision})
+                save_training_state(cfg.out / STATE_FILE, "planner-state", step, model, opt, sched, gen, precision)
                 saved = step
     except KeyboardInterrupt:
         bar.close()
