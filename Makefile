@@ -35,8 +35,11 @@ demo: setup
 	@echo "What you just saw: every HinFlow stage on PlaceSphere (videos, planner, pretraining, online phase, evaluation) at a budget far too small to learn it, so its success rate is no result; everything is in runs/demo/."
 	@echo "What to run next: 'hinflow run --task maniskill/place-sphere' (the CPU default: about 45 min on 2 cores, 68 % after pretraining), or read docs/index.md."
 
+# The tests run in TEST_WORKERS processes (pytest-xdist; one per core here), an idle one taking queued tests
+# from a busy one (worksteal: the end-to-end tests take minutes, most others seconds).
+TEST_WORKERS ?= 2
 test: setup libero
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal tests
 
 # The unit tier: no simulator, under 2 minutes.
 test-fast: setup

@@ -62,7 +62,7 @@ def planner_case(cfg, batch: int, repeats: int) -> dict:
 
 
 def policy_case(cfg, batch: int, repeats: int) -> dict:
-    from hinflow.algos.bc import unaugmented_loss
+    from hinflow.train.pretrain import unaugmented_loss
     from hinflow.policy.modeling import FlowPolicy
 
     m = FlowPolicy(cfg)

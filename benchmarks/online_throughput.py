@@ -18,7 +18,7 @@ from _common import RESULTS, write
 
 
 def main() -> None:
-    from hinflow.algos.hinflow import OnlineConfig, online
+    from hinflow.train.online import OnlineConfig, online
 
     p = argparse.ArgumentParser()
     p.add_argument("--policy", type=Path)

@@ -16,7 +16,7 @@ from _common import RESULTS, write
 
 
 def main() -> None:
-    from hinflow.planner.train import TrainPlannerConfig, train_planner
+    from hinflow.train.planner import TrainPlannerConfig, train_planner
 
     p = argparse.ArgumentParser()
     p.add_argument("--tasks", nargs="*", default=["maniskill/place-sphere"])

@@ -29,7 +29,7 @@ while True:
 
 
 def time_updates(n: int, threads: int) -> float:
-    from hinflow.algos.bc import unaugmented_loss
+    from hinflow.train.pretrain import unaugmented_loss
     from hinflow.policy.configuration import PolicyConfig
     from hinflow.policy.modeling import FlowPolicy
 

@@ -139,10 +139,10 @@ def make_workspace(ws: Path) -> None:
     import h5py
     import torch
 
-    from hinflow.algos.bc import PretrainConfig, pretrain
+    from hinflow.train.pretrain import PretrainConfig, pretrain
     from hinflow.data.hdf5 import write_episode
     from hinflow.planner.track_transformer import PlannerConfig
-    from hinflow.planner.train import TrainPlannerConfig, train_planner
+    from hinflow.train.planner import TrainPlannerConfig, train_planner
     from hinflow.policy.configuration import PolicyConfig
     from hinflow.runlog import save_checkpoint, write_config
 

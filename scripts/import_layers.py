@@ -3,8 +3,8 @@
 Layers, lowest first (a module belongs to the first layer whose prefix it matches):
   core      errors, options, guards, compute, runlog, resume, tasks, methods, layers, viz: what every layer uses
   library   envs, tracking, data, planner, policy, experts, agent: what a user builds on or deploys
-  training  the stages that train (train-planner, pretraining, online, Online VPT) and the evaluation loop
-  pipeline  run, sweep, report, diagnose: stages put together
+  training  train/ (planner, pretrain, online, online_vpt: the stages that train) and eval/ (the evaluation loop)
+  pipeline  pipeline/ (run, sweep, report) and diagnose/: stages put together
   cli       the command line
 Every import counts, at module level or inside a function. Usage: python scripts/import_layers.py [--quiet]
 """
@@ -16,21 +16,20 @@ from collections import defaultdict
 from pathlib import Path
 
 SRC = Path(__file__).resolve().parent.parent / "src"
-LAYERS = [  # (layer, module prefixes); the more specific prefixes of a package come before the package's own
-    ("training", ("hinflow.planner.train", "hinflow.algos.bc", "hinflow.algos.hinflow", "hinflow.algos.vpt",
-                  "hinflow.algos.planner_flows", "hinflow.algos.rollout_workers", "hinflow.eval.rollouts")),
-    ("pipeline", ("hinflow.algos.run", "hinflow.algos.sweep", "hinflow.eval.report", "hinflow.diagnose")),
-    ("cli", ("hinflow.cli", "hinflow.commands")),
+LAYERS = [  # (layer, module prefixes)
     ("core", ("hinflow.errors", "hinflow.options", "hinflow.guards", "hinflow.compute", "hinflow.runlog",
-              "hinflow.resume", "hinflow.tasks", "hinflow.methods", "hinflow.layers", "hinflow.viz")),
+              "hinflow.resume", "hinflow.tasks", "hinflow.methods", "hinflow.layers", "hinflow.viz", "hinflow.workers")),
     ("library", ("hinflow.envs", "hinflow.tracking", "hinflow.data", "hinflow.planner", "hinflow.policy",
                  "hinflow.experts", "hinflow.agent")),
+    ("training", ("hinflow.train", "hinflow.eval")),
+    ("pipeline", ("hinflow.pipeline", "hinflow.diagnose")),
+    ("cli", ("hinflow.cli", "hinflow.commands")),
 ]
 ORDER = ["core", "library", "training", "pipeline", "cli"]
 
 
 def layer_of(module: str) -> str | None:
-    if module in ("hinflow", "hinflow.algos", "hinflow.eval"):  # package markers only
+    if module == "hinflow":  # the package marker only
         return "core"
     for layer, prefixes in LAYERS:
         if any(module == p or module.startswith(p + ".") for p in prefixes):

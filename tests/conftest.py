@@ -1,4 +1,5 @@
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -32,11 +33,10 @@ def _unit_tests_build_no_env(request, monkeypatch):
         def refuse(*args, **kwargs):
             raise RuntimeError("a unit-tier test built a simulator env: mark it @pytest.mark.sim")
 
-        import hinflow.envs
         import hinflow.envs.factory
 
-        monkeypatch.setattr(hinflow.envs.factory, "make_env", refuse)
-        monkeypatch.setattr(hinflow.envs, "make_env", refuse)
+        # make_env is bound by name in many modules; the backend constructor behind it is looked up at call time
+        monkeypatch.setattr(hinflow.envs.factory, "build_backend_env", refuse)
 
 
 @pytest.fixture(scope="session")
@@ -64,10 +64,10 @@ def expert_episode(place_sphere_env):
 @pytest.fixture(scope="session")
 def tiny_pipeline(tmp_path_factory):
     """Two 64 px PlaceSphere demos, a tiny planner and a tiny pretrained HinFlow policy (seconds, not minutes)."""
-    from hinflow.algos.bc import PretrainConfig, pretrain
+    from hinflow.train.pretrain import PretrainConfig, pretrain
     from hinflow.data.collect import collect
     from hinflow.planner.track_transformer import PlannerConfig
-    from hinflow.planner.train import TrainPlannerConfig, train_planner
+    from hinflow.train.planner import TrainPlannerConfig, train_planner
     from hinflow.policy.configuration import PolicyConfig
 
     root = tmp_path_factory.mktemp("tiny")
@@ -84,25 +84,40 @@ def tiny_pipeline(tmp_path_factory):
     return {"root": root, "demos": demos, "planner": root / "planner" / "planner.pt", "policy": root / "policy" / "policy.pt"}
 
 
-@pytest.fixture(scope="session")
-def tiny_run_root(tmp_path_factory):
-    """A root made by `hinflow run --preset tiny --method hinflow` on PlaceSphere, once per pytest run: every stage
-    from an empty folder through the CLI (2 videos and 2 demos collected, a planner trained, the policy pretrained,
-    40 online steps, an evaluation, the agent saved). End-to-end tests copy it (`copy_root`) instead of collecting
-    and training their own."""
+def _make_tiny_run(root):
     import json
     import subprocess
     import sys
 
-    root = tmp_path_factory.mktemp("tiny_root")
     r = subprocess.run([sys.executable, "-m", "hinflow.cli", "run", "--task", "maniskill/place-sphere", "--method",
-                        "hinflow", "--preset", "tiny", "--root", str(root), "--threads", "1", "--no-progress"],
-                       capture_output=True, text=True, timeout=900)
+                        "hinflow", "--preset", "tiny", "--root", str(root), "--threads", "1", "--collect-workers", "1",
+                        "--no-progress"], capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads((root / "runs" / "place-sphere" / "hinflow_seed0" / "summary.json").read_text())
     assert set(summary["stage_s"]) == {"collect videos", "collect demos", "train planner", "pretrain", "online",
                                        "evaluate"}
     assert (root / "runs" / "place-sphere" / "hinflow_seed0" / "agent" / "model.safetensors").exists()
+
+
+@pytest.fixture(scope="session")
+def tiny_run_root(tmp_path_factory, worker_id):
+    """A root made by `hinflow run --preset tiny --method hinflow` on PlaceSphere, once per pytest run: every stage
+    from an empty folder through the CLI (2 videos and 2 demos collected, a planner trained, the policy pretrained,
+    40 online steps, an evaluation, the agent saved). End-to-end tests copy it (`copy_root`) instead of collecting
+    and training their own; under pytest-xdist the first process to need it makes it and the others wait for it."""
+    from filelock import FileLock
+
+    if worker_id == "master":  # no xdist
+        root = tmp_path_factory.mktemp("tiny_root")
+        _make_tiny_run(root)
+        return root
+    root = tmp_path_factory.getbasetemp().parent / "tiny_root"  # shared by the xdist processes of this run
+    with FileLock(str(root) + ".lock"):
+        if not (root / "DONE").exists():
+            shutil.rmtree(root, ignore_errors=True)  # what a failed attempt left
+            root.mkdir()
+            _make_tiny_run(root)
+            (root / "DONE").touch()
     return root
 
 

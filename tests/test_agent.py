@@ -23,8 +23,8 @@ for t in range(data["rgb_third"].shape[0]):
     obs = {"rgb": {"third": data["rgb_third"][t], "wrist": data["rgb_wrist"][t]},
            "seg": {"third": data["seg_third"][t], "wrist": data["seg_wrist"][t]}, "proprio": data["proprio"][t]}
     actions.append(agent.select_action(obs).tolist())
-training = sorted(m for m in sys.modules if m.startswith(("hinflow.algos", "hinflow.eval", "hinflow.diagnose"))
-                  or m in ("hinflow.planner.train", "hinflow.cli", "hinflow.envs.maniskill", "hinflow.envs.libero"))
+training = sorted(m for m in sys.modules if m.startswith(("hinflow.train", "hinflow.pipeline", "hinflow.eval", "hinflow.diagnose"))
+                  or m in ("hinflow.cli", "hinflow.envs.maniskill", "hinflow.envs.libero"))
 print(json.dumps({"actions": actions, "training_modules": training}))
 """
 

@@ -58,7 +58,7 @@ def test_probability_zero_is_identity_and_jitter_bounded():
 
 
 def test_flow_noise_leaves_query_points_and_has_the_requested_spread():
-    from hinflow.algos.bc import augment_policy_batch
+    from hinflow.train.pretrain import augment_policy_batch
     from hinflow.data.augment import AugmentConfig, flow_noise
 
     flows = torch.rand(64, 2, 9, 32, 2)

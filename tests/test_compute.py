@@ -165,7 +165,7 @@ def test_devices_and_bad_names():
 
 
 def test_paper_preset_is_the_papers_schedule():
-    from hinflow.algos.run import PRESETS, RunConfig, budget, model_configs
+    from hinflow.pipeline.run import PRESETS, RunConfig, budget, model_configs
     from hinflow.planner.track_transformer import PlannerConfig
     from hinflow.policy.configuration import PolicyConfig
 
@@ -182,7 +182,7 @@ def test_paper_preset_is_the_papers_schedule():
 def test_prefetching_loader_trains_the_same_planner(tiny_pipeline, tmp_path):
     """Loader worker processes only prepare batches ahead: the weights match the in-process loader's exactly."""
     from hinflow.planner.track_transformer import PlannerConfig
-    from hinflow.planner.train import TrainPlannerConfig, train_planner
+    from hinflow.train.planner import TrainPlannerConfig, train_planner
     from hinflow.runlog import load_checkpoint
 
     weights = []

@@ -49,7 +49,7 @@ def _with_point_sets(ep, view, sets):
 
 
 def test_policy_items_cover_every_point_set_and_keep_steps_uniform():
-    from hinflow.algos.bc import fit_to_data
+    from hinflow.train.pretrain import fit_to_data
     from hinflow.policy.configuration import PolicyConfig
 
     plain = _episode(T=6, N=5, H=32, seed=1)

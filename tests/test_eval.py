@@ -18,11 +18,12 @@ def test_parallel_evaluation_matches_sequential(tiny_pipeline, tmp_path):
 
     torch.set_num_threads(1)  # as in the workers, so both sides round alike
     p = tiny_pipeline
-    seq = evaluate(p["policy"], p["planner"], 3, 7, tmp_path / "seq", videos=1, progress=False)
-    par = evaluate(p["policy"], p["planner"], 3, 7, tmp_path / "par", videos=1, progress=False, workers=2)
+    seq = evaluate(p["policy"], p["planner"], 3, 7, tmp_path / "seq", videos=1, progress=False, max_steps=40)
+    par = evaluate(p["policy"], p["planner"], 3, 7, tmp_path / "par", videos=1, progress=False, workers=2, max_steps=40)
     assert seq == par
     rows = _rows(tmp_path / "par" / "episodes.csv")
     assert [r["seed"] for r in rows] == ["7", "8", "9"]  # in seed order, whichever worker finished first
+    assert all(int(r["steps"]) <= 40 for r in rows)
     assert rows == _rows(tmp_path / "seq" / "episodes.csv")
     assert (tmp_path / "par" / "rollout_seed7.mp4").exists() and not (tmp_path / "par" / "rollout_seed8.mp4").exists()
 

@@ -149,7 +149,7 @@ def test_unreadable_file(tmp_path):
 
 def test_a_failure_while_writing_leaves_nothing(tmp_path, monkeypatch):
     src = make_folder(tmp_path)
-    import hinflow.data.hdf5 as hdf5
+    import hinflow.data.import_videos as importer
 
     calls = []
 
@@ -159,8 +159,8 @@ def test_a_failure_while_writing_leaves_nothing(tmp_path, monkeypatch):
             raise OSError("disk full")
         return real(path, data)
 
-    real = hdf5.write_episode
-    monkeypatch.setattr(hdf5, "write_episode", failing_write)
+    real = importer.write_episode
+    monkeypatch.setattr(importer, "write_episode", failing_write)
     with pytest.raises(OSError, match="disk full"):
         import_videos(src, tmp_path / "data", "real/push-square", progress=False)
     assert not (tmp_path / "data").exists() and not (tmp_path / "data.partial").exists()

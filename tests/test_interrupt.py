@@ -51,7 +51,7 @@ def _checkpoint_step(path) -> int:
 @pytest.mark.sim
 def test_train_planner_interrupted_then_resumed_matches_an_uninterrupted_run(tiny_pipeline, tmp_path):
     from hinflow.planner.track_transformer import PlannerConfig
-    from hinflow.planner.train import TrainPlannerConfig, train_planner
+    from hinflow.train.planner import TrainPlannerConfig, train_planner
 
     p = tiny_pipeline
     out = tmp_path / "planner"
@@ -86,7 +86,7 @@ def test_train_planner_interrupted_then_resumed_matches_an_uninterrupted_run(tin
 
 @pytest.mark.sim
 def test_pretrain_interrupted_then_resumed_matches_an_uninterrupted_run(tiny_pipeline, tmp_path):
-    from hinflow.algos.bc import PretrainConfig, pretrain
+    from hinflow.train.pretrain import PretrainConfig, pretrain
     from hinflow.policy.configuration import PolicyConfig
 
     p = tiny_pipeline
@@ -116,7 +116,7 @@ def test_pretrain_interrupted_then_resumed_matches_an_uninterrupted_run(tiny_pip
 @pytest.mark.sim
 def test_online_interrupted_then_resumed_matches_an_uninterrupted_run(tiny_pipeline, tmp_path):
     """Also what makes an episode depend only on its seed: the resumed run's episodes run in a fresh env."""
-    from hinflow.algos.hinflow import OnlineConfig, online
+    from hinflow.train.online import OnlineConfig, online
 
     p = tiny_pipeline
     out = tmp_path / "online"
@@ -145,7 +145,7 @@ def test_online_interrupted_then_resumed_matches_an_uninterrupted_run(tiny_pipel
 def test_a_root_moved_as_a_whole_resumes_but_other_data_is_refused(tmp_path):
     """Paths are compared as seen from the stage's folder: data, models and stage folders moved together keep
     them; a stage pointed at another data folder does not."""
-    from hinflow.algos.bc import RESUME_MAY_DIFFER, PretrainConfig
+    from hinflow.train.pretrain import RESUME_MAY_DIFFER, PretrainConfig
     from hinflow.resume import check_resume_config
     from hinflow.runlog import write_config
 

@@ -21,10 +21,10 @@ def test_the_check_finds_an_upward_import_and_an_unplaced_module(tmp_path, monke
     (pkg / "envs").mkdir(parents=True)
     (pkg / "__init__.py").write_text("")
     (pkg / "envs" / "__init__.py").write_text("")
-    (pkg / "envs" / "bad.py").write_text("def f():\n    from hinflow.algos.run import run\n")
+    (pkg / "envs" / "bad.py").write_text("def f():\n    from hinflow.pipeline.run import run\n")
     (pkg / "stray.py").write_text("")
     monkeypatch.setattr(layers, "SRC", tmp_path)
     assert layers.main() == 1
     err = capsys.readouterr().err
-    assert "hinflow.envs.bad (library) imports hinflow.algos.run (pipeline)" in err
+    assert "hinflow.envs.bad (library) imports hinflow.pipeline.run (pipeline)" in err
     assert "unplaced module" in err and "hinflow.stray" in err

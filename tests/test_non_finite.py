@@ -66,7 +66,7 @@ def _tiny_policy():
 
 
 def test_pretraining_stops_at_the_first_infinite_loss_and_writes_nothing(tmp_path):
-    from hinflow.algos.bc import PretrainConfig, pretrain
+    from hinflow.train.pretrain import PretrainConfig, pretrain
 
     demos = _demos(tmp_path / "demos", actions=lambda ep: np.full_like(ep.actions, 1e30))  # finite, but squared: inf
     out = tmp_path / "pretrain"
@@ -78,7 +78,7 @@ def test_pretraining_stops_at_the_first_infinite_loss_and_writes_nothing(tmp_pat
 
 def test_planner_training_stops_at_the_first_infinite_loss(tmp_path):
     from hinflow.planner.track_transformer import PlannerConfig
-    from hinflow.planner.train import TrainPlannerConfig, train_planner
+    from hinflow.train.planner import TrainPlannerConfig, train_planner
 
     def huge(ep):
         for v in ep.views.values():

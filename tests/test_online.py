@@ -48,7 +48,7 @@ def test_demo_fraction_fixes_the_demos_share_of_each_batch(fraction):
 @pytest.mark.sim
 @pytest.mark.parametrize("point_sets", [1, 3])
 def test_relabelled_flows_equal_tracker_ground_truth(place_sphere_env, expert_episode, point_sets):
-    from hinflow.algos.hinflow import relabel_in_hindsight
+    from hinflow.train.online import relabel_in_hindsight
     from hinflow.tracking import Clip, GroundTruthTracker
     from hinflow.tracking.label import default_samplers
 
@@ -78,7 +78,7 @@ def test_relabelled_flows_equal_tracker_ground_truth(place_sphere_env, expert_ep
 @pytest.mark.sim
 def test_relabelling_with_a_video_tracker_follows_ground_truth(place_sphere_env, expert_episode):
     """--tracker lk: the same rollout relabelled from its video alone lands near the simulator's tracks."""
-    from hinflow.algos.hinflow import relabel_in_hindsight
+    from hinflow.train.online import relabel_in_hindsight
     from hinflow.tracking import Clip, GroundTruthTracker, make_tracker
     from hinflow.tracking.label import default_samplers
 
@@ -96,7 +96,7 @@ def test_relabelling_with_a_video_tracker_follows_ground_truth(place_sphere_env,
 
 
 def _online_cfg(p, out, **kw):
-    from hinflow.algos.hinflow import OnlineConfig
+    from hinflow.train.online import OnlineConfig
 
     return OnlineConfig(policy=p["policy"], planner=p["planner"], demos=p["demos"], out=out, env_steps=40,
                         episode_steps=20, utd=0.5, batch_size=4, eval_every=10_000, eval_episodes=1, threads=1,
@@ -106,7 +106,7 @@ def _online_cfg(p, out, **kw):
 @pytest.mark.sim
 def test_no_success_signal_reaches_the_learner(tiny_pipeline, tmp_path, monkeypatch):
     """Flip every success flag the simulator reports: the learned policy must come out bit-identical."""
-    from hinflow.algos.hinflow import online
+    from hinflow.train.online import online
     from hinflow.envs.maniskill import ManiSkillEnv
 
     real_step = ManiSkillEnv.step
@@ -157,7 +157,7 @@ def test_sigkill_then_resume_restores_checkpoint_state(tiny_pipeline, tmp_path):
     assert len(on_disk) > len(at_ckpt["buffer_files"]), "the kill should land between checkpoints"
 
     # resume to exactly the checkpoint's step count: nothing new runs, so the state must be the checkpoint's
-    from hinflow.algos.hinflow import online
+    from hinflow.train.online import online
 
     cfg = _online_cfg(p, out, resume=True, checkpoint_every=2)
     cfg.env_steps = at_ckpt["env_steps"]
@@ -181,7 +181,8 @@ def test_sigkill_then_resume_restores_checkpoint_state(tiny_pipeline, tmp_path):
 def test_weight_average_acts_is_exported_and_resumes(tiny_pipeline, tmp_path):
     """With --ema-decay the averaged weights are what the run saves as its policy, and resuming keeps them."""
     from hinflow.policy.checkpoint import load_policy
-    from hinflow.algos.hinflow import acting_weights, online
+    from hinflow.train.online import online
+    from hinflow.train.online_checkpoint import acting_weights
 
     out = tmp_path / "run"
     online(_online_cfg(tiny_pipeline, out, ema_decay=0.9))

@@ -30,9 +30,9 @@ def test_check_new_out_accepts_new_and_empty_folders_and_refuses_others(tmp_path
 
 @pytest.mark.sim
 def test_pretrain_planner_and_eval_refuse_an_existing_out_and_leave_it_as_it_was(tiny_pipeline, tmp_path):
-    from hinflow.algos.bc import PretrainConfig, pretrain
+    from hinflow.train.pretrain import PretrainConfig, pretrain
     from hinflow.eval.rollouts import evaluate
-    from hinflow.planner.train import TrainPlannerConfig, train_planner
+    from hinflow.train.planner import TrainPlannerConfig, train_planner
 
     p = tiny_pipeline
     for folder in (p["policy"].parent, p["planner"].parent):

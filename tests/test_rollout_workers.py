@@ -5,7 +5,7 @@ import torch
 
 
 def _local_episode(env, actor, policy, state_dict, k, max_steps):
-    from hinflow.algos.hinflow import online_seed
+    from hinflow.train.acting import online_seed
     from hinflow.envs.rollout import run_episode
 
     policy.load_state_dict(state_dict)
@@ -17,8 +17,8 @@ def _local_episode(env, actor, policy, state_dict, k, max_steps):
 @pytest.mark.sim
 def test_worker_episodes_match_local_rollouts_with_one_episode_lag(tiny_pipeline):
     from hinflow.policy.checkpoint import load_policy
-    from hinflow.algos.hinflow import online_seed
-    from hinflow.algos.rollout_workers import RolloutWorkers
+    from hinflow.train.acting import online_seed
+    from hinflow.train.rollout_workers import RolloutWorkers
     from hinflow.envs import make_env
     from hinflow.eval.rollouts import build_actor
 
@@ -53,7 +53,7 @@ def test_worker_episodes_match_local_rollouts_with_one_episode_lag(tiny_pipeline
 
 @pytest.mark.sim
 def test_online_with_an_env_worker_runs_and_keeps_every_episode(tiny_pipeline, tmp_path):
-    from hinflow.algos.hinflow import OnlineConfig, online
+    from hinflow.train.online import OnlineConfig, online
 
     p = tiny_pipeline
     summary = online(OnlineConfig(policy=p["policy"], planner=p["planner"], demos=p["demos"], out=tmp_path / "run",
@@ -65,7 +65,7 @@ def test_online_with_an_env_worker_runs_and_keeps_every_episode(tiny_pipeline, t
     from hinflow.eval.rollouts import evaluate
 
     assert (tmp_path / "run" / "eval.csv").read_text().count("\n") == 3  # header + start + end
-    alone = evaluate(p["policy"], p["planner"], 2, 0, None, 0, progress=False)
+    alone = evaluate(p["policy"], p["planner"], 2, 0, None, 0, progress=False, max_steps=20)  # as the run's
     start = summary["history"][0]
     assert start["env_steps"] == 0 and start["success_rate"] == alone["success_rate"]
     assert len(list((tmp_path / "run" / "buffer").glob("*.h5"))) == 3

@@ -20,13 +20,13 @@ def _root(tiny_pipeline, tmp_path):
 
 
 def _cfg(root, **kw):
-    from hinflow.algos.run import RunConfig
+    from hinflow.pipeline.run import RunConfig
 
     return RunConfig(method="bc", preset="tiny", root=root, threads=1, eval_workers=0, collect_workers=1, **kw)
 
 
 def test_run_reuses_only_matching_stages_and_reports_what_it_used(tiny_pipeline, tmp_path):
-    from hinflow.algos.run import run
+    from hinflow.pipeline.run import run
 
     root = _root(tiny_pipeline, tmp_path)
     pre = root / "runs" / "place-sphere" / "bc_seed0" / "pretrain"
@@ -48,7 +48,7 @@ def test_run_reuses_only_matching_stages_and_reports_what_it_used(tiny_pipeline,
 
 
 def test_a_planner_made_with_another_budget_is_not_reused(tiny_pipeline, tmp_path):
-    from hinflow.algos.run import RunConfig, prepare_task
+    from hinflow.pipeline.run import RunConfig, prepare_task
 
     root = _root(tiny_pipeline, tmp_path)
     (root / "planner" / "place-sphere" / "config.json").write_text(json.dumps({"steps": 999}))
@@ -59,7 +59,7 @@ def test_a_planner_made_with_another_budget_is_not_reused(tiny_pipeline, tmp_pat
 def test_online_resume_refuses_other_settings(tiny_pipeline, tmp_path):
     from dataclasses import replace
 
-    from hinflow.algos.hinflow import online
+    from hinflow.train.online import online
     from test_online import _online_cfg
 
     out = tmp_path / "online"
@@ -88,12 +88,12 @@ def test_run_resumes_an_interrupted_pretraining_to_the_weights_of_an_uninterrupt
                                                                                         monkeypatch):
     import torch
 
-    import hinflow.resume
-    from hinflow.algos.run import run
+    import hinflow.train.pretrain
+    from hinflow.pipeline.run import run
     from hinflow.resume import Interrupted
 
     calls = {"n": 0}
-    real = hinflow.resume.stop_if_interrupted
+    real = hinflow.train.pretrain.stop_if_interrupted
 
     def ctrl_c_at_update_8():
         calls["n"] += 1
@@ -103,10 +103,10 @@ def test_run_resumes_an_interrupted_pretraining_to_the_weights_of_an_uninterrupt
 
     cfg = _cfg(_root(tiny_pipeline, tmp_path), pretrain_steps=12)
     pre = cfg.root / "runs" / "place-sphere" / "bc_seed0" / "pretrain"
-    monkeypatch.setattr(hinflow.resume, "stop_if_interrupted", ctrl_c_at_update_8)  # Ctrl-C during update 8
+    monkeypatch.setattr(hinflow.train.pretrain, "stop_if_interrupted", ctrl_c_at_update_8)  # Ctrl-C during update 8
     with pytest.raises(Interrupted, match="update 8 of 12"):
         run(cfg)
-    monkeypatch.setattr(hinflow.resume, "stop_if_interrupted", real)
+    monkeypatch.setattr(hinflow.train.pretrain, "stop_if_interrupted", real)
     assert torch.load(pre / "checkpoint.pt", weights_only=False)["step"] == 5  # the tiny preset saves every 5
     run(cfg)  # the same run again: it continues the stage from update 5
     resumed = torch.load(pre / "policy.pt", weights_only=False)["state_dict"]

@@ -4,10 +4,10 @@ import json
 import numpy as np
 import pytest
 
-from hinflow.algos.run import RunConfig
-from hinflow.algos.sweep import SweepConfig, parse_grid, set_field, sweep, sweep_configs
+from hinflow.pipeline.run import RunConfig
+from hinflow.pipeline.sweep import SweepConfig, parse_grid, set_field, sweep, sweep_configs
 from hinflow.errors import HinflowError
-from hinflow.eval.report import aligned
+from hinflow.pipeline.report import aligned
 
 
 def test_grid_parsing_and_field_setting():
@@ -56,8 +56,7 @@ def test_two_by_two_sweep_on_local_ray_then_skips_finished_runs(tmp_path, tiny_r
 
 
 def test_a_failed_run_is_reported_and_does_not_stop_the_others(tmp_path, monkeypatch):
-    import hinflow.algos.run as run_mod
-    from hinflow.algos import sweep as sweep_mod
+    from hinflow.pipeline import sweep as sweep_mod
 
     calls = []
 
@@ -67,7 +66,7 @@ def test_a_failed_run_is_reported_and_does_not_stop_the_others(tmp_path, monkeyp
             raise RuntimeError("boom")
         return {"eval": {"success_rate": 0.5}, "wall_s": 1.0}
 
-    monkeypatch.setattr(run_mod, "run", fake_run)
+    monkeypatch.setattr(sweep_mod, "run", fake_run)
     rc0, rc1 = sweep_configs(SweepConfig(methods=("bc",), seeds=(0, 1), root=tmp_path), threads=1)
     r0, r1 = sweep_mod._run_logged(rc0), sweep_mod._run_logged(rc1)
     assert r0["status"] == "failed" and "boom" in r0["error"] and "RuntimeError: boom" in open(r0["log"]).read()

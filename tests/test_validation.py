@@ -41,7 +41,7 @@ def test_planner_horizon_other_than_the_datas_is_refused_before_loading(tmp_path
     from hinflow.data.hdf5 import write_episode
     from hinflow.errors import HinflowError
     from hinflow.planner.track_transformer import PlannerConfig
-    from hinflow.planner.train import TrainPlannerConfig, train_planner
+    from hinflow.train.planner import TrainPlannerConfig, train_planner
     from test_data_format import _episode
 
     (tmp_path / "videos").mkdir()

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from hinflow.algos.vpt import OnlineVPTConfig, TransitionDataset, _as_transitions, idm_config, online_vpt, pseudo_label
+from hinflow.train.online_vpt import OnlineVPTConfig, TransitionDataset, _as_transitions, idm_config, online_vpt, pseudo_label
 from hinflow.data.hdf5 import EpisodeData, ViewData
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.policy.modeling import FlowPolicy

@@ -11,6 +11,8 @@ from typing import Annotated
 
 import tyro
 
+from hinflow.tasks import TASKS
+
 
 def _hint(default: str) -> str:
     return "" if default == "None" else f"(default: {default})"
@@ -22,8 +24,6 @@ MaybePath = Annotated[Path | None, tyro.conf.arg(metavar="PATH", help_behavior_h
 
 
 def task_names() -> str:
-    from hinflow.tasks import TASKS
-
     return ", ".join(TASKS)
 
 

@@ -11,12 +11,15 @@ from __future__ import annotations
 import os
 import signal
 import sys
-from dataclasses import fields
+from dataclasses import asdict, fields
 from pathlib import Path
 
 import torch
+from torch.utils.data import DataLoader, RandomSampler
 
+from hinflow.compute import cpu_state_dict, loader_options
 from hinflow.errors import HinflowError
+from hinflow.runlog import check_new_out, jsonable, load_checkpoint, read_config, save_checkpoint
 
 STATE_FILE = "checkpoint.pt"
 
@@ -90,10 +93,6 @@ def check_resume_config(out: Path, cfg, may_differ: set[str], path_keys: tuple[s
     """Refuse to resume a stage with other data, models or learning settings than it was started with
     (its config.json); `may_differ` names what a resumed stage may change (threads, device, progress, ...). Paths
     (`path_keys`) are compared as seen from the stage's folder, so a root moved as a whole still resumes."""
-    from dataclasses import asdict
-
-    from hinflow.runlog import jsonable, read_config
-
     old = read_config(out)
     if old is None:  # a stage from before config.json was written
         return
@@ -117,8 +116,6 @@ def open_stage(out: Path, cfg, what: str, final: str, kind: str, may_differ: set
     """Check `out` for a new stage (an empty or absent folder) or, with `cfg.resume`, for one to continue: it holds
     no finished output (`final`) and was started with the same settings. Returns the training state to continue
     from, or None to start from update 0 (a new stage, or one stopped before its first checkpoint)."""
-    from hinflow.runlog import check_new_out, load_checkpoint
-
     out = Path(out)
     if not cfg.resume:
         check_new_out(out, what)
@@ -142,8 +139,6 @@ def check_precision(asked: str, recorded: str) -> str:
 def sample_order(dataset_len: int, steps: int, batch_size: int, seed: int) -> list[int]:
     """The indices of every sample a stage trains on, in order: uniform with replacement from `seed` (the stream
     torch's RandomSampler draws, so the order is the one stages used before they could resume)."""
-    from torch.utils.data import RandomSampler
-
     gen = torch.Generator().manual_seed(seed)
     return list(RandomSampler(range(dataset_len), replacement=True, num_samples=steps * batch_size, generator=gen))
 
@@ -151,10 +146,6 @@ def sample_order(dataset_len: int, steps: int, batch_size: int, seed: int) -> li
 def resumable_loader(dataset, steps: int, batch_size: int, seed: int, step0: int, device: torch.device,
                      workers: int = 0):
     """The batches of updates step0 + 1 .. steps of a stage, in the order an uninterrupted stage draws them."""
-    from torch.utils.data import DataLoader
-
-    from hinflow.compute import loader_options
-
     order = sample_order(len(dataset), steps, batch_size, seed)[step0 * batch_size:]
     return DataLoader(dataset, batch_size=batch_size, drop_last=True, sampler=order,
                       generator=torch.Generator().manual_seed(seed), **loader_options(device, workers))
@@ -162,9 +153,6 @@ def resumable_loader(dataset, steps: int, batch_size: int, seed: int, step0: int
 
 def save_training_state(path: Path, kind: str, step: int, model, opt, sched, gen: torch.Generator,
                         precision: str) -> None:
-    from hinflow.compute import cpu_state_dict
-    from hinflow.runlog import save_checkpoint
-
     save_checkpoint(path, {"kind": kind, "step": step, "state_dict": cpu_state_dict(model),
                            "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "rng": rng_state(gen),
                            "precision": precision})

@@ -5,16 +5,19 @@ from __future__ import annotations
 import csv
 import json
 import os
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
+
+from hinflow.errors import HinflowError
+from hinflow.guards import NonFiniteError, first_non_finite
+from hinflow.tasks import TASKS, recorded_task
 
 
 def check_new_out(out: str | Path, what: str) -> Path:
     """A stage writes into a folder of its own: refuse one that already holds files (another run's metrics and
     TensorBoard logs would mix with this one's) or that cannot be written, before any work is done."""
-    from hinflow.errors import HinflowError
-
     out = Path(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         held = next((n for n in ("planner.pt", "policy.pt", "checkpoint.pt", "episodes.csv", "summary.json")
@@ -41,8 +44,6 @@ def jsonable(x):
 
 def write_config(out: str | Path, cfg) -> Path:
     """The stage's resolved config as `config.json` in its folder: what made the outputs beside it."""
-    from dataclasses import asdict
-
     path = Path(out) / "config.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -53,8 +54,6 @@ def write_config(out: str | Path, cfg) -> Path:
 
 def config_differences(old: dict, cfg, keys) -> list[tuple[str, object, object]]:
     """(key, recorded, now) for each of `keys` whose recorded value (a config.json's) differs from `cfg`'s."""
-    from dataclasses import asdict
-
     new = jsonable(asdict(cfg))
     return [(k, old.get(k), new[k]) for k in keys if old.get(k) != new[k]]
 
@@ -67,8 +66,6 @@ def read_config(folder: str | Path) -> dict | None:
     try:
         return json.loads(path.read_text())
     except json.JSONDecodeError as e:
-        from hinflow.errors import HinflowError
-
         raise HinflowError(f"{path}: not readable JSON ({e})") from None
 
 
@@ -129,10 +126,6 @@ class RunLogger:
 def save_checkpoint(path: str | Path, payload: dict) -> Path:
     """Write atomically: a crash mid-save never leaves a truncated checkpoint under the final name. A checkpoint
     naming a registered task also records that task's env id (its variant), which load_checkpoint checks."""
-    from hinflow.tasks import TASKS
-
-    from hinflow.guards import NonFiniteError, first_non_finite
-
     bad = first_non_finite(payload)
     if bad:  # never write a checkpoint that would act or resume with NaN weights
         raise NonFiniteError(f"not writing {path}: '{bad}' holds non-finite values (the earlier checkpoint, if any, is kept)")
@@ -147,8 +140,6 @@ def save_checkpoint(path: str | Path, payload: dict) -> Path:
 
 
 def load_checkpoint(path: str | Path, kind: str) -> dict:
-    from hinflow.errors import HinflowError
-
     path = Path(path)
     if not path.exists():
         raise HinflowError(f"{path}: no such checkpoint")
@@ -159,13 +150,11 @@ def load_checkpoint(path: str | Path, kind: str) -> dict:
     if not isinstance(ckpt, dict) or ckpt.get("kind") != kind:
         found = ckpt.get("kind") if isinstance(ckpt, dict) else type(ckpt).__name__
         raise HinflowError(f"{path}: expected a {kind} checkpoint, found {found!r}")
-    from hinflow.guards import first_non_finite
 
     bad = first_non_finite(ckpt)
     if bad:  # written before checkpoints were checked: it would act with NaN
         raise HinflowError(f"{path}: '{bad}' holds non-finite values; this checkpoint cannot act or resume")
     if "task" in ckpt:  # checkpoints from before env ids were recorded belong to the stock `-v1` tasks
-        from hinflow.tasks import TASKS, recorded_task
 
         ckpt["task"] = recorded_task(ckpt["task"], ckpt.get("env_id"), str(path))
         if ckpt["task"] in TASKS:

@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from hinflow.errors import HinflowError
 
 
@@ -223,8 +225,6 @@ def task_index(name: str) -> int:
 
 
 def task_embedding(name: str) -> "np.ndarray":
-    import numpy as np
-
     emb = np.zeros(len(TASKS), np.float32)
     emb[task_index(name)] = 1.0
     return emb

@@ -5,6 +5,7 @@ from pathlib import Path
 from typing import Sequence
 
 import cv2
+import imageio.v2 as imageio
 import numpy as np
 
 # Tab10-like, readable on the wooden table and grey robot.
@@ -77,8 +78,6 @@ def side_by_side_overlays(views: dict, every: int) -> list[np.ndarray]:
 
 
 def write_video(path: str | Path, frames: Sequence[np.ndarray], fps: int = 10) -> Path:
-    import imageio.v2 as imageio
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.stem + ".partial" + path.suffix)
@@ -91,8 +90,6 @@ def write_video(path: str | Path, frames: Sequence[np.ndarray], fps: int = 10) -
 
 def write_strip(path: str | Path, frames: Sequence[np.ndarray], n: int = 6) -> Path:
     """A PNG of `n` evenly spaced frames side by side."""
-    import imageio.v2 as imageio
-
     idx = np.linspace(0, len(frames) - 1, n).round().astype(int)
     strip = np.concatenate([frames[i] for i in idx], axis=1)
     path = Path(path)

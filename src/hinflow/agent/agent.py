@@ -23,13 +23,22 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
 
 from hinflow.compute import autocast
+from hinflow.envs import make_env
 from hinflow.envs.base import VIEWS
 from hinflow.errors import HinflowError
+from hinflow.guards import first_non_finite
+from hinflow.methods import get_method
+from hinflow.planner.checkpoint import load_planner
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
+from hinflow.policy.checkpoint import load_policy
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.policy.modeling import FlowPolicy
+from hinflow.runlog import check_new_out
+from hinflow.tasks import get_task
 from hinflow.tracking.label import default_samplers
 from hinflow.tracking.samplers import GridSampler
 
@@ -70,9 +79,6 @@ class HinFlowAgent:
     def build(cls, policy: FlowPolicy, planner: TrackTransformer | None, method: str, task: str, body_names,
               env_image_size: int, task_id: int, rng: np.random.Generator | None = None) -> "HinFlowAgent":
         """The agent of a trained policy (and planner) for a task's scene, whose segmentation ids name `body_names`."""
-        from hinflow.methods import get_method
-        from hinflow.tasks import get_task
-
         m, spec = get_method(method), get_task(task)
         if m.use_flows and planner is None:
             raise HinflowError(f"method {m.name} acts on planner flows: give it a planner")
@@ -85,10 +91,6 @@ class HinFlowAgent:
                         body_names=None, rng: np.random.Generator | None = None) -> "HinFlowAgent":
         """The agent of a policy checkpoint (`policy.pt` of pretraining or the online phase) and its planner (the
         one it records, unless given). The scene's body names are read from a fresh env of its task unless given."""
-        from hinflow.methods import get_method
-        from hinflow.planner.checkpoint import load_planner
-        from hinflow.policy.checkpoint import load_policy
-
         policy, ckpt = load_policy(policy_path)
         planner = None
         if get_method(ckpt["method"]).use_flows:
@@ -100,8 +102,6 @@ class HinFlowAgent:
         env_size = ckpt.get("env_image_size") or 128
         body_names = body_names or ckpt.get("body_names")  # recorded since agents could be saved
         if not body_names:
-            from hinflow.envs import make_env
-
             env = make_env(ckpt["task"], image_size=env_size)
             body_names = list(env.body_names)
             env.close()
@@ -170,8 +170,6 @@ class HinFlowAgent:
 
     # -- saving and loading ---------------------------------------------------------------------
     def config(self) -> dict:
-        from hinflow.tasks import get_task
-
         if self.meta is None:
             raise HinflowError("this agent was built from parts without its task and method: build it with "
                                "HinFlowAgent.build to save it")
@@ -181,11 +179,6 @@ class HinFlowAgent:
 
     def save_pretrained(self, folder: str | Path) -> Path:
         """Write config.json and model.safetensors into a new folder (atomically: all of it or nothing)."""
-        from safetensors.torch import save_file
-
-        from hinflow.guards import first_non_finite
-        from hinflow.runlog import check_new_out
-
         folder = check_new_out(folder, "agent")
         tensors = {f"policy.{k}": v for k, v in self.policy.state_dict().items()}
         if self.planner is not None:
@@ -210,9 +203,6 @@ class HinFlowAgent:
     @classmethod
     def from_pretrained(cls, folder: str | Path, device: str | torch.device = "cpu",
                         rng: np.random.Generator | None = None) -> "HinFlowAgent":
-        from safetensors import SafetensorError
-        from safetensors.torch import load_file
-
         folder = Path(folder)
         cfg_path, weights_path = folder / CONFIG_FILE, folder / WEIGHTS_FILE
         if not cfg_path.exists() or not weights_path.exists():

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import tyro
 
-from hinflow.algos.sweep import SweepConfig
+from hinflow.pipeline.sweep import SweepConfig
 from hinflow.options import MaybePath
 
 
@@ -18,7 +18,7 @@ class Sweep:
     cfg: Annotated[SweepConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=SweepConfig)
 
     def run(self) -> None:
-        from hinflow.algos.sweep import sweep
+        from hinflow.pipeline.sweep import sweep
 
         s = sweep(self.cfg)
         for r in s["runs"]:
@@ -35,6 +35,6 @@ class Report:
     out: MaybePath = None  # default: <runs_dir>/../report
 
     def run(self) -> None:
-        from hinflow.eval.report import report
+        from hinflow.pipeline.report import report
 
         print(report(self.runs_dir, self.out or self.runs_dir.parent / "report"))

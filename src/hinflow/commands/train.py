@@ -8,14 +8,14 @@ from typing import Annotated
 
 import tyro
 
-from hinflow.algos.bc import PretrainConfig
-from hinflow.algos.hinflow import OnlineConfig
-from hinflow.algos.run import RunConfig
-from hinflow.algos.vpt import OnlineVPTConfig
+from hinflow.train.pretrain import PretrainConfig
+from hinflow.train.online import OnlineConfig
+from hinflow.pipeline.run import RunConfig
+from hinflow.train.online_vpt import OnlineVPTConfig
 from hinflow.compute import Device, Precision
 from hinflow.errors import check_at_least
 from hinflow.options import MaybePath
-from hinflow.planner.train import TrainPlannerConfig
+from hinflow.train.planner import TrainPlannerConfig
 
 
 @dataclass
@@ -25,7 +25,7 @@ class TrainPlanner:
     cfg: Annotated[TrainPlannerConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=TrainPlannerConfig)
 
     def run(self) -> None:
-        from hinflow.planner.train import train_planner
+        from hinflow.train.planner import train_planner
 
         print(json.dumps(train_planner(self.cfg), indent=2))
 
@@ -37,7 +37,7 @@ class Pretrain:
     cfg: Annotated[PretrainConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=PretrainConfig)
 
     def run(self) -> None:
-        from hinflow.algos.bc import pretrain
+        from hinflow.train.pretrain import pretrain
 
         print(json.dumps(pretrain(self.cfg), indent=2))
 
@@ -76,7 +76,7 @@ class Online:
     cfg: Annotated[OnlineConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=OnlineConfig)
 
     def run(self) -> None:
-        from hinflow.algos.hinflow import online
+        from hinflow.train.online import online
 
         s = online(self.cfg)
         print(json.dumps({k: v for k, v in s.items() if k != "history"}, indent=2))
@@ -89,7 +89,7 @@ class OnlineVPT:
     cfg: Annotated[OnlineVPTConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=OnlineVPTConfig)
 
     def run(self) -> None:
-        from hinflow.algos.vpt import online_vpt
+        from hinflow.train.online_vpt import online_vpt
 
         s = online_vpt(self.cfg)
         print(json.dumps({k: v for k, v in s.items() if k not in ("history", "config")}, indent=2))
@@ -102,7 +102,7 @@ class Run:
     cfg: Annotated[RunConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=RunConfig)
 
     def run(self) -> None:
-        from hinflow.algos.run import run
+        from hinflow.pipeline.run import run
 
         s = run(self.cfg)
         print(json.dumps({k: v for k, v in s.items() if k != "online"}, indent=2))

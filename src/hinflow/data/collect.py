@@ -10,9 +10,17 @@ import os
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from hinflow.data.hdf5 import TMP_SUFFIX, EpisodeData, ViewData, episode_files, open_episode, write_episode
+from hinflow.envs import make_env
+from hinflow.envs.rollout import run_episode
 from hinflow.errors import HinflowError
+from hinflow.experts import make_expert
+from hinflow.tasks import check_same_task, get_task, recorded_task, task_embedding, task_index
+from hinflow.tracking import GroundTruthTracker
+from hinflow.tracking.label import FLOW_HORIZON, default_samplers, label_episode
+from hinflow.workers import InOrder, SpawnPool
 
 # Environment seeds per dataset kind are disjoint from each other and from evaluation seeds (0, 1, 2, ...).
 DEFAULT_BASE_SEED = {"videos": 1_000_000, "demos": 2_000_000}
@@ -22,9 +30,6 @@ MANIFEST = "collection.json"
 
 def episode_data(ep, spec, body_names, flows, kind: str, image_size: int) -> EpisodeData:
     """Turn a recorded rollout and its flow labels into the on-disk record (pixels -> [0, 1])."""
-    from hinflow.tasks import task_embedding, task_index
-    from hinflow.tracking.label import FLOW_HORIZON
-
     T = len(ep)
     obs = ep.observations[:T]
     views = {}
@@ -54,18 +59,10 @@ def _write_manifest(out: Path, manifest: dict) -> None:
     os.replace(tmp, out / MANIFEST)
 
 
-_WORKER: dict = {}  # per collection worker process: its env
-
-
 def _attempt(env, spec, kind: str, ep_seed: int, image_size: int, action_noise: float, keep_failures: bool,
              point_sets: int = 1):
     """One expert episode from env seed `ep_seed` -> (succeeded, its on-disk record or None). Everything random in it
     draws from a generator seeded by `ep_seed`, so the result does not depend on which process ran it."""
-    from hinflow.envs.rollout import run_episode
-    from hinflow.experts import make_expert
-    from hinflow.tracking import GroundTruthTracker
-    from hinflow.tracking.label import default_samplers, label_episode
-
     rng = np.random.default_rng(ep_seed)
     holder = {"done_for": 0}
 
@@ -90,55 +87,35 @@ def _attempt(env, spec, kind: str, ep_seed: int, image_size: int, action_noise: 
     return ep.succeeded, episode_data(ep, spec, env.body_names, flows, kind, image_size)
 
 
-def _init_worker(task: str, image_size: int) -> None:
-    import torch
-
-    from hinflow.envs import make_env
-
-    torch.set_num_threads(1)
-    _WORKER["env"] = make_env(task, image_size=image_size)
+def _worker_env(task: str, image_size: int):
+    return make_env(task, image_size=image_size)
 
 
-def _worker_attempt(task: str, *args):
-    from hinflow.tasks import get_task
-
-    return _attempt(_WORKER["env"], get_task(task), *args)
+def _worker_attempt(env, task: str, *args):
+    return _attempt(env, get_task(task), *args)
 
 
 class _Attempts:
     """Expert attempts for seeds base, base+1, ... returned strictly in seed order. With workers > 1 they run in
     spawned processes (each with its own env), `workers + 1` seeds ahead of the one being written."""
 
-    def __init__(self, spec, kind, image_size, action_noise, keep_failures, point_sets, workers: int, first_seed: int):
+    def __init__(self, spec, kind, image_size, action_noise, keep_failures, point_sets, workers: int):
         self.spec, self.args, self.workers = spec, (kind, image_size, action_noise, keep_failures, point_sets), workers
         if workers > 1:
-            import multiprocessing as mp
-            from collections import deque
-            from concurrent.futures import ProcessPoolExecutor
-
-            self.pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
-                                            initargs=(spec.name, image_size))
-            self.pending, self.next_seed = deque(), first_seed
+            self.pool = SpawnPool(workers, _worker_env, spec.name, image_size)
+            self.queue = InOrder(self.pool, workers + 1, "seed")
         else:
-            from hinflow.envs import make_env
-
             self.env = make_env(spec.name, image_size=image_size)
 
     def run(self, ep_seed: int):
         kind, *rest = self.args
         if self.workers <= 1:
             return _attempt(self.env, self.spec, kind, ep_seed, *rest)
-        while len(self.pending) < self.workers + 1:
-            self.pending.append((self.next_seed, self.pool.submit(_worker_attempt, self.spec.name, kind, self.next_seed,
-                                                                   *rest)))
-            self.next_seed += 1
-        seed, fut = self.pending.popleft()
-        assert seed == ep_seed, (seed, ep_seed)  # seeds are consumed in the order they were submitted
-        return fut.result()
+        return self.queue.next(ep_seed, lambda seed: (_worker_attempt, self.spec.name, kind, seed, *rest))
 
     def close(self) -> None:
         if self.workers > 1:  # attempts still in flight are dropped: a resumed collection redoes them
-            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool.close()
         else:
             self.env.close()
 
@@ -155,8 +132,6 @@ def check_point_sets(folder: Path, kind: str, point_sets: int) -> None:
 
 def folder_task(folder: Path) -> str | None:
     """The task (variant) a collection folder holds, from its manifest or else its first episode; None if empty."""
-    from hinflow.tasks import recorded_task
-
     folder = Path(folder)
     manifest = folder / MANIFEST
     if manifest.exists():
@@ -173,8 +148,6 @@ def folder_task(folder: Path) -> str | None:
 def check_task_variant(folder: Path, task: str) -> None:
     """Refuse to add to (or reuse) a collection of another task or task variant (a dataset of the stock
     PlaceSphere-v1 is not one of the paper's PlaceSphere-v2, though both were once called place-sphere)."""
-    from hinflow.tasks import check_same_task, get_task
-
     found = folder_task(folder)
     if found is not None:
         check_same_task(found, get_task(task).name, str(folder))
@@ -187,10 +160,6 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
     `workers` > 1 runs the expert in that many processes. The seeds, their order and the manifest are the same
     as with one; the episodes too, up to simulator noise (an env's state after earlier episodes shifts PhysX's
     poses by ~1e-5 m, so the same seed can differ in a few edge pixels between two env instances)."""
-    from tqdm import tqdm
-
-    from hinflow.tasks import get_task
-
     if kind not in DEFAULT_BASE_SEED:
         raise HinflowError(f"unknown --kind {kind!r}; valid kinds: videos, demos")
     spec = get_task(task)
@@ -232,8 +201,7 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
     written = len(existing)
     if written >= episodes:
         return manifest
-    attempts_runner = _Attempts(spec, kind, image_size, action_noise, keep_failures, point_sets, workers,
-                                first_seed=manifest["base_seed"] + manifest["attempts"])
+    attempts_runner = _Attempts(spec, kind, image_size, action_noise, keep_failures, point_sets, workers)
     bar = tqdm(total=episodes, initial=written, desc=f"collect {kind} {spec.name}", unit="ep", disable=not progress)
     try:
         while written < episodes:

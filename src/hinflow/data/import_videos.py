@@ -24,9 +24,16 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
+import imageio.v3 as iio
 import numpy as np
+from tqdm import tqdm
 
+from hinflow.data.hdf5 import EpisodeData, ViewData, non_finite, write_episode
 from hinflow.errors import HinflowError
+from hinflow.tasks import TASKS, get_task, task_embedding, task_index
+from hinflow.tracking import Clip, GridSampler, make_tracker
+from hinflow.tracking.label import FLOW_HORIZON
 
 VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv")
 
@@ -46,9 +53,6 @@ class RawEpisode:
 
 def _read_video(path: Path, size: int) -> tuple[np.ndarray, tuple[int, int]]:
     """Frames resized to size x size, and the recorded (height, width) (clicked points are in its pixels)."""
-    import cv2
-    import imageio.v3 as iio
-
     try:
         if path.is_dir():
             files = sorted(p for p in path.iterdir() if p.suffix.lower() == ".png")
@@ -104,8 +108,6 @@ def _find_view(folder: Path, view: str) -> Path:
 
 def _objects(folder: Path, view: str, orig_hw: tuple[int, int], size: int) -> dict[str, np.ndarray]:
     """Candidate first-frame pixels (at `size`) per object, from masks or clicked points."""
-    import imageio.v3 as iio
-
     objs: dict[str, np.ndarray] = {}
     mask_dir = folder / "masks" / view
     if mask_dir.is_dir():
@@ -151,7 +153,6 @@ def read_raw_episode(folder: Path, views: tuple[str, ...], size: int) -> RawEpis
     proprio, ppath = _read_array(folder, "proprio")
     if proprio is not None and len(proprio) != T:
         raise VideoImportError(f"{ppath}: {len(proprio)} rows for {T} video frames")
-    from hinflow.data.hdf5 import non_finite
 
     for arr, path in ((actions, apath), (proprio, ppath)):
         found = non_finite(arr)
@@ -162,8 +163,6 @@ def read_raw_episode(folder: Path, views: tuple[str, ...], size: int) -> RawEpis
 
 def _query_points(frames, objects, counts, tracker, rng):
     """Per-step queries on the objects: first-frame samples followed through the clip (see module doc)."""
-    from hinflow.tracking import Clip
-
     T = len(frames)
     starts, groups = [], []
     for name, cand in objects.items():
@@ -189,13 +188,6 @@ def _query_points(frames, objects, counts, tracker, rng):
 def import_videos(src: Path, out: Path, task: str, views: tuple[str, ...] = ("third", "wrist"),
                   tracker_name: str = "lk", tracker_checkpoint: Path | None = None, image_size: int = 128,
                   points_per_object: int | None = None, seed: int = 0, progress: bool = True) -> dict:
-    from tqdm import tqdm
-
-    from hinflow.data.hdf5 import EpisodeData, ViewData, write_episode
-    from hinflow.tasks import TASKS, get_task, task_embedding, task_index
-    from hinflow.tracking import Clip, GridSampler, make_tracker
-    from hinflow.tracking.label import FLOW_HORIZON
-
     src, out = Path(src), Path(out)
     if not src.is_dir():
         raise VideoImportError(f"{src}: no such folder")

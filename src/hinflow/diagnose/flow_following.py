@@ -15,9 +15,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hinflow.agent.agent import resize
+from hinflow.data.hdf5 import episode_files, read_episode
 from hinflow.diagnose.output import check_out, write_result
+from hinflow.diagnose.rollout_stats import rollout_files
 from hinflow.errors import HinflowError
 from hinflow.options import MaybePath
+from hinflow.planner.checkpoint import load_planner
 
 KEYS = ("planner_vs_achieved_px", "zero_motion_px", "requested_px")
 
@@ -33,8 +37,6 @@ class FlowFollowingConfig:
 
 
 def episode_following(ep, planner, k: int) -> dict:
-    from hinflow.agent.agent import resize  # the actor's own resizing, so the planner sees what it saw acting
-
     out = {}
     for v, view in enumerate(("third", "wrist")):
         vd = ep.views[view]
@@ -57,9 +59,6 @@ def episode_following(ep, planner, k: int) -> dict:
 
 
 def episode_list(run: Path, max_episodes: int) -> list[Path]:
-    from hinflow.data.hdf5 import episode_files
-    from hinflow.diagnose.rollout_stats import rollout_files
-
     files = rollout_files(run) or (episode_files(run)[:max_episodes] if run.is_dir() else [])
     if not files:
         raise HinflowError(f"{run}: no buffer/rollout_*.h5 and no episode files")
@@ -67,9 +66,6 @@ def episode_list(run: Path, max_episodes: int) -> list[Path]:
 
 
 def flow_following(cfg: FlowFollowingConfig) -> dict:
-    from hinflow.data.hdf5 import read_episode
-    from hinflow.planner.checkpoint import load_planner
-
     if not cfg.runs:
         raise HinflowError("give at least one run or episode folder")
     if cfg.window < 1 or cfg.max_episodes < 1:

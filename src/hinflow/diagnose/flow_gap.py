@@ -16,9 +16,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hinflow.data.datasets import PolicyDataset, load_episodes
+from hinflow.data.hdf5 import episode_files, read_episode
 from hinflow.diagnose.output import check_out, write_result
+from hinflow.envs import make_env
 from hinflow.errors import HinflowError
+from hinflow.eval.rollouts import build_actor
 from hinflow.options import MaybePath
+from hinflow.policy.checkpoint import load_policy
 
 VIEWS = ("third", "wrist")
 
@@ -34,8 +39,6 @@ class FlowGapConfig:
 
 
 def episode_gap(env, actor, policy, ep) -> dict:
-    from hinflow.data.datasets import PolicyDataset, load_episodes
-
     L = policy.cfg.flow_len
     ds = PolicyDataset(load_episodes([ep], policy.cfg.image_size), policy.cfg.frame_stack, L, policy.cfg.chunk)
     batch = torch.utils.data.default_collate([ds[i] for i in range(len(ds))])
@@ -75,11 +78,6 @@ def episode_gap(env, actor, policy, ep) -> dict:
 
 
 def flow_gap(cfg: FlowGapConfig) -> dict:
-    from hinflow.policy.checkpoint import load_policy
-    from hinflow.data.hdf5 import episode_files, read_episode
-    from hinflow.envs import make_env
-    from hinflow.eval.rollouts import build_actor
-
     if cfg.episodes < 1 or cfg.skip < 0:
         raise HinflowError("--episodes must be at least 1 and --skip at least 0")
     check_out(cfg.out)

@@ -21,8 +21,16 @@ import torch
 
 from hinflow.diagnose.output import check_out, write_result
 from hinflow.diagnose.stages import check_place_sphere, sphere_state
+from hinflow.envs import make_env
+from hinflow.envs.base import VIEWS
+from hinflow.envs.rollout import run_episode
 from hinflow.errors import HinflowError
+from hinflow.eval.rollouts import build_actor
+from hinflow.experts import make_expert
 from hinflow.options import MaybePath
+from hinflow.policy.checkpoint import load_policy
+from hinflow.tracking.base import Clip
+from hinflow.tracking.gt import GroundTruthTracker
 
 
 @dataclass
@@ -54,10 +62,6 @@ def replay(env, seed: int, actions) -> list[dict]:
 def continuation_flows(env, seed, actions, queries: np.ndarray, action, n_flow: int) -> tuple[np.ndarray, dict]:
     """Replay `actions`, then hold `action` for HORIZON steps; ground-truth flows (V, n_flow, N, 2) in [0, 1] of
     `queries` (V, N, 2) pixels, and the state HORIZON steps later."""
-    from hinflow.envs.base import VIEWS
-    from hinflow.tracking.base import Clip
-    from hinflow.tracking.gt import GroundTruthTracker
-
     obs = replay(env, seed, actions)
     start = obs[-1]
     for _ in range(HORIZON):
@@ -91,8 +95,6 @@ def flow_distance(a: np.ndarray, b: np.ndarray, groups: dict) -> dict:
 
 
 def probe_episode(env, actor, policies, seed: int, args: "ReleaseProbeConfig", groups) -> list[dict]:
-    from hinflow.envs.rollout import run_episode
-
     actor.reset()
     actor.rng = np.random.default_rng(seed)  # as hinflow eval samples the query points of seed `seed`
     inputs = {}
@@ -104,7 +106,6 @@ def probe_episode(env, actor, policies, seed: int, args: "ReleaseProbeConfig", g
 
     release = grasp = None
     if args.expert:  # the scripted expert acts; the actor only builds the inputs (its action is dropped)
-        from hinflow.experts import make_expert
 
         expert = {}
 
@@ -178,10 +179,6 @@ def opens_summary(rows: list[dict]) -> dict:
 
 
 def release_probe(cfg: ReleaseProbeConfig) -> dict:
-    from hinflow.policy.checkpoint import load_policy
-    from hinflow.envs import make_env
-    from hinflow.eval.rollouts import build_actor
-
     if not cfg.policies or not cfg.seeds:
         raise HinflowError("give at least one policy and one seed")
     if not (cfg.steps or cfg.expert or cfg.over_bin):

@@ -11,9 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
+from hinflow.data.hdf5 import read_episode
 from hinflow.diagnose.output import check_out, write_result
 from hinflow.errors import HinflowError
 from hinflow.options import MaybePath
+from hinflow.tasks import TASKS, recorded_task
 
 
 @dataclass
@@ -37,15 +39,11 @@ def buffer_files(run: Path) -> list[Path]:
 
 def tcp_first(ep) -> bool:
     """Whether the episode's proprio starts with the TCP position (the ManiSkill tasks; LIBERO reads joints)."""
-    from hinflow.tasks import TASKS, recorded_task
-
     name = recorded_task(ep.task, ep.env_id)
     return name in TASKS and TASKS[name].proprio[:1] == ("tcp_pose",)
 
 
 def run_stats(run: Path) -> dict:
-    from hinflow.data.hdf5 import read_episode
-
     closed, lowest, moved = [], [], 0
     files = buffer_files(run)
     for f in files:

@@ -14,8 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from hinflow.diagnose.output import check_out, write_result
+from hinflow.envs import make_env
 from hinflow.errors import HinflowError
+from hinflow.eval.rollouts import evaluate
 from hinflow.options import MaybePath
+from hinflow.policy.checkpoint import load_policy
+from hinflow.tasks import get_task
 
 STAGES = ("not reached", "reached, not lifted", "lifted, not over the bin", "over the bin, not placed", "success")
 
@@ -57,17 +61,11 @@ def trace(ep, body_names, every: int = 10) -> list[dict]:
 
 
 def check_place_sphere(path: Path, task: str) -> None:
-    from hinflow.tasks import get_task
-
     if get_task(task).expert != "place_sphere":  # either PlaceSphere variant
         raise HinflowError(f"{path}: a {task} policy; this probe reads PlaceSphere's bodies")
 
 
 def stages(cfg: StagesConfig) -> dict:
-    from hinflow.policy.checkpoint import load_policy
-    from hinflow.envs import make_env
-    from hinflow.eval.rollouts import evaluate
-
     if not cfg.policies or cfg.episodes < 1:
         raise HinflowError("give at least one policy and --episodes of at least 1")
     check_out(cfg.out)

@@ -6,6 +6,12 @@ from hinflow.tasks import get_task
 
 def make_env(task: str, image_size: int = 128, **kwargs):
     spec = get_task(task)
+    return build_backend_env(spec, image_size, **kwargs)
+
+
+def build_backend_env(spec, image_size: int, **kwargs):
+    """The backend's env class for `spec`; each backend is imported only when a task of it is built (LIBERO is an
+    optional install, and importing a simulator costs seconds)."""
     if spec.backend == "maniskill":
         from hinflow.envs.maniskill import ManiSkillEnv
 

@@ -19,8 +19,11 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import torch
 
 from hinflow.envs.base import check_image_size
+from hinflow.envs.libero_setup import prepare
+from hinflow.envs.mujoco_decimate import decimate_visual_meshes
 from hinflow.tasks import TaskSpec
 
 _ROT_AXES = {"roll": 3, "pitch": 4, "yaw": 5}  # indices into OSC_POSE's 6-D delta (world-frame axis-angle)
@@ -42,8 +45,6 @@ class LiberoEnv(gym.Env):
     def __init__(self, spec: TaskSpec, image_size: int = 128, record_poses: bool = True, msaa: bool = False,
                  mesh_keep: float | None = 0.25):
         """mesh_keep: fraction of faces kept in heavy visual-only meshes (None = the original meshes)."""
-        from hinflow.envs.libero_setup import prepare
-
         root = prepare()
         from libero.libero.envs import OffScreenRenderEnv
 
@@ -65,8 +66,6 @@ class LiberoEnv(gym.Env):
         model = self._sim.model
         self.mesh_stats = None
         if mesh_keep is not None:
-            from hinflow.envs.mujoco_decimate import decimate_visual_meshes
-
             self.mesh_stats = decimate_visual_meshes(model._model, keep=mesh_keep)
         if not msaa:
             model.vis.quality.offsamples = 0
@@ -180,8 +179,6 @@ class LiberoEnv(gym.Env):
 
 
 def _load_init_states(path: Path) -> np.ndarray:
-    import torch
-
     if not path.exists():
         return np.zeros((0,))
     return np.asarray(torch.load(path, weights_only=False))

@@ -19,6 +19,8 @@ import re
 import shutil
 from pathlib import Path
 
+import numpy as np
+
 # Fraction of triangles kept per link mesh: 0.15 takes 135k -> ~21k triangles, visually identical at 128 px.
 KEEP_FRACTION = 0.15
 BUILD_VERSION = "3"  # bump when the recipe changes so stale caches are rebuilt
@@ -37,7 +39,6 @@ def _stock_panda_dir() -> Path:
 def _decimate_glb(src: Path, dst: Path, keep: float) -> None:
     """Decimate every geometry of a glTF scene, keeping each part's material (count them with triangle_count)."""
     import fast_simplification
-    import numpy as np
     import trimesh
 
     scene = trimesh.load(src, force="scene")

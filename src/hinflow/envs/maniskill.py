@@ -3,12 +3,14 @@ from __future__ import annotations
 
 import logging
 
-import numpy as np
 import gymnasium as gym
+import numpy as np
+import torch
 
 from hinflow.envs.base import check_image_size
+from hinflow.envs.light_panda import register_light_panda, register_stock_panda
+from hinflow.envs.maniskill_variants import VARIANTS, register_variants
 from hinflow.tasks import TaskSpec
-
 
 # Warnings mani-skill prints for what this backend does on purpose: it re-registers panda_wristcam with the light
 # meshes, and the stock PlaceSphere builds its sphere and bin without an initial pose (harmless on a CPU scene
@@ -76,13 +78,8 @@ class ManiSkillEnv(gym.Env):
 
     def __init__(self, spec: TaskSpec, image_size: int = 128, light_robot: bool = True, record_poses: bool = True):
         """record_poses=False drops `body_poses` from observations (only to measure what tracking costs)."""
-        import torch
-
         torch.set_num_threads(1)  # ManiSkill's tensor glue is ~2x slower with more threads on 2 cores
         import mani_skill.envs  # noqa: F401  (registers the tasks)
-
-        from hinflow.envs.light_panda import register_light_panda, register_stock_panda
-        from hinflow.envs.maniskill_variants import VARIANTS, register_variants
 
         quiet_mani_skill()
         register_light_panda() if light_robot else register_stock_panda()
@@ -175,8 +172,6 @@ class ManiSkillEnv(gym.Env):
         return obs
 
     def _apply_init_yaw(self):
-        import torch
-
         agent = self.u.agent
         qpos = agent.robot.get_qpos().clone()
         # Joint 7 turns the hand about its own axis, which points straight down at the rest pose.

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hinflow.envs import make_env
 from hinflow.tasks import get_task
 
 
@@ -26,8 +27,6 @@ def camera_pose_from_extrinsic(E: np.ndarray, target_hint=None) -> dict:
 
 def measure_task(task: str, resets: int = 200, seed0: int = 0) -> dict:
     """Reset a task's env `resets` times (seeds seed0..) and report what it did."""
-    from hinflow.envs import make_env
-
     spec = get_task(task)
     env = make_env(spec.name)
     bodies = [b for b, _ in spec.layout] + [b for b in ("goal_region",) if b in env.body_names]

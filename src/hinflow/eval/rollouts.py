@@ -10,10 +10,19 @@ import json
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from hinflow.agent import HinFlowAgent, with_exploration
-from hinflow.policy.checkpoint import load_policy
+from hinflow.compute import acting_precision, resolve_device
+from hinflow.envs import make_env
+from hinflow.envs.rollout import run_episode
+from hinflow.errors import HinflowError
 from hinflow.methods import get_method
+from hinflow.planner.checkpoint import load_planner
+from hinflow.policy.checkpoint import load_policy
+from hinflow.runlog import check_new_out
+from hinflow.viz import PALETTE, draw_flows, label, write_video
+from hinflow.workers import SpawnPool
 
 
 def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, policy=None, ckpt=None,
@@ -21,8 +30,6 @@ def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, pol
                 device=None):
     """The agent of a policy checkpoint (and its planner) in `env`'s scene, exploring where asked.
     `device`: where the policy (if loaded here) and the planner act; None = the CPU."""
-    from hinflow.planner.checkpoint import load_planner
-
     if policy is None:
         policy, ckpt = load_policy(policy_path)
     method = get_method(ckpt["method"])
@@ -30,8 +37,6 @@ def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, pol
     if method.use_flows:
         planner_path = planner_path or ckpt.get("planner")
         if planner_path is None:
-            from hinflow.errors import HinflowError
-
             raise HinflowError(f"method {method.name} acts on planner flows: pass --planner PATH")
         planner = load_planner(planner_path)
     agent = HinFlowAgent.build(policy, planner, method.name, env.spec_.name, env.body_names, env.image_size,
@@ -42,8 +47,6 @@ def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, pol
 
 
 def flow_frames(observations, flows, scale: int = 4) -> list[np.ndarray]:
-    from hinflow.viz import PALETTE, draw_flows, label
-
     frames = []
     for t, (obs, fl) in enumerate(zip(observations, flows)):
         views = []
@@ -57,11 +60,9 @@ def flow_frames(observations, flows, scale: int = 4) -> list[np.ndarray]:
     return frames
 
 
-def _eval_episode(env, actor, s: int, out: Path | None, video: bool, on_episode=None) -> dict:
-    """One evaluation episode on seed `s` (its own query sampling stream, so it does not depend on the others)."""
-    from hinflow.envs.rollout import run_episode
-    from hinflow.viz import write_video
-
+def _eval_episode(env, actor, s: int, out: Path | None, video: bool, on_episode=None, max_steps: int | None = None) -> dict:
+    """One evaluation episode on seed `s` (its own query sampling stream, so it does not depend on the others),
+    to success or the task's horizon (or `max_steps`)."""
     actor.reset()
     actor.rng = np.random.default_rng(s)
     flows = []
@@ -71,7 +72,7 @@ def _eval_episode(env, actor, s: int, out: Path | None, video: bool, on_episode=
         flows.append(actor.last_flows)
         return a
 
-    ep = run_episode(env, act, s, stop_when=lambda e: e.success[-1])
+    ep = run_episode(env, act, s, max_steps, stop_when=lambda e: e.success[-1])
     first = int(np.argmax(ep.success)) + 1 if ep.succeeded else None
     if on_episode is not None:
         on_episode(s, ep)
@@ -80,82 +81,61 @@ def _eval_episode(env, actor, s: int, out: Path | None, video: bool, on_episode=
     return {"seed": s, "success": int(ep.succeeded), "steps": len(ep), "first_success_step": first}
 
 
-def worker_actor(policy_path: str, planner_path: str | None, **actor_kwargs) -> dict:
+def worker_actor(policy_path: str, planner_path: str | None, actor_kwargs: dict | None = None) -> dict:
     """What a worker process needs to act on its own (its env, the policy and an actor over them), built once per
-    process by a pool initializer; the parent's weights arrive later, with each task."""
-    import torch
-
-    from hinflow.envs import make_env
-
-    torch.set_num_threads(1)  # one core per worker: the learner or the other workers have the rest
+    process by a pool's setup; the parent's weights arrive later, with each task."""
     policy, ckpt = load_policy(policy_path)
     env = make_env(ckpt["task"], image_size=ckpt["env_image_size"])
     actor = build_actor(policy_path, planner_path, env, np.random.default_rng(0), policy=policy, ckpt=ckpt,
-                        **actor_kwargs)
+                        **(actor_kwargs or {}))
     return {"env": env, "policy": policy, "actor": actor}
 
 
-_EVAL_WORKER: dict = {}  # per evaluation worker process: env, actor, policy
-
-
-def _init_eval_worker(policy_path: str, planner_path: str | None) -> None:
-    _EVAL_WORKER.update(worker_actor(policy_path, planner_path))
-
-
-def _eval_in_worker(s: int, out: str | None, video: bool, state_dict: dict | None) -> dict:
+def _eval_in_worker(worker: dict, s: int, out: str | None, video: bool, state_dict: dict | None,
+                    max_steps: int | None) -> dict:
     if state_dict is not None:  # an online run's current weights
-        _EVAL_WORKER["policy"].load_state_dict(state_dict)
-    _EVAL_WORKER["policy"].eval()
-    return _eval_episode(_EVAL_WORKER["env"], _EVAL_WORKER["actor"], s, out and Path(out), video)
+        worker["policy"].load_state_dict(state_dict)
+    worker["policy"].eval()
+    return _eval_episode(worker["env"], worker["actor"], s, out and Path(out), video, max_steps=max_steps)
 
 
 class EvalWorkers:
     """Processes that run evaluation episodes, kept alive across calls (an online run evaluates every K steps)."""
 
     def __init__(self, n: int, policy_path, planner_path=None):
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
+        self.pool = SpawnPool(n, worker_actor, str(policy_path), planner_path and str(planner_path))
 
-        self.pool = ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_eval_worker,
-                                        initargs=(str(policy_path), planner_path and str(planner_path)))
-
-    def submit(self, seeds: list[int], out: Path | None, video_seeds: set[int], state_dict: dict | None = None):
+    def submit(self, seeds: list[int], out: Path | None, video_seeds: set[int], state_dict: dict | None = None,
+               max_steps: int | None = None):
         """Start these seeds' episodes; returns their futures in seed order."""
-        return [self.pool.submit(_eval_in_worker, s, out and str(out), s in video_seeds, state_dict) for s in seeds]
+        return [self.pool.submit(_eval_in_worker, s, out and str(out), s in video_seeds, state_dict, max_steps)
+                for s in seeds]
 
     def close(self) -> None:
-        self.pool.shutdown(cancel_futures=True)
+        self.pool.close()
 
 
 def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, episodes: int = 50, seed: int = 0,
              out: str | Path | None = None, videos: int = 2, progress: bool = True, env=None, actor=None,
              on_episode=None, workers: int = 0, helpers: EvalWorkers | None = None, weights: dict | None = None,
-             device: str = "cpu", precision: str = "auto") -> dict:
+             device: str = "cpu", precision: str = "auto", max_steps: int | None = None) -> dict:
     """Success over `episodes` seeds from `seed`, acting on planner flows without exploration noise and stopping at
     success. `on_episode(seed, episode)`, if given, sees every finished episode (for diagnostics).
     Each episode depends only on its seed, so episodes can run elsewhere with the same rows (up to float
     rounding): `workers` > 1 spreads them over that many new processes; `helpers` (EvalWorkers, with `weights`
     loaded first) runs every other seed while this process runs the rest. `device` is where this process acts
     (auto|cpu|cuda) and `precision` its arithmetic (hinflow.compute.acting_precision); worker processes act on
-    the CPU in fp32."""
-    from tqdm import tqdm
-
-    from hinflow.compute import acting_precision, resolve_device
-    from hinflow.envs import make_env
-
+    the CPU in fp32. `max_steps` cuts every episode short of the task's horizon (for tests and tiny runs)."""
     out = Path(out) if out else None
     if out is not None:
-        from hinflow.runlog import check_new_out
-
         check_new_out(out, "evaluation")  # the folder itself is made once the policy has loaded
     if helpers is not None and on_episode is not None:
         raise ValueError("on_episode sees only this process's episodes: do not combine it with helpers")
     seeds = [seed + i for i in range(episodes)]
     video_seeds = set(seeds[:videos])
     own_env = False
+    workers = min(workers, episodes)  # a process more than there are episodes would only be started and stopped
     if workers > 1 and env is None and actor is None and on_episode is None:
-        from hinflow.planner.checkpoint import load_planner
-
         load_policy(policy_path)  # a bad checkpoint stops here with its one-line error, not inside a worker
         if planner_path is not None:
             load_planner(planner_path)
@@ -163,7 +143,7 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
             out.mkdir(parents=True, exist_ok=True)
         pool = EvalWorkers(workers, policy_path, planner_path)
         try:
-            futs = pool.submit(seeds, out, video_seeds)
+            futs = pool.submit(seeds, out, video_seeds, max_steps=max_steps)
             rows = [f.result() for f in tqdm(futs, desc="eval", unit="ep", disable=not progress)]
         finally:
             pool.close()
@@ -179,9 +159,9 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
             actor.precision = acting_precision(precision, dev)
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
-        remote = helpers.submit(seeds[1::2], out, video_seeds, weights) if helpers is not None else []
+        remote = helpers.submit(seeds[1::2], out, video_seeds, weights, max_steps) if helpers is not None else []
         local = seeds[0::2] if helpers is not None else seeds
-        rows = [_eval_episode(env, actor, s, out, s in video_seeds, on_episode)
+        rows = [_eval_episode(env, actor, s, out, s in video_seeds, on_episode, max_steps)
                 for s in tqdm(local, desc="eval", unit="ep", disable=not progress)]
         rows = sorted(rows + [f.result() for f in remote], key=lambda r: r["seed"])
     if own_env:

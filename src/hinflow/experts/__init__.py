@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hinflow.envs.rollout import run_episode
 from hinflow.errors import HinflowError
 from hinflow.experts import libero_experts, maniskill_experts
 from hinflow.experts.waypoints import WaypointFollower
@@ -28,8 +29,6 @@ def make_expert(task_name: str, env, rng: np.random.Generator, diverse: bool = F
 def expert_episode(env, seed: int, rng: np.random.Generator | None = None):
     """The scripted expert's episode in `env` from env seed `seed`, stopped once the expert is done (no settling
     steps, no noise). `rng`: the expert's generator, by default one seeded by `seed`."""
-    from hinflow.envs.rollout import run_episode
-
     rng = np.random.default_rng(seed) if rng is None else rng
     holder = {}
     return run_episode(env, lambda o: holder["e"].act(), seed=seed,

@@ -2,12 +2,11 @@
 from __future__ import annotations
 
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
+from hinflow.runlog import load_checkpoint
 
 
 def load_planner(path) -> TrackTransformer:
     """The planner, in eval mode."""
-    from hinflow.runlog import load_checkpoint
-
     ckpt = load_checkpoint(path, "planner")
     model = TrackTransformer(PlannerConfig(**ckpt["config"]))
     model.load_state_dict(ckpt["state_dict"])

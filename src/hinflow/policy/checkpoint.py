@@ -5,6 +5,7 @@ from dataclasses import asdict
 
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.policy.modeling import FlowPolicy
+from hinflow.runlog import load_checkpoint
 
 
 def policy_record(config: PolicyConfig | dict, state_dict: dict, method: str, task: str, task_id: int,
@@ -20,8 +21,6 @@ def policy_record(config: PolicyConfig | dict, state_dict: dict, method: str, ta
 
 def load_policy(path) -> tuple[FlowPolicy, dict]:
     """The policy (in eval mode) and the checkpoint's record (method, task, planner path, ...)."""
-    from hinflow.runlog import load_checkpoint
-
     ckpt = load_checkpoint(path, "policy")
     # Checkpoints older than PolicyConfig.flow_encoding read raw positions.
     policy = FlowPolicy(PolicyConfig(**{"flow_encoding": "positions", **ckpt["config"]}))

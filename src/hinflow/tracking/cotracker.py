@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+import torch
 
 from hinflow.tracking.base import Clip, TrackerInputError, frames_at
 
@@ -58,8 +59,6 @@ class CoTrackerTracker:
 
     def track(self, clip: Clip, t0: np.ndarray, queries: np.ndarray, horizon: int,
               offsets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        import torch
-
         t0 = np.asarray(t0, np.int64)
         queries = np.asarray(queries, np.float64)
         Q, N, _ = queries.shape

@@ -8,6 +8,7 @@ every step costs two calls per frame and direction, not two per frame, step and 
 """
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from hinflow.tracking.base import Clip, TrackerInputError
@@ -28,8 +29,6 @@ class LucasKanadeTracker:
         self.criteria = (3, max_iter, eps)  # cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS
 
     def _flow(self, a: np.ndarray, b: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        import cv2
-
         p = np.ascontiguousarray(pts, np.float32).reshape(-1, 1, 2)
         new, status, _ = cv2.calcOpticalFlowPyrLK(a, b, p, None, winSize=(self.win_size, self.win_size),
                                                   maxLevel=self.levels, criteria=self.criteria)
@@ -67,8 +66,6 @@ class LucasKanadeTracker:
 
     def track(self, clip: Clip, t0: np.ndarray, queries: np.ndarray, horizon: int,
               offsets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        import cv2
-
         rgb = np.asarray(clip.rgb)
         if rgb.ndim != 4 or rgb.shape[-1] != 3 or rgb.dtype != np.uint8:
             raise TrackerInputError(f"the Lucas-Kanade tracker needs (T, H, W, 3) uint8 video, got {rgb.shape} {rgb.dtype}")

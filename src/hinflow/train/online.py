@@ -17,17 +17,33 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+from tqdm import tqdm
 
-from hinflow.compute import Device, Precision
+from hinflow.compute import Device, Precision, choose_precision, resolve_device, threads_for, to_device
 from hinflow.data.augment import AugmentConfig
-from hinflow.errors import HinflowError, check_at_least, check_positive, check_within
+from hinflow.data.collect import check_task_variant, episode_data
+from hinflow.data.datasets import load_episodes
+from hinflow.data.hdf5 import write_episode
+from hinflow.data.replay import ReplayBuffer
+from hinflow.envs import make_env
+from hinflow.errors import check_at_least, check_positive, check_within
 from hinflow.options import MaybeInt, MaybePath
+from hinflow.policy.checkpoint import load_policy
+from hinflow.resume import STATE_FILE, interrupted, stop_if_interrupted
+from hinflow.runlog import RunLogger, write_config
+from hinflow.tasks import get_task
+from hinflow.tracking import make_tracker
 from hinflow.tracking.factory import TrackerName
+from hinflow.tracking.label import default_samplers, label_episode
+from hinflow.train.acting import OnlineActors, record_eval
+from hinflow.train.online_checkpoint import check_online_out, export_policy, fresh_state, restore_online, save_online
+from hinflow.train.pretrain import train_steps, unaugmented_loss
 
 
 @dataclass
@@ -54,13 +70,13 @@ class OnlineConfig:
     gripper_hold: int = 10  # steps a flipped gripper command is held
     tracker: TrackerName = "gt"  # relabels rollouts: simulator ground truth, or a video tracker (lk, cotracker)
     tracker_checkpoint: MaybePath = None  # CoTracker3 checkpoint file for tracker="cotracker"
-    env_workers: int = 0  # >0: episodes run in worker processes while the learner updates (hinflow.algos.rollout_workers)
+    env_workers: int = 0  # >0: episodes run in worker processes while the learner updates (hinflow.train.rollout_workers)
     seed_steps: int = 0  # env steps collected before the first update
     capacity: int = 80_000  # online steps kept (demos are extra and permanent)
     # Share of each batch drawn from the demos, the rest from the online episodes (not in the paper). 0 = uniform
     # over all steps, as in the paper, where the demos' share shrinks as online episodes arrive.
     demo_fraction: float = 0.0  # 0..1; 0 = uniform over all steps
-    episode_steps: MaybeInt = None  # default: the task's horizon (shorter only for tests and demos)
+    episode_steps: MaybeInt = None  # cap on online and evaluation episodes; default: the task's horizon (for tests)
     eval_every: int = 2500  # env steps between evaluations
     eval_episodes: int = 10  # episodes per evaluation (env seeds 0, 1, ...: the same each time)
     checkpoint_every: int = 1  # episodes
@@ -82,60 +98,11 @@ class OnlineConfig:
         check_within(self, "demo_fraction", 0, 1)
 
 
-EVAL_SEED0 = 0  # evaluation seeds 0 .. eval_episodes-1, the same at every evaluation
-ONLINE_SEED0 = 3_000_000  # online episodes use their own seeds, disjoint from videos, demos and evaluation
-
-
-def online_seed(run_seed: int, episode: int) -> int:
-    return ONLINE_SEED0 + run_seed * 100_000 + episode
-
-
-def _rng_state(rng: np.random.Generator, gen: torch.Generator) -> dict:
-    return {"numpy": rng.bit_generator.state, "torch": torch.get_rng_state(), "aug": gen.get_state()}
-
-
-def _set_rng_state(state: dict, rng: np.random.Generator, gen: torch.Generator) -> None:
-    rng.bit_generator.state = state["numpy"]
-    torch.set_rng_state(state["torch"])
-    gen.set_state(state["aug"])
-
-
-def plot_curve(history: list[dict], path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.ticker import MaxNLocator
-
-    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
-    ax.plot([h["env_steps"] for h in history], [h["success_rate"] for h in history], "o-")
-    ax.set(xlabel="env steps", ylabel="success rate", ylim=(-0.02, 1.02), title=title)
-    ax.xaxis.set_major_locator(MaxNLocator(5))  # matplotlib's default ran 5-digit tick labels together at this width
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
-
-def record_eval(out: Path, history: list[dict], title: str) -> None:
-    """Rewrite eval.csv (one row per evaluation so far) and the success-curve PNG after an evaluation."""
-    cols = [c for c in ("env_steps", "updates", "success_rate", "episodes") if c in history[0]]
-    with open(out / "eval.csv", "w") as f:
-        f.write(",".join(cols) + "\n")
-        for h in history:
-            f.write(",".join(str(h[c]) for c in cols) + "\n")
-    plot_curve(history, out / "success_curve.png", title)
-
-
 def relabel_in_hindsight(ep, spec, body_names, samplers, tracker, rng, env_image_size: int, image_size: int,
                          point_sets: int = 1):
     """A finished rollout -> an episode record whose flows are the ones it achieved (tracker), at the policy's
     resolution, with its success flags erased so nothing downstream can learn from them. `point_sets` query-point
     draws per step, like the demos (label_clip)."""
-    from hinflow.data.collect import episode_data
-    from hinflow.data.datasets import load_episodes
-    from hinflow.tracking.label import label_episode
-
     flows = label_episode(ep.observations, samplers, tracker, rng, sets=point_sets)
     data = episode_data(ep, spec, body_names, flows, "rollouts", env_image_size)
     data.success = np.zeros_like(data.success)
@@ -143,76 +110,24 @@ def relabel_in_hindsight(ep, spec, body_names, samplers, tracker, rng, env_image
     return load_episodes([data], image_size)[0]
 
 
-# What a resumed run may change: its length, how often it evaluates and checkpoints, where it computes, and
-# whether a weight average starts (from the resumed weights).
-RESUME_MAY_DIFFER = {"env_steps", "eval_every", "eval_episodes", "checkpoint_every", "threads", "env_workers", "device",
-                     "precision", "progress", "resume", "ema_decay"}
-
-
-def check_resume_settings(out: Path, cfg: OnlineConfig) -> None:
-    """Refuse to resume a run with other data, models or learning settings than it was started with."""
-    from hinflow.resume import check_resume_config
-
-    check_resume_config(out, cfg, RESUME_MAY_DIFFER, ("policy", "planner", "demos", "tracker_checkpoint"))
-
-
-def acting_weights(ck: dict) -> dict:
-    """The weights an online checkpoint acts with: the weight average's (its module's state) if the run keeps one,
-    else the trained policy's. Older checkpoints stored them as "acting_policy"."""
-    if ck.get("ema") is not None:
-        return {k[len("module."):]: v for k, v in ck["ema"].items() if k.startswith("module.")}
-    return ck.get("acting_policy") or ck["policy"]
-
-
-def export_policy(online_ckpt: Path, dest: Path) -> Path:
-    """Write an online checkpoint's current weights as an ordinary policy checkpoint (for `hinflow eval`)."""
-    from hinflow.policy.checkpoint import policy_record
-    from hinflow.runlog import load_checkpoint, save_checkpoint
-
-    ck = load_checkpoint(online_ckpt, "online")
-    return save_checkpoint(dest, policy_record(ck["policy_config"], acting_weights(ck), ck["method"], ck["task"],
-                                               ck["task_id"], ck["env_image_size"], ck["planner"], ck.get("body_names")))
+def weight_average(policy, decay: float):
+    """The exponential moving average of the policy's weights (None for decay 0)."""
+    if decay == 0:
+        return None
+    return AveragedModel(policy, multi_avg_fn=get_ema_multi_avg_fn(decay), use_buffers=True)
 
 
 def online(cfg: OnlineConfig) -> dict:
-    from tqdm import tqdm
-
-    from hinflow.algos.bc import train_steps, unaugmented_loss
-    from hinflow.policy.checkpoint import load_policy
-    from hinflow.compute import choose_precision, cpu_state_dict, resolve_device, threads_for, to_device
-    from hinflow.data.collect import check_task_variant
-    from hinflow.data.datasets import load_episodes
-    from hinflow.data.hdf5 import read_episode, write_episode
-    from hinflow.data.replay import ReplayBuffer
-    from hinflow.envs import make_env
-    from hinflow.envs.rollout import run_episode
-    from hinflow.eval.rollouts import build_actor, evaluate
-    from hinflow.resume import interrupted, stop_if_interrupted
-    from hinflow.runlog import RunLogger, check_new_out, load_checkpoint, save_checkpoint, write_config
-    from hinflow.tasks import get_task
-    from hinflow.tracking import make_tracker
-    from hinflow.tracking.label import default_samplers
-
     torch.set_num_threads(threads_for(1 + cfg.env_workers + (cfg.env_workers > 0), cfg.threads))
     device = resolve_device(cfg.device)
     out, buf_dir = Path(cfg.out), Path(cfg.out) / "buffer"
-    ckpt_path = out / "checkpoint.pt"
-    if ckpt_path.exists() and not cfg.resume:
-        raise HinflowError(f"{out} already holds an online run; pass --resume to continue it, or choose another --out")
-    if not cfg.resume:
-        check_new_out(out, "online run")
-    elif ckpt_path.exists():
-        check_resume_settings(out, cfg)
+    resuming = check_online_out(out, cfg)
 
     # -- setup: pretrained policy, frozen planner, env, relabelling, buffer with the demos -----------
     policy, pre = load_policy(cfg.policy)
     policy.to(device)
     pcfg = policy.cfg
-    ema = None
-    if cfg.ema_decay > 0:
-        from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
-
-        ema = AveragedModel(policy, multi_avg_fn=get_ema_multi_avg_fn(cfg.ema_decay), use_buffers=True)
+    ema = weight_average(policy, cfg.ema_decay)
     acting = policy if ema is None else ema.module  # the weights that act, are evaluated and exported
     spec = get_task(pre["task"])
     check_task_variant(cfg.demos, spec.name)  # before any env or worker starts
@@ -221,30 +136,10 @@ def online(cfg: OnlineConfig) -> dict:
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     torch.manual_seed(cfg.seed)
-    # Episode k acts with its own noise stream (query sampling, exploration noise), here or in a worker, so the
-    # two ways of acting differ only by the worker's one-episode weight lag.
-    def noise_seed(k: int) -> list[int]:
-        return [cfg.seed, k]
-
-    actor = None  # acts here only without env workers (they build their own)
-    if cfg.env_workers == 0:
-        actor = build_actor(cfg.policy, cfg.planner, env, rng, cfg.noise_std, policy=acting, ckpt=pre,
-                            gripper_flip_prob=cfg.gripper_flip_prob, gripper_hold=cfg.gripper_hold,
-                            sticky_gripper=sticky, device=device)
-    eval_actor = build_actor(cfg.policy, cfg.planner, env, np.random.default_rng(0), 0.0, policy=acting, ckpt=pre,
-                             device=device)
-    workers = eval_helpers = None
-    if cfg.env_workers > 0:
-        from hinflow.algos.rollout_workers import RolloutWorkers
-
-        workers = RolloutWorkers(cfg.env_workers, cfg.policy, cfg.planner,
-                                 dict(noise_std=cfg.noise_std, gripper_flip_prob=cfg.gripper_flip_prob,
-                                      gripper_hold=cfg.gripper_hold, sticky_gripper=sticky),
-                                 env_seed=lambda k: online_seed(cfg.seed, k), noise_seed=noise_seed,
-                                 max_steps=cfg.episode_steps)
-        from hinflow.eval.rollouts import EvalWorkers
-
-        eval_helpers = EvalWorkers(1, cfg.policy, cfg.planner)  # half of each evaluation, beside this process
+    actors = OnlineActors(cfg.policy, cfg.planner, pre, env, acting, device,
+                          dict(noise_std=cfg.noise_std, gripper_flip_prob=cfg.gripper_flip_prob,
+                               gripper_hold=cfg.gripper_hold, sticky_gripper=sticky),
+                          cfg.seed, cfg.env_workers, cfg.episode_steps, rng)
     relabel_samplers = default_samplers(spec, env.body_names, env.image_size)
     tracker = make_tracker(cfg.tracker, cfg.tracker_checkpoint)
     buffer = ReplayBuffer(cfg.capacity, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk, seed=cfg.seed,
@@ -255,44 +150,20 @@ def online(cfg: OnlineConfig) -> dict:
     write_config(out, cfg)  # the run's folder is made once its policy, planner and demos have loaded
     buf_dir.mkdir(parents=True, exist_ok=True)
     opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    state = {"env_steps": 0, "episodes": 0, "updates": 0, "history": [], "buffer_files": [], "next_eval": 0}
-
-    if cfg.resume and ckpt_path.exists():
-        ck = load_checkpoint(ckpt_path, "online")
-        policy.load_state_dict(ck["policy"])
-        opt.load_state_dict(ck["optimizer"])
-        if ema is not None and ck.get("ema") is not None:
-            ema.load_state_dict(ck["ema"])
-        elif ema is not None:  # a run started without --ema-decay: average from the resumed weights on
-            ema.module.load_state_dict(ck["policy"])
-        state = ck["state"]
-        _set_rng_state(ck["rng"], rng, gen)
-        buffer.rng.bit_generator.state = ck["buffer_rng"]
-        keep = set(state["buffer_files"])
-        for p in sorted(buf_dir.glob("*.h5")):  # episodes finished after the checkpoint are redone
-            if p.name not in keep:
-                p.unlink()
-        for name in state["buffer_files"]:
-            buffer.online.append(read_episode(buf_dir / name))
+    state = restore_online(out, policy, opt, ema, rng, gen, buffer) if resuming else fresh_state()
 
     def save():
-        save_checkpoint(ckpt_path, {"kind": "online", "policy": cpu_state_dict(policy), "optimizer": opt.state_dict(),
-                                    "ema": None if ema is None else cpu_state_dict(ema),
-                                    "state": state, "rng": _rng_state(rng, gen), "buffer_rng": buffer.rng.bit_generator.state,
-                                    "policy_config": asdict(pcfg), "method": pre["method"], "task": spec.name,
-                                    "task_id": pre["task_id"], "env_image_size": pre["env_image_size"],
-                                    "body_names": pre.get("body_names"),
-                                    "planner": str(cfg.planner or pre.get("planner")), "config": json.loads(json.dumps(asdict(cfg), default=str))})
+        save_online(out, cfg, state, policy, opt, ema, rng, gen, buffer, pre, spec.name)
+        saved["env_steps"] = state["env_steps"]
 
     def run_eval():
-        acting.eval()
-        res = evaluate(None, None, cfg.eval_episodes, EVAL_SEED0, None, 0, progress=False, env=env, actor=eval_actor,
-                       helpers=eval_helpers, weights=None if eval_helpers is None else cpu_state_dict(acting))
-        policy.train()
+        t = time.perf_counter()
+        res = actors.evaluate(cfg.eval_episodes)
         state["history"].append({"env_steps": state["env_steps"], "updates": state["updates"], **res})
         log.scalars({"success_rate": res["success_rate"], "episode_steps": res["mean_steps"]}, state["env_steps"], "eval/")
         record_eval(out, state["history"], f"HinFlow online, {spec.name}")
         state["next_eval"] = state["env_steps"] + cfg.eval_every
+        timing["eval_s"] += time.perf_counter() - t
 
     # -- the loop ---------------------------------------------------------------------------------
     resumed_at = state["env_steps"] if cfg.resume else None
@@ -301,7 +172,7 @@ def online(cfg: OnlineConfig) -> dict:
     log = RunLogger(out, resume_step=resumed_at,
                     drop=lambda step, tag: tag.startswith("eval/") and step == resumed_at and step not in evaluated,
                     config=cfg)
-    saved = {"env_steps": state["env_steps"] if ckpt_path.exists() else None}
+    saved = {"env_steps": state["env_steps"] if (out / STATE_FILE).exists() else None}
     # decided once, on the first real batch; a resumed run keeps it unless told otherwise
     precision = state.get("precision") if cfg.precision == "auto" else None
     timing = {"act_env_s": 0.0, "relabel_s": 0.0, "update_s": 0.0, "eval_s": 0.0}
@@ -311,21 +182,12 @@ def online(cfg: OnlineConfig) -> dict:
         while state["env_steps"] < cfg.env_steps:
             stop_if_interrupted()
             if state["env_steps"] >= state["next_eval"]:
-                t = time.perf_counter()
                 run_eval()
-                timing["eval_s"] += time.perf_counter() - t
                 bar.set_postfix(success=state["history"][-1]["success_rate"])
 
             # 1. roll out the hierarchical policy with exploration noise, to the horizon (here or in a worker)
             t = time.perf_counter()
-            if workers is None:
-                acting.eval()
-                actor.rng = np.random.default_rng(noise_seed(state["episodes"]))
-                actor.reset()
-                ep = run_episode(env, actor, online_seed(cfg.seed, state["episodes"]), cfg.episode_steps)
-                policy.train()
-            else:
-                ep = workers.next(state["episodes"], acting)
+            ep = actors.episode(state["episodes"])
             timing["act_env_s"] += time.perf_counter() - t
 
             # 2. hindsight relabelling: the flows this episode actually achieved
@@ -363,27 +225,19 @@ def online(cfg: OnlineConfig) -> dict:
                          "rollout_success": float(ep.succeeded)}, state["env_steps"], "charts/")
             if state["episodes"] % cfg.checkpoint_every == 0:
                 save()
-                saved["env_steps"] = state["env_steps"]
-        if workers is not None:  # its in-flight episodes are past the budget: free the core for the evaluation
-            workers.close()
-            workers = None
+        actors.stop_rollouts()  # their in-flight episodes are past the budget: free the cores for the evaluation
         if not (state["history"] and state["history"][-1]["env_steps"] == state["env_steps"]):  # once per step count
-            t = time.perf_counter()
             run_eval()
-            timing["eval_s"] += time.perf_counter() - t
     except KeyboardInterrupt:
         bar.close()
         log.close()
         raise interrupted("online", f"env step {state['env_steps']} of {cfg.env_steps}",
                           saved["env_steps"] is not None and f"env step {saved['env_steps']}", out) from None
     finally:  # also on errors: stop the workers and drop their in-flight episodes
-        if workers is not None:
-            workers.close()
-        if eval_helpers is not None:
-            eval_helpers.close()
+        actors.close()
     bar.close()
     save()
-    export_policy(ckpt_path, out / "policy.pt")
+    export_policy(out / STATE_FILE, out / "policy.pt")
     log.close()
     env.close()
     hist = state["history"]

@@ -7,20 +7,24 @@ locally with one run per core and torch threads split between them; `address` jo
 """
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import os
+import time
+import traceback
 from dataclasses import dataclass, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Annotated, Literal
 
 import tyro
 
-from hinflow.algos.run import RunConfig
 from hinflow.compute import Device, Precision
 from hinflow.errors import HinflowError, check_at_least
 from hinflow.methods import MethodName
 from hinflow.options import MaybeInt, TaskNames
+from hinflow.pipeline.report import report
+from hinflow.pipeline.run import RunConfig, prepare_task, run, run_dir
 
 
 @dataclass
@@ -104,11 +108,6 @@ def sweep_configs(cfg: SweepConfig, threads: int) -> list[RunConfig]:
 
 def _run_logged(rc: RunConfig) -> dict:
     """One run inside a Ray worker, its output in <run>/run.log; never raises (failures are results)."""
-    import contextlib
-    import traceback
-
-    from hinflow.algos.run import run, run_dir
-
     out = run_dir(rc)
     out.mkdir(parents=True, exist_ok=True)
     log = out / "run.log"
@@ -122,11 +121,7 @@ def _run_logged(rc: RunConfig) -> dict:
 
 
 def sweep(cfg: SweepConfig) -> dict:
-    import time
-
     import ray
-
-    from hinflow.algos.run import prepare_task, run_dir
 
     cores = os.cpu_count() or 1
     workers = cfg.workers or cores
@@ -153,7 +148,5 @@ def sweep(cfg: SweepConfig) -> dict:
     cfg.root.mkdir(parents=True, exist_ok=True)
     (cfg.root / "sweep.json").write_text(json.dumps(summary, indent=2) + "\n")
     if cfg.report:
-        from hinflow.eval.report import report
-
         summary["report"] = str(report(cfg.root / "runs", cfg.root / "report"))
     return summary

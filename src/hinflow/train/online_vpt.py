@@ -19,12 +19,27 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch.utils.data import Dataset, default_collate
+from tqdm import tqdm
 
-from hinflow.compute import Device, Precision, cpu_state_dict, resolve_device, threads_for, to_device
+from hinflow.agent import HinFlowAgent, with_exploration
+from hinflow.agent.agent import make_query_samplers
+from hinflow.compute import Device, Precision, choose_precision, cpu_state_dict, resolve_device, threads_for, to_device
 from hinflow.data.augment import AugmentConfig
-from hinflow.errors import check_at_least, check_positive
+from hinflow.data.datasets import PolicyDataset, frame_inputs, load_episodes, random_batch
+from hinflow.data.hdf5 import EpisodeData, ViewData
+from hinflow.envs import make_env
+from hinflow.envs.rollout import run_episode
+from hinflow.errors import HinflowError, check_at_least, check_positive
+from hinflow.eval.rollouts import evaluate
+from hinflow.methods import get_method
 from hinflow.options import MaybeInt
+from hinflow.policy.checkpoint import policy_record
 from hinflow.policy.configuration import PolicyConfig
+from hinflow.policy.modeling import FlowPolicy
+from hinflow.runlog import RunLogger, check_new_out, save_checkpoint, write_config
+from hinflow.tasks import get_task
+from hinflow.train.acting import EVAL_SEED0, online_seed, record_eval
+from hinflow.train.pretrain import fit_to_data, policy_config_for, train_steps, unaugmented_loss
 
 
 @dataclass
@@ -45,7 +60,7 @@ class OnlineVPTConfig:
     weight_decay: float = 1e-4  # AdamW
     grad_clip: float = 100.0  # max gradient norm
     noise_std: float = 0.1  # exploration noise on the rollouts, as HinFlow's
-    episode_steps: MaybeInt = None  # default: the task's horizon
+    episode_steps: MaybeInt = None  # cap on online and evaluation episodes; default: the task's horizon (for tests)
     eval_episodes: int = 10  # episodes per evaluation (env seeds 0, 1, ...)
     seed: int = 0  # weights, data order, exploration and online env seeds
     threads: int = 0  # torch threads; 0 = the cores free now (hinflow.compute.threads_for)
@@ -74,8 +89,6 @@ class TransitionDataset(Dataset):
         return len(self.index)
 
     def __getitem__(self, i: int) -> dict:
-        from hinflow.data.datasets import frame_inputs  # here, not at import: keeps the CLI's start-up light
-
         e, t = self.index[i]
         ep = self.episodes[e]
         frames = np.array([t, min(t + 1, ep.num_steps - 1)])
@@ -92,12 +105,6 @@ def idm_config(policy_cfg: PolicyConfig) -> PolicyConfig:
 def fit(model, opt, dataset, steps: int, batch_size: int, cfg_aug, gen, grad_clip, rng, desc: str = "fit",
         progress: bool = True, device: torch.device = torch.device("cpu"), precision: str = "fp32") -> float:
     """`precision` fp32 | bf16, or auto | ... to be decided here on a batch drawn aside (rng is not advanced)."""
-    from tqdm import tqdm
-
-    from hinflow.algos.bc import train_steps, unaugmented_loss
-    from hinflow.compute import choose_precision, to_device
-    from hinflow.data.datasets import random_batch
-
     if precision not in ("fp32", "bf16"):
         sample = to_device(random_batch(dataset, batch_size, np.random.default_rng(0)), device)
         precision = choose_precision(precision, device, model, unaugmented_loss, sample)
@@ -126,23 +133,6 @@ def pseudo_label(idm, videos, batch_size: int = 256) -> list:
 
 
 def online_vpt(cfg: OnlineVPTConfig) -> dict:
-    from tqdm import tqdm
-
-    from hinflow.algos.bc import fit_to_data, policy_config_for
-    from hinflow.algos.hinflow import EVAL_SEED0, ONLINE_SEED0, record_eval
-    from hinflow.agent import HinFlowAgent, with_exploration
-    from hinflow.policy.checkpoint import policy_record
-    from hinflow.agent.agent import make_query_samplers
-    from hinflow.methods import get_method
-    from hinflow.data.datasets import PolicyDataset, load_episodes
-    from hinflow.envs import make_env
-    from hinflow.envs.rollout import run_episode
-    from hinflow.errors import HinflowError
-    from hinflow.eval.rollouts import evaluate
-    from hinflow.policy.modeling import FlowPolicy
-    from hinflow.runlog import RunLogger, check_new_out, save_checkpoint, write_config
-    from hinflow.tasks import get_task
-
     torch.set_num_threads(threads_for(1, cfg.threads))
     device = resolve_device(cfg.device)
     torch.manual_seed(cfg.seed)
@@ -198,7 +188,8 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
 
     def run_eval() -> None:
         t = time.perf_counter()
-        res = evaluate(None, None, cfg.eval_episodes, EVAL_SEED0, None, 0, progress=False, env=env, actor=actor(0.0, 0))
+        res = evaluate(None, None, cfg.eval_episodes, EVAL_SEED0, None, 0, progress=False, env=env, actor=actor(0.0, 0),
+                       max_steps=cfg.episode_steps)
         timing["eval_s"] += time.perf_counter() - t
         state["history"].append({"env_steps": state["env_steps"], **res})
         log.scalars({"success_rate": res["success_rate"], "episode_steps": res["mean_steps"]}, state["env_steps"], "eval/")
@@ -219,7 +210,7 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
         t = time.perf_counter()
         while state["env_steps"] < target:  # 1. the policy's own experience, with its true actions
             explore.reset()
-            ep = run_episode(env, explore, ONLINE_SEED0 + cfg.seed * 100_000 + state["episodes"], cfg.episode_steps)
+            ep = run_episode(env, explore, online_seed(cfg.seed, state["episodes"]), cfg.episode_steps)
             rollouts.extend(_as_transitions(ep, pcfg.image_size))
             state["env_steps"] += len(ep)
             state["episodes"] += 1
@@ -246,9 +237,6 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
 
 def _as_transitions(ep, image_size: int) -> list:
     """A rollout as an action-labelled episode for the IDM (no flows needed, no success kept)."""
-    from hinflow.data.datasets import load_episodes
-    from hinflow.data.hdf5 import EpisodeData, ViewData
-
     T = len(ep)
     obs = ep.observations[:T]
     views = {v: ViewData(video=np.stack([o["rgb"][v] for o in obs]), points=np.zeros((T, 1, 2)),

@@ -11,15 +11,30 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import torch
+from tqdm import tqdm
 
-from hinflow.methods import PretrainMethod, get_method
 from hinflow.compute import Device, Precision, autocast, choose_precision, resolve_device, threads_for, to_device
 from hinflow.data.augment import AugmentConfig, augment, flow_noise
-from hinflow.errors import check_at_least, check_positive
+from hinflow.data.datasets import PolicyDataset, load_episodes
+from hinflow.errors import HinflowError, check_at_least, check_positive
 from hinflow.guards import check_loss
+from hinflow.methods import PretrainMethod, get_method
 from hinflow.options import MaybeInt, MaybePath
+from hinflow.planner.checkpoint import load_planner
+from hinflow.policy.checkpoint import policy_record
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.policy.modeling import FlowPolicy
+from hinflow.resume import (
+    STATE_FILE,
+    interrupted,
+    open_stage,
+    restore_training_state,
+    resumable_loader,
+    save_training_state,
+    stop_if_interrupted,
+)
+from hinflow.runlog import RunLogger, save_checkpoint, write_config
+from hinflow.train.planner_flows import with_planner_flows
 
 
 @dataclass
@@ -94,8 +109,6 @@ def train_steps(policy, opt, sched, batches, cfg_aug, gen, grad_clip, log=None, 
     `ema`: a torch.optim.swa_utils.AveragedModel of `policy`, updated after every optimizer step.
     Batches move to `device` before augmentation; the forward pass runs under `precision` (hinflow.compute).
     `on_update(step)` runs after each finished update (pretraining checkpoints there)."""
-    from hinflow.resume import stop_if_interrupted
-
     loss = None
     for i, batch in enumerate(batches, start=1):
         stop_if_interrupted()
@@ -129,17 +142,6 @@ RESUME_MAY_DIFFER = {"threads", "device", "precision", "loader_workers", "progre
 
 
 def pretrain(cfg: PretrainConfig) -> dict:
-    from tqdm import tqdm
-
-    from hinflow.algos.planner_flows import with_planner_flows
-    from hinflow.data.datasets import PolicyDataset, load_episodes
-    from hinflow.errors import HinflowError
-    from hinflow.planner.checkpoint import load_planner
-    from hinflow.policy.checkpoint import policy_record
-    from hinflow.resume import (STATE_FILE, interrupted, open_stage, restore_training_state, resumable_loader,
-                                save_training_state)
-    from hinflow.runlog import RunLogger, save_checkpoint, write_config
-
     method = get_method(cfg.method)
     resumed = open_stage(cfg.out, cfg, "pretraining", "policy.pt", "pretrain-state", RESUME_MAY_DIFFER,
                          ("demos", "planner"))

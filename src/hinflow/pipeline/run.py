@@ -17,12 +17,26 @@ from typing import Annotated, Literal
 
 import tyro
 
+from hinflow.agent import HinFlowAgent
 from hinflow.compute import Device, Precision, threads_for
+from hinflow.data.collect import check_point_sets, check_task_variant, collect
+from hinflow.data.hdf5 import episode_files
 from hinflow.errors import HinflowError, check_at_least, check_positive, check_within
-from hinflow.methods import MethodName
+from hinflow.eval.rollouts import evaluate
+from hinflow.methods import MethodName, get_method
 from hinflow.options import MaybeFloat, MaybeInt, MaybePath, TaskName
+from hinflow.planner.track_transformer import PlannerConfig
 from hinflow.policy.configuration import PolicyConfig
+from hinflow.resume import STATE_FILE, check_resume_config
+from hinflow.runlog import config_differences, load_checkpoint, read_config
+from hinflow.tasks import get_task
 from hinflow.tracking.factory import TrackerName
+from hinflow.train.online import OnlineConfig, online
+from hinflow.train.online_vpt import OnlineVPTConfig, online_vpt
+from hinflow.train.planner import RESUME_MAY_DIFFER as PLANNER_MAY_DIFFER
+from hinflow.train.planner import TrainPlannerConfig, train_planner
+from hinflow.train.pretrain import RESUME_MAY_DIFFER as PRETRAIN_MAY_DIFFER
+from hinflow.train.pretrain import PretrainConfig, pretrain
 
 
 @dataclass
@@ -47,6 +61,9 @@ class RunConfig:
     online_eval_every: MaybeInt = None
     # episodes of each evaluation during the online phase (default: the preset's)
     online_eval_episodes: MaybeInt = None
+    # Every online and evaluation episode stops here instead of at the task's horizon (default: the preset's; only
+    # the tiny preset, for tests, sets one: its numbers are no result anyway).
+    episode_steps: MaybeInt = None
     # stages to redo although their outputs exist (the planner is shared by the task's runs; later stages of this
     # run are redone with it)
     retrain: Annotated[tuple[Literal["planner", "pretrain", "online"], ...],
@@ -76,7 +93,7 @@ class RunConfig:
     def __post_init__(self) -> None:
         check_at_least(self, 1, "videos", "demos", "planner_steps", "pretrain_steps", "online_steps", "eval_episodes",
                        "online_eval_every", "online_eval_episodes", "point_sets", "collect_workers", "flow_len",
-                       "checkpoint_every")
+                       "checkpoint_every", "episode_steps")
         check_at_least(self, 0, "env_workers", "eval_workers", "threads")
         check_positive(self, "utd")
         check_within(self, "ema_decay", 0, 1, high_open=True)
@@ -93,7 +110,7 @@ PRESETS = {
     # streams: the outcome is luck at this budget (docs/experiments/2026-12-14-place-sphere-v1-*).
     "cpu": dict(videos=300, demos=5, planner_steps=12_000, pretrain_steps=3000, online_steps=20_000, utd=0.5,
                 ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=50, online_eval_every=5000, online_eval_episodes=10,
-                point_sets=1, checkpoint_every=500, **_CPU_MODELS),
+                point_sets=1, checkpoint_every=500, episode_steps=None, **_CPU_MODELS),
     # The paper's sizes and schedule (appendix; the authors' conf/): planner 128 px, dim 384, depth 8, dropout 0.2,
     # batch 64, lr 1e-4; policy at the paper's size, batch 64, 10k pretraining updates; 80k online steps with one
     # update per step after 4,000 seed steps, 10-episode evaluations every 2,500 steps. The authors train the
@@ -102,13 +119,13 @@ PRESETS = {
     "paper": dict(videos=300, demos=5, planner_steps=100_000, pretrain_steps=10_000, online_steps=80_000, utd=1.0,
                   ema_decay=0.0, demo_fraction=0.0, env_workers=4, eval_episodes=50, online_eval_every=2500, online_eval_episodes=10,
                   point_sets=16, checkpoint_every=1000, models="paper", planner_batch=64, planner_lr=1e-4, policy_batch=64,
-                  seed_steps=4000),
+                  seed_steps=4000, episode_steps=None),
     "demo": dict(videos=20, demos=5, planner_steps=300, pretrain_steps=600, online_steps=1500, utd=0.5,
                  ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=10, online_eval_every=750, online_eval_episodes=10,
-                 point_sets=1, checkpoint_every=100, **_CPU_MODELS),
+                 point_sets=1, checkpoint_every=100, episode_steps=None, **_CPU_MODELS),
     "tiny": dict(videos=2, demos=2, planner_steps=5, pretrain_steps=5, online_steps=40, utd=0.5,
                  ema_decay=0.0, demo_fraction=0.0, env_workers=0, eval_episodes=1, online_eval_every=20, online_eval_episodes=1,
-                 point_sets=1, checkpoint_every=5, **_CPU_MODELS),
+                 point_sets=1, checkpoint_every=5, episode_steps=None, **_CPU_MODELS),
 }
 PRESETS["default"] = PRESETS["cpu"]  # the CPU preset's earlier name
 
@@ -123,16 +140,12 @@ def budget(cfg: RunConfig) -> dict:
 
 def model_configs(cfg: RunConfig, b: dict):
     """(planner config, policy config) of the preset's model sizes."""
-    from hinflow.planner.track_transformer import PlannerConfig
-
     if b["models"] == "paper":
         return PlannerConfig.paper(), PolicyConfig.paper()
     return PlannerConfig(), cfg.policy
 
 
 def run_dir(cfg: RunConfig) -> Path:
-    from hinflow.tasks import get_task
-
     short = get_task(cfg.task).name.split("/")[-1]
     return cfg.root / "runs" / short / (f"{cfg.method}_seed{cfg.seed}" + (f"__{cfg.tag}" if cfg.tag else ""))
 
@@ -140,8 +153,6 @@ def run_dir(cfg: RunConfig) -> Path:
 def check_planner_task(planner: Path, task: str) -> None:
     """A planner found in a run root must have been trained on the task's own videos (planners from before
     tasks were recorded are taken as they are: their root's data folders were checked first)."""
-    from hinflow.runlog import load_checkpoint
-
     tasks = load_checkpoint(planner, "planner").get("tasks")
     if tasks is not None and task not in tasks:
         raise HinflowError(f"{planner} was trained on videos of {', '.join(tasks)}, not of {task}: "
@@ -159,8 +170,6 @@ def clear_stage(folder: Path, why: str = "an interrupted stage's remains") -> No
 def resume_or_clear(folder: Path, cfg, may_differ: set[str]):
     """An interrupted stage's folder: continued from its checkpoint where it was started with this run's settings
     (returns `cfg` with resume set), else cleared to start again (returns `cfg`)."""
-    from hinflow.resume import STATE_FILE, check_resume_config
-
     if (folder / STATE_FILE).exists():
         try:
             check_resume_config(folder, cfg, may_differ)
@@ -175,8 +184,6 @@ def resume_or_clear(folder: Path, cfg, may_differ: set[str]):
 
 def check_reuse(folder: Path, stage: str, new, keys: tuple[str, ...]) -> None:
     """A finished stage is reused only if its recorded config (config.json) asked for what this run asks for."""
-    from hinflow.runlog import config_differences, read_config
-
     old = read_config(folder)
     if old is None:  # made before stages recorded their config: nothing to compare
         return
@@ -188,9 +195,6 @@ def check_reuse(folder: Path, stage: str, new, keys: tuple[str, ...]) -> None:
 
 def used_budget(data: Path, planner: Path | None, out: Path) -> dict:
     """What the run's outputs were actually made with, read back from the data and the stages' config.json."""
-    from hinflow.data.hdf5 import episode_files
-    from hinflow.runlog import read_config
-
     used = {kind: len(episode_files(data / kind)) for kind in ("videos", "demos")}
     for name, folder, key in (("planner_steps", planner.parent if planner else None, "steps"),
                               ("pretrain_steps", out / "pretrain", "steps"), ("online_steps", out / "online", "env_steps")):
@@ -202,13 +206,6 @@ def used_budget(data: Path, planner: Path | None, out: Path) -> dict:
 def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     """The data and planner a task's runs share: collect videos + demos if missing, train the planner if missing
     (sweeps call this once per task before starting runs in parallel). Returns (data folder, planner path)."""
-    from hinflow.methods import get_method
-    from hinflow.data.collect import check_point_sets, check_task_variant, collect
-    from hinflow.data.hdf5 import episode_files
-    from hinflow.planner.train import RESUME_MAY_DIFFER as PLANNER_MAY_DIFFER
-    from hinflow.planner.train import TrainPlannerConfig, train_planner
-    from hinflow.tasks import get_task
-
     stage = stage or (lambda name, fn: fn())
     spec = get_task(cfg.task)
     b = budget(cfg)
@@ -243,16 +240,6 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
 
 
 def run(cfg: RunConfig) -> dict:
-    from hinflow.agent import HinFlowAgent
-    from hinflow.algos.bc import RESUME_MAY_DIFFER as PRETRAIN_MAY_DIFFER
-    from hinflow.algos.bc import PretrainConfig, pretrain
-    from hinflow.algos.hinflow import OnlineConfig, online
-    from hinflow.methods import get_method
-    from hinflow.algos.vpt import OnlineVPTConfig, online_vpt
-    from hinflow.eval.rollouts import evaluate
-    from hinflow.runlog import read_config
-    from hinflow.tasks import get_task
-
     spec = get_task(cfg.task)
     method = get_method(cfg.method)
     b = budget(cfg)
@@ -285,6 +272,7 @@ def run(cfg: RunConfig) -> dict:
             env_steps=b["online_steps"], iteration_steps=b["online_eval_every"], idm_steps=b["pretrain_steps"],
             idm_finetune_steps=b["pretrain_steps"] // 6, policy_steps=b["pretrain_steps"],
             policy_finetune_steps=b["pretrain_steps"] // 3, eval_episodes=b["online_eval_episodes"], seed=cfg.seed,
+            episode_steps=b["episode_steps"],
             threads=cfg.threads, policy=policy_cfg, batch_size=b["policy_batch"], device=cfg.device,
             precision=cfg.precision, progress=cfg.progress)
         if vpt_summary.exists():
@@ -322,7 +310,7 @@ def run(cfg: RunConfig) -> dict:
                                f"{b['online_steps']}: give --online-steps {done['env_steps']} or more, or --retrain online")
         ocfg = OnlineConfig(policy=policy, planner=planner, demos=data / "demos", out=out / "online",
                             env_steps=b["online_steps"], utd=b["utd"], eval_every=b["online_eval_every"],
-                            eval_episodes=b["online_eval_episodes"],
+                            eval_episodes=b["online_eval_episodes"], episode_steps=b["episode_steps"],
                             seed=cfg.seed, threads=max(1, cfg.threads - b["env_workers"]),  # a worker takes a core
                             tracker=cfg.tracker,
                             tracker_checkpoint=cfg.tracker_checkpoint, env_workers=b["env_workers"],
@@ -336,7 +324,8 @@ def run(cfg: RunConfig) -> dict:
     clear_stage(out / "eval", "the final evaluation is redone, on the same seeds")
     ev = stage("evaluate", lambda: evaluate(final_policy, planner if method.use_flows else None,
                                             b["eval_episodes"], 0, out / "eval", videos=2,
-                                            workers=cfg.eval_workers, progress=cfg.progress))
+                                            workers=cfg.eval_workers, progress=cfg.progress,
+                                            max_steps=b["episode_steps"]))
     summary["eval"] = ev
     clear_stage(out / "agent", "the agent is saved again from the final policy")
     summary["agent"] = str(HinFlowAgent.from_checkpoint(final_policy, planner if method.use_flows else None)

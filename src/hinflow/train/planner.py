@@ -9,14 +9,37 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
-from hinflow.compute import (Device, Precision, autocast, choose_precision, cpu_state_dict, resolve_device, threads_for,
-                             to_device)
+from hinflow.compute import (
+    Device,
+    Precision,
+    autocast,
+    choose_precision,
+    cpu_state_dict,
+    resolve_device,
+    threads_for,
+    to_device,
+)
 from hinflow.data.augment import AugmentConfig, augment
-from hinflow.errors import check_at_least, check_positive, check_within
+from hinflow.data.datasets import PlannerDataset, load_episodes
+from hinflow.data.hdf5 import episode_files, open_episode
+from hinflow.errors import HinflowError, check_at_least, check_positive, check_within
 from hinflow.guards import check_loss
 from hinflow.options import MaybeInt
+from hinflow.planner.evaluate import evaluate_planner
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
+from hinflow.resume import (
+    STATE_FILE,
+    interrupted,
+    open_stage,
+    restore_training_state,
+    resumable_loader,
+    save_training_state,
+    stop_if_interrupted,
+)
+from hinflow.runlog import RunLogger, save_checkpoint, write_config
+from hinflow.tasks import TASKS
 
 
 @dataclass
@@ -70,17 +93,6 @@ RESUME_MAY_DIFFER = {"threads", "device", "precision", "loader_workers", "progre
 
 
 def train_planner(cfg: TrainPlannerConfig) -> dict:
-    from tqdm import tqdm
-
-    from hinflow.data.datasets import PlannerDataset, load_episodes
-    from hinflow.data.hdf5 import episode_files, open_episode
-    from hinflow.errors import HinflowError
-    from hinflow.planner.evaluate import evaluate_planner
-    from hinflow.resume import (STATE_FILE, interrupted, open_stage, restore_training_state, resumable_loader,
-                                save_training_state, stop_if_interrupted)
-    from hinflow.runlog import RunLogger, save_checkpoint, write_config
-    from hinflow.tasks import TASKS
-
     resumed = open_stage(cfg.out, cfg, "planner", "planner.pt", "planner-state", RESUME_MAY_DIFFER, ("data",))
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(threads_for(1, cfg.threads))
