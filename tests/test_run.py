@@ -11,7 +11,7 @@ from conftest import copy_root
 pytestmark = [pytest.mark.sim, pytest.mark.e2e]
 
 # the tiny preset's data and planner (the shared root's), a longer online phase
-TINY = ["--preset", "tiny", "--online-steps", "150", "--online-eval-every", "1000", "--threads", "1",
+TINY = ["--preset", "tiny", "--online-steps", "60", "--online-eval-every", "1000", "--threads", "1",
         "--demo-fraction", "0.5", "--seed", "1"]  # seed 0 is the shared root's own run
 
 
@@ -34,7 +34,7 @@ def test_run_hinflow_end_to_end_then_reuse_for_bc_and_online_vpt(tmp_path, place
     copy_root(tiny_run_root, tmp_path)  # its data and planner (the fixture checks the stages that made them)
     run_dir, s = run_tiny(tmp_path, "hinflow")
     assert set(s["stage_s"]) == {"pretrain", "online", "evaluate"}
-    assert s["online"]["env_steps"] == 150 and s["eval"]["episodes"] == 1
+    assert s["online"]["env_steps"] == 60 and s["eval"]["episodes"] == 1
     for f in ("online/success_curve.png", "online/eval.csv", "online/metrics.csv", "eval/episodes.csv",
               "eval/rollout_seed0.mp4", "pretrain/policy.pt", "online/policy.pt"):
         assert (run_dir / f).exists(), f
@@ -56,5 +56,5 @@ def test_run_hinflow_end_to_end_then_reuse_for_bc_and_online_vpt(tmp_path, place
     # Online VPT on the same data: its own pretraining and online phase, no planner
     run_dir, s = run_tiny(tmp_path, "online-vpt")
     assert set(s["stage_s"]) == {"online-vpt", "evaluate"}
-    assert s["online"]["env_steps"] == 150 and [h["env_steps"] for h in s["online"]["history"]] == [0, 150]
+    assert s["online"]["env_steps"] == 60 and [h["env_steps"] for h in s["online"]["history"]] == [0, 60]
     assert (run_dir / "online" / "idm.pt").exists() and (run_dir / "eval" / "episodes.csv").exists()

@@ -125,7 +125,7 @@ PRESETS = {
                  point_sets=1, checkpoint_every=100, episode_steps=None, **_CPU_MODELS),
     "tiny": dict(videos=2, demos=2, planner_steps=5, pretrain_steps=5, online_steps=40, utd=0.5,
                  ema_decay=0.0, demo_fraction=0.0, env_workers=0, eval_episodes=1, online_eval_every=20, online_eval_episodes=1,
-                 point_sets=1, checkpoint_every=5, episode_steps=None, **_CPU_MODELS),
+                 point_sets=1, checkpoint_every=5, episode_steps=30, **_CPU_MODELS),
 }
 PRESETS["default"] = PRESETS["cpu"]  # the CPU preset's earlier name
 
