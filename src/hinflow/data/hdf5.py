@@ -35,6 +35,8 @@ class ViewData:
     past: np.ndarray | None = None  # (T, N, 2) [0, 1]: positions at t - 1 of the points queried at t
     past_vis: np.ndarray | None = None  # (T, N) bool
     point_sets: int = 1  # N = point_sets x points per set, side by side (hinflow.tracking.label.label_clip)
+    fixed_tracks: np.ndarray | None = None  # (T, M, 2) [0, 1]: one point set through the whole video (ATM imports)
+    fixed_vis: np.ndarray | None = None  # (T, M) bool
 
     def point_set(self, r: int) -> slice:
         """The columns (N axis) of query-point set r."""
@@ -129,6 +131,9 @@ def write_episode(path: str | Path, ep: EpisodeData) -> Path:
             if v.past is not None:
                 g.create_dataset("past", data=np.asarray(v.past, np.float32), **comp)
                 g.create_dataset("past_vis", data=np.asarray(v.past_vis, bool), **comp)
+            if v.fixed_tracks is not None:
+                g.create_dataset("fixed_tracks", data=np.asarray(v.fixed_tracks, np.float32), **comp)
+                g.create_dataset("fixed_vis", data=np.asarray(v.fixed_vis, bool), **comp)
     os.replace(tmp, path)
     return path
 
@@ -191,7 +196,8 @@ def read_episode(path: str | Path) -> EpisodeData:
                 views[view] = ViewData(video=g["video"][()].transpose(0, 2, 3, 1), points=g["points"][()],
                                        tracks=g["tracks"][()], vis=g["vis"][()], seg=_opt(g, "seg"),
                                        past=_opt(g, "past"), past_vis=_opt(g, "past_vis"),
-                                       point_sets=int(g.attrs.get("point_sets", 1)))
+                                       point_sets=int(g.attrs.get("point_sets", 1)),
+                                       fixed_tracks=_opt(g, "fixed_tracks"), fixed_vis=_opt(g, "fixed_vis"))
             except OSError as e:  # a chunk that cannot be decompressed: truncated or damaged file
                 raise DatasetError(f"{path}: cannot read '/root/{view}' ({e}); the file is damaged") from None
         task = recorded_task(str(a["task"]), str(a["env_id"]) if "env_id" in a else None, str(path))

@@ -1,4 +1,5 @@
-"""On-disk episode format: one HDF5 file per episode, in ATM's layout plus flow labels for every step.
+"""On-disk episode format: one HDF5 file per episode with flow labels for every step (hinflow's own, versioned;
+hinflow.data.atm converts to and from ATM's layout).
 
     /root                      attrs: schema_version, task, env_id (the simulator env the task variant runs on;
                                absent in files from before variants: the stock env), task_id, kind ("videos" | "demos" | "rollouts"), seed,
@@ -14,11 +15,15 @@
     /root/<view>/video         (T, 3, H, W) uint8        view in {"third", "wrist"}
     /root/<view>               attrs: point_sets (absent = 1): N is point_sets independent draws side by side
     /root/<view>/points        (T, N, 2) float32         query points sampled at t, in [0, 1] (x / W, y / H)
-    /root/<view>/tracks        (T, H_f + 1, N, 2) float32  their positions at t, t+1, ..., t+H_f, in [0, 1]
+    /root/<view>/tracks        (T, H_f + 1, N, 2) float32  their positions at t, t+1, ..., t+H_f (x / W, y / H: in
+                                                         [0, 1] inside the image, outside it where a point left
+                                                         the view, e.g. the moving wrist camera's: vis False)
     /root/<view>/vis           (T, H_f + 1, N) bool      visibility of each position
     /root/<view>/past          (T, N, 2) float32         where the points queried at t were at t - 1 (optional)
     /root/<view>/past_vis      (T, N) bool               (optional; velocity baselines use these)
     /root/third/seg            (T, H, W) uint8           segmentation ids of the third-person view
+    /root/<view>/fixed_tracks  (T, M, 2) float32         one point set through the whole video (optional: ATM imports)
+    /root/<view>/fixed_vis     (T, M) bool
 
 T counts steps (observation t is what the actor saw before action t); positions past the last frame repeat
 the last frame. H_f = 16.
