@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 
 import tyro
 
+from hinflow.errors import HinflowError
 from hinflow.options import MaybeInt, MaybePath, task_names
 from hinflow.tracking.factory import TrackerName
 
@@ -62,20 +63,24 @@ class Import:
         help="videos: drop ATM's actions (action-free videos for the planner); default: demos, with their actions")] = None
     max_points: MaybeInt = None  # atm: keep this many points per view (visible ones first); default: all
     seed: int = 0  # atm: which points --max-points keeps
-    cameras: Annotated[tuple[str, str] | None, tyro.conf.arg(
+    cameras: Annotated[tuple[str, ...], tyro.conf.arg(
         metavar="THIRD WRIST", help_behavior_hint=lambda d: "",
         help="lerobot: the two video features, third-person first (e.g. observation.images.front "
-             "observation.images.wrist); default: the dataset's first two")] = None
+             "observation.images.wrist); default: the dataset's first two")] = ()
     tracker: TrackerName = "lk"  # lerobot: labels the flows: lk, or cotracker (needs a checkpoint)
     tracker_checkpoint: MaybePath = None  # CoTracker3 checkpoint file for --tracker cotracker
     image_size: int = 128  # lerobot: frames are resized to this many pixels (square)
     progress: bool = True  # progress bar on stderr
 
+    def __post_init__(self) -> None:
+        if self.cameras and len(self.cameras) != 2:
+            raise HinflowError(f"--cameras takes two video features (third-person first), got {list(self.cameras)}")
+
     def run(self) -> None:
         if self.format == "lerobot":
             from hinflow.data.lerobot import import_lerobot
 
-            r = import_lerobot(self.src, self.out, self.task, self.cameras, self.kind, self.tracker,
+            r = import_lerobot(self.src, self.out, self.task, self.cameras or None, self.kind, self.tracker,
                                self.tracker_checkpoint, self.image_size, self.progress)
             print(f"{r['out']}: {r['episodes']} {r['kind']} episodes, {r['steps']} steps, flows {r['flows']}")
             return
