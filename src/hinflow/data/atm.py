@@ -97,9 +97,9 @@ def export_atm(src: Path, out: Path, tracker_name: str = "lk", tracker_checkpoin
         raise HinflowError(f"{out} already exists; choose another --out (nothing was written)")
     if not 0 <= val_fraction < 1:
         raise HinflowError(f"--val-fraction must be in [0, 1), got {val_fraction}")
-    tracker = make_tracker(tracker_name, tracker_checkpoint) if tracker_name != "gt" else None
-    if tracker is None:
+    if tracker_name == "gt":
         raise HinflowError("an export tracks the videos again: use --tracker lk or cotracker (the simulator is gone)")
+    tracker = make_tracker(tracker_name, tracker_checkpoint)
     tmp = out.with_name(out.name + ".partial")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)

@@ -145,8 +145,7 @@ def export_lerobot(src: Path, out: Path, robot_type: str = "panda", progress: bo
         (tmp / EPISODES_PATH).parent.mkdir(parents=True)
         pq.write_table(ep_table, tmp / EPISODES_PATH)
         pq.write_table(_tasks_table(tasks), tmp / "meta" / "tasks.parquet")
-        features = {k: _feature(str(a.dtype) if a.dtype != bool else "bool", a.shape[1:] or (1,))
-                    for k, a in arrays.items()}
+        features = {k: _feature(str(a.dtype), a.shape[1:] or (1,)) for k, a in arrays.items()}
         for view in views:
             features[video_key(view)] = {
                 "dtype": "video", "shape": [size, size, 3], "names": ["height", "width", "channels"],
