@@ -73,6 +73,9 @@ class HinFlowAgent:
         self.last_flows = None  # (V, L+1, N, 2) in [0, 1], for drawing
         self.last_inputs = None  # the policy's inputs at the last step (diagnostics ask it counterfactuals)
         self.precision = "fp32"  # of the planner's and the policy's forward passes (hinflow.compute)
+        # The paper's flow-perturbation study (appendix "Perturbation Analysis on Flow Plan"): sigma in pixels of a
+        # 128 px image; 0 = the planner's flows as they are. Never saved with the agent.
+        self.flow_noise = 0.0
         self.reset()
 
     @classmethod
@@ -136,7 +139,17 @@ class HinFlowAgent:
         img = torch.from_numpy(np.stack([resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS]))
         pred = self.planner.predict(img, torch.from_numpy(pts).float(), torch.full((len(VIEWS),), self.task_id),
                                     torch.arange(len(VIEWS))).numpy()
+        if self.flow_noise > 0:
+            pred = pred + self.perturbation(pred.shape)
         return np.concatenate([pts[:, None], pred[:, :L]], 1).astype(np.float32)
+
+    def perturbation(self, shape) -> np.ndarray:
+        """The paper's flow noise for predictions of `shape` (V, H, N, 2): per point one offset (dx, dy) ~
+        N(0, flow_noise px), displacing future step i by i / H of it, so the query point stays where it is and
+        the whole track bends one way. Drawn from the agent's generator after the query points."""
+        V, H, N, _ = shape
+        offset = self.rng.normal(0, self.flow_noise / 128, (V, 1, N, 2))
+        return (np.arange(1, H + 1) / H)[None, :, None, None] * offset
 
     def model_inputs(self, flows: np.ndarray) -> dict:
         """The policy's inputs for the current step (frame stack, proprio stack) with the given flows."""

@@ -55,18 +55,19 @@ class Eval:
     workers: int = 0  # >1: episodes spread over this many processes (one per core)
     device: Device = "cpu"  # where this process acts (auto|cpu|cuda); worker processes act on the CPU
     precision: Precision = "auto"  # of acting: auto = bf16 on a CUDA GPU with bf16, fp32 on the CPU
+    flow_noise: float = 0.0  # the paper's perturbation of the planner's flows, pixels at 128 px (0 = off)
     progress: bool = True  # progress bar on stderr
 
     def __post_init__(self) -> None:
         check_at_least(self, 1, "episodes")
-        check_at_least(self, 0, "videos", "workers")
+        check_at_least(self, 0, "videos", "workers", "flow_noise")
 
     def run(self) -> None:
         from hinflow.eval.rollouts import evaluate
 
         print(json.dumps(evaluate(self.policy, self.planner, self.episodes, self.seed, self.out, self.videos,
                                   workers=self.workers, device=self.device, precision=self.precision,
-                                  progress=self.progress), indent=2))
+                                  progress=self.progress, flow_noise=self.flow_noise), indent=2))
 
 
 @dataclass

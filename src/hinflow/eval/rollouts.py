@@ -27,9 +27,10 @@ from hinflow.workers import SpawnPool
 
 def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, policy=None, ckpt=None,
                 gripper_flip_prob: float = 0.0, gripper_hold: int = 10, sticky_gripper: int = 0,
-                device=None):
+                device=None, flow_noise: float = 0.0):
     """The agent of a policy checkpoint (and its planner) in `env`'s scene, exploring where asked.
-    `device`: where the policy (if loaded here) and the planner act; None = the CPU."""
+    `device`: where the policy (if loaded here) and the planner act; None = the CPU. `flow_noise`: the paper's
+    perturbation of the planner's flows, in pixels at 128 px (HinFlowAgent.perturbation)."""
     if policy is None:
         policy, ckpt = load_policy(policy_path)
     method = get_method(ckpt["method"])
@@ -43,6 +44,7 @@ def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, pol
                                ckpt["task_id"], rng)
     if device is not None:
         agent.to(device)
+    agent.flow_noise = flow_noise
     return with_exploration(agent, noise_std, gripper_flip_prob, gripper_hold, sticky_gripper)
 
 
@@ -102,8 +104,8 @@ def _eval_in_worker(worker: dict, s: int, out: str | None, video: bool, state_di
 class EvalWorkers:
     """Processes that run evaluation episodes, kept alive across calls (an online run evaluates every K steps)."""
 
-    def __init__(self, n: int, policy_path, planner_path=None):
-        self.pool = SpawnPool(n, worker_actor, str(policy_path), planner_path and str(planner_path))
+    def __init__(self, n: int, policy_path, planner_path=None, actor_kwargs: dict | None = None):
+        self.pool = SpawnPool(n, worker_actor, str(policy_path), planner_path and str(planner_path), actor_kwargs)
 
     def submit(self, seeds: list[int], out: Path | None, video_seeds: set[int], state_dict: dict | None = None,
                max_steps: int | None = None):
@@ -118,14 +120,17 @@ class EvalWorkers:
 def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, episodes: int = 50, seed: int = 0,
              out: str | Path | None = None, videos: int = 2, progress: bool = True, env=None, actor=None,
              on_episode=None, workers: int = 0, helpers: EvalWorkers | None = None, weights: dict | None = None,
-             device: str = "cpu", precision: str = "auto", max_steps: int | None = None) -> dict:
+             device: str = "cpu", precision: str = "auto", max_steps: int | None = None,
+             flow_noise: float = 0.0) -> dict:
     """Success over `episodes` seeds from `seed`, acting on planner flows without exploration noise and stopping at
     success. `on_episode(seed, episode)`, if given, sees every finished episode (for diagnostics).
     Each episode depends only on its seed, so episodes can run elsewhere with the same rows (up to float
     rounding): `workers` > 1 spreads them over that many new processes; `helpers` (EvalWorkers, with `weights`
     loaded first) runs every other seed while this process runs the rest. `device` is where this process acts
     (auto|cpu|cuda) and `precision` its arithmetic (hinflow.compute.acting_precision); worker processes act on
-    the CPU in fp32. `max_steps` cuts every episode short of the task's horizon (for tests and tiny runs)."""
+    the CPU in fp32. `max_steps` cuts every episode short of the task's horizon (for tests and tiny runs).
+    `flow_noise` perturbs the planner's flows (pixels at 128 px; the paper's perturbation study) where this
+    call builds the actors."""
     out = Path(out) if out else None
     if out is not None:
         check_new_out(out, "evaluation")  # the folder itself is made once the policy has loaded
@@ -141,7 +146,7 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
             load_planner(planner_path)
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
-        pool = EvalWorkers(workers, policy_path, planner_path)
+        pool = EvalWorkers(workers, policy_path, planner_path, {"flow_noise": flow_noise})
         try:
             futs = pool.submit(seeds, out, video_seeds, max_steps=max_steps)
             rows = [f.result() for f in tqdm(futs, desc="eval", unit="ep", disable=not progress)]
@@ -155,7 +160,7 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
                 env = make_env(ckpt["task"], image_size=ckpt["env_image_size"])
             dev = resolve_device(device)
             actor = build_actor(policy_path, planner_path, env, np.random.default_rng(seed), policy=policy, ckpt=ckpt,
-                                device=dev)
+                                device=dev, flow_noise=flow_noise)
             actor.precision = acting_precision(precision, dev)
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
@@ -169,6 +174,8 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
     summary = {"episodes": episodes, "seeds": f"{seed}..{seed + episodes - 1}",
                "success_rate": float(np.mean([r["success"] for r in rows])),
                "mean_steps": float(np.mean([r["steps"] for r in rows]))}
+    if flow_noise:
+        summary["flow_noise"] = flow_noise
     if out is not None:
         with open(out / "episodes.csv", "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))

@@ -70,6 +70,10 @@ class RunConfig:
                        tyro.conf.arg(help_behavior_hint=lambda d: "(default: none)")] = ()
     tracker: TrackerName = "gt"  # relabels online rollouts (the planner's videos are labelled in simulation)
     tracker_checkpoint: MaybePath = None  # CoTracker3 checkpoint file for --tracker cotracker
+    # The paper's flow-perturbation study: the planner's flows bent by Gaussian noise of this many pixels (at 128 px)
+    # in the online phase and the final evaluation, never in the hindsight labels (`hinflow sweep --grid
+    # flow_noise=0,8,16,24`). 0 = off.
+    flow_noise: float = 0.0
     flow_len: MaybeInt = None  # future flow steps the policy reads (default: the method's)
     # HinFlow online: a weight average that acts, is evaluated and exported (default: the preset's)
     ema_decay: MaybeFloat = None
@@ -94,7 +98,7 @@ class RunConfig:
         check_at_least(self, 1, "videos", "demos", "planner_steps", "pretrain_steps", "online_steps", "eval_episodes",
                        "online_eval_every", "online_eval_episodes", "point_sets", "collect_workers", "flow_len",
                        "checkpoint_every", "episode_steps")
-        check_at_least(self, 0, "env_workers", "eval_workers", "threads")
+        check_at_least(self, 0, "env_workers", "eval_workers", "threads", "flow_noise")
         check_positive(self, "utd")
         check_within(self, "ema_decay", 0, 1, high_open=True)
         check_within(self, "demo_fraction", 0, 1)
@@ -314,6 +318,7 @@ def run(cfg: RunConfig) -> dict:
                             seed=cfg.seed, threads=max(1, cfg.threads - b["env_workers"]),  # a worker takes a core
                             tracker=cfg.tracker,
                             tracker_checkpoint=cfg.tracker_checkpoint, env_workers=b["env_workers"],
+                            flow_noise=cfg.flow_noise,
                             ema_decay=b["ema_decay"], demo_fraction=b["demo_fraction"],
                             batch_size=b["policy_batch"], seed_steps=b["seed_steps"], device=cfg.device,
                             precision=cfg.precision, resume=(out / "online" / "checkpoint.pt").exists(),
@@ -325,7 +330,7 @@ def run(cfg: RunConfig) -> dict:
     ev = stage("evaluate", lambda: evaluate(final_policy, planner if method.use_flows else None,
                                             b["eval_episodes"], 0, out / "eval", videos=2,
                                             workers=cfg.eval_workers, progress=cfg.progress,
-                                            max_steps=b["episode_steps"]))
+                                            max_steps=b["episode_steps"], flow_noise=cfg.flow_noise))
     summary["eval"] = ev
     clear_stage(out / "agent", "the agent is saved again from the final policy")
     summary["agent"] = str(HinFlowAgent.from_checkpoint(final_policy, planner if method.use_flows else None)

@@ -34,13 +34,15 @@ class OnlineActors:
         if env_workers == 0:
             self.actor = build_actor(policy_path, planner_path, env, rng, policy=acting, ckpt=pre, device=device,
                                      **explore)
+        flow_noise = explore.get("flow_noise", 0.0)  # the paper perturbs the flows when evaluating too
         self.eval_actor = build_actor(policy_path, planner_path, env, np.random.default_rng(0), 0.0, policy=acting,
-                                      ckpt=pre, device=device)
+                                      ckpt=pre, device=device, flow_noise=flow_noise)
         if env_workers > 0:
             self.workers = RolloutWorkers(env_workers, policy_path, planner_path, explore,
                                           env_seed=lambda k: online_seed(run_seed, k), noise_seed=self.noise_seed,
                                           max_steps=episode_steps)
-            self.eval_helpers = EvalWorkers(1, policy_path, planner_path)  # half of each evaluation, beside this one
+            # half of each evaluation, beside this process
+            self.eval_helpers = EvalWorkers(1, policy_path, planner_path, {"flow_noise": flow_noise})
 
     def noise_seed(self, k: int) -> list[int]:
         return [self.run_seed, k]

@@ -68,6 +68,9 @@ class OnlineConfig:
     # default (TaskSpec.sticky_gripper: 5 on LIBERO, 0 on ManiSkill, as in the paper).
     sticky_gripper: MaybeInt = None  # steps (default: the task's)
     gripper_hold: int = 10  # steps a flipped gripper command is held
+    # The paper's flow-perturbation study: the planner's flows bent by Gaussian noise of this many pixels (at 128 px)
+    # while acting and evaluating, never in the hindsight labels (HinFlowAgent.perturbation). 0 = off.
+    flow_noise: float = 0.0  # pixels at 128 px
     tracker: TrackerName = "gt"  # relabels rollouts: simulator ground truth, or a video tracker (lk, cotracker)
     tracker_checkpoint: MaybePath = None  # CoTracker3 checkpoint file for tracker="cotracker"
     env_workers: int = 0  # >0: episodes run in worker processes while the learner updates (hinflow.train.rollout_workers)
@@ -91,7 +94,7 @@ class OnlineConfig:
     def __post_init__(self) -> None:
         check_at_least(self, 1, "env_steps", "batch_size", "eval_every", "eval_episodes", "checkpoint_every",
                        "capacity", "gripper_hold", "episode_steps", "sticky_gripper")
-        check_at_least(self, 0, "env_workers", "seed_steps", "noise_std", "threads", "weight_decay")
+        check_at_least(self, 0, "env_workers", "seed_steps", "noise_std", "threads", "weight_decay", "flow_noise")
         check_positive(self, "utd", "lr", "grad_clip")
         check_within(self, "ema_decay", 0, 1, high_open=True)
         check_within(self, "gripper_flip_prob", 0, 1)
@@ -138,7 +141,7 @@ def online(cfg: OnlineConfig) -> dict:
     torch.manual_seed(cfg.seed)
     actors = OnlineActors(cfg.policy, cfg.planner, pre, env, acting, device,
                           dict(noise_std=cfg.noise_std, gripper_flip_prob=cfg.gripper_flip_prob,
-                               gripper_hold=cfg.gripper_hold, sticky_gripper=sticky),
+                               gripper_hold=cfg.gripper_hold, sticky_gripper=sticky, flow_noise=cfg.flow_noise),
                           cfg.seed, cfg.env_workers, cfg.episode_steps, rng)
     relabel_samplers = default_samplers(spec, env.body_names, env.image_size)
     tracker = make_tracker(cfg.tracker, cfg.tracker_checkpoint)
