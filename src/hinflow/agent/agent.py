@@ -135,10 +135,13 @@ class HinFlowAgent:
         pts = np.stack([self.samplers[v].sample(obs["seg"].get(v), self.rng) for v in VIEWS]) / self.env_size
         if not self.cfg.use_flows or self.planner is None:
             return np.zeros((len(VIEWS), L + 1, pts.shape[1], 2), np.float32)  # plain BC sees no flows
-        size = self.planner.cfg.image_size
-        img = torch.from_numpy(np.stack([resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS]))
-        pred = self.planner.predict(img, torch.from_numpy(pts).float(), torch.full((len(VIEWS),), self.task_id),
-                                    torch.arange(len(VIEWS))).numpy()
+        if getattr(self.planner, "is_oracle", False):  # hinflow.planner.oracle: reads the simulator, not pixels
+            pred = self.planner.predict_from_obs(obs, pts)
+        else:
+            size = self.planner.cfg.image_size
+            img = torch.from_numpy(np.stack([resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS]))
+            pred = self.planner.predict(img, torch.from_numpy(pts).float(), torch.full((len(VIEWS),), self.task_id),
+                                        torch.arange(len(VIEWS))).numpy()
         if self.flow_noise > 0:
             pred = pred + self.perturbation(pred.shape)
         return np.concatenate([pts[:, None], pred[:, :L]], 1).astype(np.float32)
@@ -183,6 +186,9 @@ class HinFlowAgent:
 
     # -- saving and loading ---------------------------------------------------------------------
     def config(self) -> dict:
+        if getattr(self.planner, "is_oracle", False):
+            raise HinflowError("this agent acts on oracle flows, read from a live simulator's state: it cannot be "
+                               "saved as a deployable agent")
         if self.meta is None:
             raise HinflowError("this agent was built from parts without its task and method: build it with "
                                "HinFlowAgent.build to save it")
@@ -192,6 +198,7 @@ class HinFlowAgent:
 
     def save_pretrained(self, folder: str | Path) -> Path:
         """Write config.json and model.safetensors into a new folder (atomically: all of it or nothing)."""
+        config = self.config()  # refuses what cannot be saved before anything is written
         folder = check_new_out(folder, "agent")
         tensors = {f"policy.{k}": v for k, v in self.policy.state_dict().items()}
         if self.planner is not None:
@@ -203,7 +210,7 @@ class HinFlowAgent:
         folder.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
         try:
-            (tmp / CONFIG_FILE).write_text(json.dumps(self.config(), indent=2) + "\n")
+            (tmp / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
             save_file(tensors, str(tmp / WEIGHTS_FILE), metadata={"format": FORMAT, "version": str(FORMAT_VERSION)})
             if folder.exists():  # check_new_out let an empty folder through
                 folder.rmdir()

@@ -47,7 +47,7 @@ class Eval:
     """Roll a policy out over fixed seeds; writes episodes.csv, summary.json and MP4s with its flows."""
 
     policy: Path  # a policy checkpoint (pretrain's or online's policy.pt)
-    planner: MaybePath = None  # default: the planner recorded in the policy checkpoint
+    planner: MaybePath = None  # default: the planner recorded in the policy checkpoint; `oracle`: oracle flows
     episodes: int = 50  # evaluation episodes, env seeds --seed, --seed + 1, ...
     seed: int = 0  # first env seed
     out: Path = Path("runs/eval")  # new folder for episodes.csv, summary.json and the videos

@@ -5,6 +5,7 @@ import logging
 
 import gymnasium as gym
 import numpy as np
+import sapien
 import torch
 
 from hinflow.envs.base import check_image_size
@@ -208,5 +209,56 @@ class ManiSkillEnv(gym.Env):
         """The raw ManiSkill env (privileged state). Experts may read it; learners must not."""
         return self.u
 
+    def camera_mount(self, view: str) -> int | None:
+        """Segmentation id of the body `view`'s camera rides on (the wrist camera's link), None for a fixed camera."""
+        mount = self.u._sensors[self._cams[view]].config.mount
+        return None if mount is None else self.body_names.index(mount.name)
+
+    def physics_copy(self) -> "ManiSkillPhysics":
+        """A second scene of this task with no cameras, to step copies of this one's state (hinflow.planner.oracle)."""
+        return ManiSkillPhysics(self)
+
     def close(self):
+        self._env.close()
+
+
+class ManiSkillPhysics:
+    """The task's scene without cameras, observations or success checks: physics and the controller only, so a
+    state copied from a ManiSkillEnv steps ahead at a fraction of an env step's cost. Built once; `copy_from`
+    overwrites its state (robot, objects, velocities), which is all a scene of a fixed-geometry task holds."""
+
+    def __init__(self, env: ManiSkillEnv):
+        spec = env.spec_
+        self._env = gym.make(spec.env_id, obs_mode="none", control_mode=spec.control_mode, sim_backend="physx_cpu",
+                             render_backend="none", num_envs=1, robot_uids="panda_wristcam",
+                             reconfiguration_freq=0, **({"layout": spec.layout} if spec.env_id in VARIANTS else {}))
+        self._env.reset(seed=0)
+        self.sim = self._env.unwrapped
+        id_map = self.sim.segmentation_id_map
+        self._body_objs = [id_map.get(i) for i in range(len(env.body_names))]
+        names = ["background" if o is None else o.name for o in self._body_objs]
+        if names != env.body_names:
+            raise RuntimeError(f"{spec.name}: the camera-free copy numbers its bodies differently")
+        # SAPIEN's own objects (num_envs=1): their poses read ~3x faster than through ManiSkill's batched structs
+        self._sapien = [None if o is None else o._objs[0] for o in self._body_objs]
+
+    def copy_from(self, env: ManiSkillEnv) -> None:
+        self.sim.set_state_dict(env.sim.get_state_dict())
+
+    def step(self, action: np.ndarray) -> None:
+        # ManiSkill's own control step (set the action, run the physics substeps) without the observation, reward
+        # and success evaluation that env.step adds.
+        self.sim._step_action(torch.as_tensor(np.asarray(action, np.float32).reshape(1, -1)))
+
+    def body_poses(self) -> np.ndarray:
+        """(num_ids, 4, 4) float64 body -> world, indexed like ManiSkillEnv's segmentation ids."""
+        raw = np.zeros((len(self._sapien), 7))
+        raw[:, 3] = 1  # identity for the background
+        for i, o in enumerate(self._sapien):
+            if o is not None:
+                pose = o.pose if isinstance(o, sapien.Entity) else o.entity_pose  # actor entity / articulation link
+                raw[i, :3], raw[i, 3:] = pose.p, pose.q
+        return _pose7_to_mat(raw)
+
+    def close(self) -> None:
         self._env.close()

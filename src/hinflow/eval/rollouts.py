@@ -19,6 +19,7 @@ from hinflow.envs.rollout import run_episode
 from hinflow.errors import HinflowError
 from hinflow.methods import get_method
 from hinflow.planner.checkpoint import load_planner
+from hinflow.planner.oracle import is_oracle
 from hinflow.policy.checkpoint import load_policy
 from hinflow.runlog import check_new_out
 from hinflow.viz import PALETTE, draw_flows, label, write_video
@@ -39,7 +40,7 @@ def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, pol
         planner_path = planner_path or ckpt.get("planner")
         if planner_path is None:
             raise HinflowError(f"method {method.name} acts on planner flows: pass --planner PATH")
-        planner = load_planner(planner_path)
+        planner = load_planner(planner_path, env)  # the oracle (--planner oracle) plans in this env
     agent = HinFlowAgent.build(policy, planner, method.name, env.spec_.name, env.body_names, env.image_size,
                                ckpt["task_id"], rng)
     if device is not None:
@@ -68,6 +69,8 @@ def _eval_episode(env, actor, s: int, out: Path | None, video: bool, on_episode=
     actor.reset()
     actor.rng = np.random.default_rng(s)
     flows = []
+    oracle = getattr(actor.planner, "stats", None)  # hinflow.planner.oracle: its plans and zero-motion fallbacks
+    before = dict(oracle) if oracle is not None else None
 
     def act(obs):
         a = actor(obs)
@@ -80,7 +83,10 @@ def _eval_episode(env, actor, s: int, out: Path | None, video: bool, on_episode=
         on_episode(s, ep)
     if out is not None and video:
         write_video(out / f"rollout_seed{s}.mp4", flow_frames(ep.observations[: len(flows)], flows))
-    return {"seed": s, "success": int(ep.succeeded), "steps": len(ep), "first_success_step": first}
+    row = {"seed": s, "success": int(ep.succeeded), "steps": len(ep), "first_success_step": first}
+    if oracle is not None:
+        row.update({f"oracle_{k}": oracle[k] - before[k] for k in ("plans", "no_expert", "seconds")})
+    return row
 
 
 def worker_actor(policy_path: str, planner_path: str | None, actor_kwargs: dict | None = None) -> dict:
@@ -142,7 +148,7 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
     workers = min(workers, episodes)  # a process more than there are episodes would only be started and stopped
     if workers > 1 and env is None and actor is None and on_episode is None:
         load_policy(policy_path)  # a bad checkpoint stops here with its one-line error, not inside a worker
-        if planner_path is not None:
+        if planner_path is not None and not is_oracle(planner_path):
             load_planner(planner_path)
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
@@ -176,6 +182,10 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
                "mean_steps": float(np.mean([r["steps"] for r in rows]))}
     if flow_noise:
         summary["flow_noise"] = flow_noise
+    if "oracle_plans" in rows[0]:
+        plans = sum(r["oracle_plans"] for r in rows)
+        summary["oracle"] = {"plans": plans, "no_expert": sum(r["oracle_no_expert"] for r in rows),
+                             "s_per_plan": sum(r["oracle_seconds"] for r in rows) / max(plans, 1)}
     if out is not None:
         with open(out / "episodes.csv", "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))

@@ -26,6 +26,32 @@ def make_expert(task_name: str, env, rng: np.random.Generator, diverse: bool = F
                             action_scale=mod.ACTION_SCALE, rotation_dofs=len(spec.rotation_dofs))
 
 
+# Tasks whose expert can start from any state (the oracle planner's): backend FROM_STATE, keyed by TaskSpec.expert.
+STATE_EXPERTS = {name: _BACKENDS[t.backend].FROM_STATE[t.expert] for name, t in TASKS.items()
+                 if t.expert in getattr(_BACKENDS[t.backend], "FROM_STATE", {})}
+
+
+def check_state_expert(task_name: str) -> None:
+    spec = get_task(task_name)
+    if spec.name not in STATE_EXPERTS:
+        raise HinflowError(f"{task_name}: its scripted expert cannot start from an arbitrary state, so there are no "
+                           f"oracle flows for it; they exist for: {', '.join(sorted(STATE_EXPERTS))}")
+
+
+def expert_from_state(task_name: str, sim, rng: np.random.Generator) -> WaypointFollower | None:
+    """The expert going on from the state `sim` (the backend's raw env) is in now, without video diversity; None
+    where the task cannot be finished from it (the object has left the table)."""
+    check_state_expert(task_name)
+    spec = get_task(task_name)
+    plan = STATE_EXPERTS[spec.name](sim, rng)
+    if plan is None:
+        return None
+    waypoints, start = plan
+    mod = _BACKENDS[spec.backend]
+    return WaypointFollower(waypoints[start:], tcp=lambda: mod.tcp(sim), rng=rng, action_scale=mod.ACTION_SCALE,
+                            rotation_dofs=len(spec.rotation_dofs))
+
+
 def expert_episode(env, seed: int, rng: np.random.Generator | None = None):
     """The scripted expert's episode in `env` from env seed `seed`, stopped once the expert is done (no settling
     steps, no noise). `rng`: the expert's generator, by default one seeded by `seed`."""

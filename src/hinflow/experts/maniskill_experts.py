@@ -13,10 +13,13 @@ def _p(x) -> np.ndarray:
     return x.p.detach().cpu().numpy()[0].astype(np.float64)
 
 
+PLACE_LIFT, PLACE_LOWERED = 0.1, 0.045  # PlaceSphere: TCP height carrying the sphere, and lowered into the bin
+
+
 def place_sphere(sim, rng, diverse):
     s0 = _p(sim.obj.pose)
     jitter = rng.uniform(-0.003, 0.003, 3) * [1, 1, 0] if diverse else np.zeros(3)
-    lift = rng.uniform(0.08, 0.14) if diverse else 0.1
+    lift = rng.uniform(0.08, 0.14) if diverse else PLACE_LIFT
 
     def bin_xy():
         return _p(sim.bin.pose)
@@ -27,8 +30,8 @@ def place_sphere(sim, rng, diverse):
         Waypoint(lambda: s0 + [0, 0, -0.002] + jitter, CLOSED, tol=1.0, hold=6),
         Waypoint(lambda: np.r_[s0[:2], lift], CLOSED, tol=0.015),
         Waypoint(lambda: np.r_[bin_xy()[:2], lift], CLOSED, tol=0.01),
-        Waypoint(lambda: np.r_[bin_xy()[:2], 0.045], CLOSED, tol=0.004, speed=0.03),
-        Waypoint(lambda: np.r_[bin_xy()[:2], 0.045], OPEN, tol=1.0, hold=6),
+        Waypoint(lambda: np.r_[bin_xy()[:2], PLACE_LOWERED], CLOSED, tol=0.004, speed=0.03),
+        Waypoint(lambda: np.r_[bin_xy()[:2], PLACE_LOWERED], OPEN, tol=1.0, hold=6),
         Waypoint(lambda: np.r_[bin_xy()[:2], 0.12], OPEN, tol=0.01, speed=0.03),
     ]
 
@@ -125,10 +128,42 @@ def pull_cube_tool(sim, rng, diverse):
     ]
 
 
+def place_sphere_from_state(sim, rng):
+    """PlaceSphere's expert started from whatever state a policy left the scene in: its waypoints built from the
+    current sphere position, and the phase to start at read from the state (held or not, above the bin or not,
+    lowered or not), so that from a state the expert itself passes through it goes on as the expert would.
+    None where no expert can go on: the sphere has left the table."""
+    s, hand, bin_p = _p(sim.obj.pose), tcp(sim), _p(sim.bin.pose)
+    if s[2] < -0.01:  # below the table top: fallen off
+        return None
+    wps = place_sphere(sim, rng, diverse=False)
+    r = float(sim.radius)
+    opening = float(sim.agent.robot.get_qpos()[0, -2:].sum())
+    # Held: the sphere between the fingers with the fingers closed on it (geometry, not contact forces: a state
+    # just copied into a scene has no contacts computed yet).
+    held = np.linalg.norm(s - hand) < 0.02 and opening < 2 * r + 0.006
+    if held:
+        if np.linalg.norm(hand[:2] - bin_p[:2]) < 0.01:  # above the bin: lower, or open once lowered
+            return wps, (6 if hand[2] < PLACE_LOWERED + 0.004 else 5)
+        return wps, (4 if hand[2] >= PLACE_LIFT - 0.015 else 3)  # carry over the bin at lift height; lift first
+    if np.linalg.norm(s[:2] - bin_p[:2]) < 0.02 and s[2] < bin_p[2] + r + 0.02:  # in the bin: back off
+        return wps, 7
+    if np.linalg.norm(hand[:2] - s[:2]) < 0.01:  # over the sphere: close once down at it, else go down
+        return wps, (2 if abs(hand[2] - (s[2] - 0.002)) < 0.006 else 1)
+    return wps, 0
+
+
 EXPERTS = {  # keyed by TaskSpec.expert: the stock and paper variants of a task share one
     "place_sphere": place_sphere,
     "poke_cube": poke_cube,
     "pull_cube_tool": pull_cube_tool,
+}
+
+
+# Experts that can start from any state a policy reaches (hinflow.planner.oracle), keyed like EXPERTS:
+# sim, rng -> (waypoints, index to start at), or None where the task cannot be finished from the state.
+FROM_STATE = {
+    "place_sphere": place_sphere_from_state,
 }
 
 

@@ -27,7 +27,7 @@ def find_runs(root: Path) -> list[dict]:
             raise HinflowError(f"{path}: not readable JSON ({e}); the run may have been interrupted while writing it") from None
         if "eval" not in s or "method" not in s:  # a stage's own summary (online/, pretrain/), not a run's
             continue
-        label = s["method"] + (f" [{s['tag']}]" if s.get("tag") else "")
+        label = s["method"] + (" (oracle flows)" if s.get("planner") == "oracle" else "") + (f" [{s['tag']}]" if s.get("tag") else "")
         hist = [(h["env_steps"], h["success_rate"]) for h in s.get("online", {}).get("history", [])]
         runs.append({"task": s["task"], "label": label, "seed": s["seed"], "final": s["eval"]["success_rate"],
                      "eval_episodes": s["eval"].get("episodes"), "history": hist, "path": str(path.parent)})

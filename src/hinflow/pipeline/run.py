@@ -23,8 +23,10 @@ from hinflow.data.collect import check_point_sets, check_task_variant, collect
 from hinflow.data.hdf5 import episode_files
 from hinflow.errors import HinflowError, check_at_least, check_positive, check_within
 from hinflow.eval.rollouts import evaluate
+from hinflow.experts import check_state_expert
 from hinflow.methods import MethodName, get_method
 from hinflow.options import MaybeFloat, MaybeInt, MaybePath, TaskName
+from hinflow.planner.oracle import ORACLE
 from hinflow.planner.track_transformer import PlannerConfig
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.resume import STATE_FILE, check_resume_config
@@ -68,6 +70,10 @@ class RunConfig:
     # run are redone with it)
     retrain: Annotated[tuple[Literal["planner", "pretrain", "online"], ...],
                        tyro.conf.arg(help_behavior_hint=lambda d: "(default: none)")] = ()
+    # the flows the policy acts on: "learned", the task's planner (trained once from its videos); "oracle", the
+    # scripted expert run ahead from each state in a copy of the simulator (hinflow.planner.oracle: no videos, no
+    # planner; its runs go to <method>_oracle_seed<k>)
+    planner: Literal["learned", "oracle"] = "learned"
     tracker: TrackerName = "gt"  # relabels online rollouts (the planner's videos are labelled in simulation)
     tracker_checkpoint: MaybePath = None  # CoTracker3 checkpoint file for --tracker cotracker
     # The paper's flow-perturbation study: the planner's flows bent by Gaussian noise of this many pixels (at 128 px)
@@ -151,7 +157,19 @@ def model_configs(cfg: RunConfig, b: dict):
 
 def run_dir(cfg: RunConfig) -> Path:
     short = get_task(cfg.task).name.split("/")[-1]
-    return cfg.root / "runs" / short / (f"{cfg.method}_seed{cfg.seed}" + (f"__{cfg.tag}" if cfg.tag else ""))
+    oracle = "_oracle" if cfg.planner == "oracle" else ""
+    return cfg.root / "runs" / short / (f"{cfg.method}{oracle}_seed{cfg.seed}" + (f"__{cfg.tag}" if cfg.tag else ""))
+
+
+def check_oracle(cfg: RunConfig) -> None:
+    """Oracle flows replace the planner of a method that acts on planner flows and trains on hindsight ones."""
+    method = get_method(cfg.method)
+    if not method.use_flows or method.pipeline == "online-vpt":
+        raise HinflowError(f"--planner oracle: method {method.name} acts on no planner flows")
+    if method.train_flows == "planner":
+        raise HinflowError(f"--planner oracle: method {method.name} trains on a planner's predictions over its demos' "
+                           f"frames, and the oracle plans in a live simulator; use a learned planner")
+    check_state_expert(cfg.task)
 
 
 def check_planner_task(planner: Path, task: str) -> None:
@@ -199,7 +217,7 @@ def check_reuse(folder: Path, stage: str, new, keys: tuple[str, ...]) -> None:
 
 def used_budget(data: Path, planner: Path | None, out: Path) -> dict:
     """What the run's outputs were actually made with, read back from the data and the stages' config.json."""
-    used = {kind: len(episode_files(data / kind)) for kind in ("videos", "demos")}
+    used = {kind: len(episode_files(data / kind)) if (data / kind).is_dir() else 0 for kind in ("videos", "demos")}
     for name, folder, key in (("planner_steps", planner.parent if planner else None, "steps"),
                               ("pretrain_steps", out / "pretrain", "steps"), ("online_steps", out / "online", "env_steps")):
         recorded = read_config(folder) if folder is not None else None
@@ -216,7 +234,11 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     short = spec.name.split("/")[-1]
     data = cfg.root / "data" / short
     planner_dir = cfg.root / "planner" / short
-    for kind, n, sets in (("videos", b["videos"], 1), ("demos", b["demos"], b["point_sets"])):
+    oracle = cfg.planner == "oracle"
+    if oracle:
+        check_oracle(cfg)
+    kinds = (("videos", b["videos"], 1),) * (not oracle) + (("demos", b["demos"], b["point_sets"]),)
+    for kind, n, sets in kinds:  # videos only train the planner
         have = len(episode_files(data / kind)) if (data / kind).is_dir() else 0
         check_point_sets(data / kind, kind, sets)  # also when nothing is collected: no silent reuse
         check_task_variant(data / kind, spec.name)
@@ -227,6 +249,8 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
             stage(f"collect {kind}", lambda kind=kind, n=n, have=have, sets=sets: collect(
                 spec.name, n, kind, data / kind, resume=have > 0, workers=cfg.collect_workers, point_sets=sets,
                 progress=cfg.progress))
+    if oracle:
+        return data, Path(ORACLE)
     planner = planner_dir / "planner.pt"
     pcfg = TrainPlannerConfig(data=(data / "videos",), out=planner_dir, steps=b["planner_steps"], threads=cfg.threads,
                               batch_size=b["planner_batch"], lr=b["planner_lr"], model=model_configs(cfg, b)[0],
@@ -266,7 +290,8 @@ def run(cfg: RunConfig) -> dict:
     data, planner = prepare_task(cfg, stage)
     out = run_dir(cfg)
     out.mkdir(parents=True, exist_ok=True)
-    summary: dict = {"task": spec.name, "method": method.name, "seed": cfg.seed, "tag": cfg.tag, "budget": b}
+    summary: dict = {"task": spec.name, "method": method.name, "seed": cfg.seed, "tag": cfg.tag, "planner": cfg.planner,
+                     "budget": b}
     if "online" in cfg.retrain:
         clear_stage(out / "online", "--retrain")
     if method.pipeline == "online-vpt":  # its own pretraining: IDM on demos, BC on pseudo-labelled videos
@@ -333,9 +358,11 @@ def run(cfg: RunConfig) -> dict:
                                             max_steps=b["episode_steps"], flow_noise=cfg.flow_noise))
     summary["eval"] = ev
     clear_stage(out / "agent", "the agent is saved again from the final policy")
-    summary["agent"] = str(HinFlowAgent.from_checkpoint(final_policy, planner if method.use_flows else None)
-                           .save_pretrained(out / "agent"))
-    summary["used"] = used_budget(data, planner if method.use_flows else None, out)
+    summary["agent"] = None  # an agent on oracle flows needs the simulator: there is nothing to deploy
+    if cfg.planner == "learned":
+        summary["agent"] = str(HinFlowAgent.from_checkpoint(final_policy, planner if method.use_flows else None)
+                               .save_pretrained(out / "agent"))
+    summary["used"] = used_budget(data, planner if method.use_flows and cfg.planner == "learned" else None, out)
     summary["stage_s"] = times
     summary["wall_s"] = sum(times.values())
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

@@ -49,7 +49,7 @@ from hinflow.train.pretrain import train_steps, unaugmented_loss
 @dataclass
 class OnlineConfig:
     policy: Path = Path("runs/pretrain/policy.pt")  # pretrained (BC on demos) flow-conditioned policy
-    planner: MaybePath = None  # default: the planner recorded in the policy checkpoint
+    planner: MaybePath = None  # default: the planner recorded in the policy checkpoint; `oracle`: oracle flows
     demos: Path = Path("runs/data/place-sphere/demos")  # the demos, kept in the replay buffer for good
     out: Path = Path("runs/online")  # new folder (or one to --resume): checkpoint, buffer/, policy.pt, logs
     env_steps: int = 10_000  # env steps of the online phase (paper: 80k)
