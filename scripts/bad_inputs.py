@@ -110,6 +110,8 @@ CASES = [
     ("run", "a root holding more demos than asked", "run --root {ws}/root --preset tiny --demos 1"),
     ("run", "a root whose pretraining was made with other steps", "run --root {ws}/root --preset tiny --method bc --pretrain-steps 9"),
     ("run", "an unknown --retrain stage", "run --root {ws}/root --retrain data"),
+    ("run", "oracle flows for a method that acts on none", "run --root {ws}/new/r --planner oracle --method bc"),
+    ("run", "oracle flows for a task whose expert cannot start from any state", "run --root {ws}/new/r --planner oracle --task maniskill/pull-cube-tool"),
     ("export-agent", "a policy file that does not exist", "export-agent --policy {ws}/new/p.pt --out {ws}/new/a"),
     ("export-agent", "a planner checkpoint given as the policy", "export-agent --policy {ws}/planner/planner.pt --out {ws}/new/a"),
     ("export-agent", "an --out that holds files", "export-agent --policy {ws}/policy/policy.pt --out {ws}/demos"),

@@ -135,3 +135,17 @@ def test_hinflow_run_refuses_oracle_flows_for_methods_they_do_not_fit(tmp_path, 
     with pytest.raises(HinflowError, match=match):
         run(RunConfig(method=method, preset="tiny", planner="oracle", root=tmp_path / "root", threads=1))
     assert not (tmp_path / "root").exists()
+
+
+def test_a_sweep_grid_over_oracle_flows_and_noise(tmp_path):
+    from hinflow.errors import HinflowError
+    from hinflow.pipeline.run import run_dir
+    from hinflow.pipeline.sweep import SweepConfig, sweep_configs
+
+    runs = sweep_configs(SweepConfig(methods=("hinflow",), seeds=(0,), root=tmp_path,
+                                     grid=("planner=oracle", "flow_noise=0,8")), threads=1)
+    assert [(r.planner, r.flow_noise) for r in runs] == [("oracle", 0), ("oracle", 8)]
+    assert [run_dir(r).name for r in runs] == ["hinflow_oracle_seed0__planner=oracle_flow_noise=0",
+                                               "hinflow_oracle_seed0__planner=oracle_flow_noise=8"]
+    with pytest.raises(HinflowError, match="expected learned or oracle"):
+        sweep_configs(SweepConfig(methods=("hinflow",), root=tmp_path, grid=("planner=orcale",)), threads=1)

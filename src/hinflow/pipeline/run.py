@@ -108,6 +108,8 @@ class RunConfig:
         check_positive(self, "utd")
         check_within(self, "ema_decay", 0, 1, high_open=True)
         check_within(self, "demo_fraction", 0, 1)
+        if self.planner not in ("learned", "oracle"):  # a sweep's --grid sets fields from text
+            raise HinflowError(f"planner {self.planner!r}: expected learned or oracle")
 
 
 _CPU_MODELS = dict(models="cpu", planner_batch=32, planner_lr=5e-4, policy_batch=32, seed_steps=0)
