@@ -61,29 +61,10 @@ class OraclePlanner:
             for _ in range(self.horizon):
                 self.physics.step(expert.act())
                 poses.append(self.physics.body_poses())
-            out = np.stack([self._carry(obs, view, points[v], np.stack(poses)) for v, view in enumerate(VIEWS)])
+            poses = np.stack(poses)
+            out = np.stack([carry_points(obs, view, points[v], poses, self.mounts[view]) for v, view in enumerate(VIEWS)])
         self.stats["seconds"] += time.perf_counter() - start
         return out
-
-    def _carry(self, obs: dict, view: str, points: np.ndarray, poses: np.ndarray) -> np.ndarray:
-        """(N, 2) query points of `view` in [0, 1], bodies' poses (H, B, 4, 4) over the horizon -> (H, N, 2)."""
-        depth, seg = obs["depth"][view], obs["seg"][view]
-        K, E = obs["cams"][view]["K"], obs["cams"][view]["E"]
-        size = depth.shape[1]
-        q = points.astype(np.float64) * size
-        row, col, inside = pixel_index(q, *depth.shape)
-        z0, body = depth[row, col].astype(np.float64), seg[row, col].astype(np.int64)
-        poses0 = obs["body_poses"].astype(np.float64)
-        local = transform(invert(poses0[body]), backproject(q, z0, K, E))  # (N, 3) in each point's body frame
-        world = transform(poses[:, body], local[None])  # (H, N, 3)
-        mount = self.mounts[view]
-        if mount is not None:  # the camera moves with its body: E_t = E_0 . mount_0 . mount_t^-1
-            E4 = np.vstack([E, [0, 0, 0, 1]])
-            E = (E4 @ poses0[mount] @ invert(poses[:, mount]))[:, :3]
-        uv, _ = project(world, K, E)
-        valid = inside & (z0 > 0)  # no depth at the query (nothing hit): the point stays where it was asked
-        uv = np.where(valid[None, :, None], uv, q[None])
-        return (uv / size).astype(np.float32)
 
     # what the agent calls on any planner
     def to(self, device) -> "OraclePlanner":
@@ -94,3 +75,25 @@ class OraclePlanner:
 
     def close(self) -> None:
         self.physics.close()
+
+
+def carry_points(obs: dict, view: str, points: np.ndarray, poses: np.ndarray, mount: int | None) -> np.ndarray:
+    """Query points (N, 2) in [0, 1] of `view` in the observation `obs`, carried by the bodies' poses over the
+    steps after it, (H, B, 4, 4) -> (H, N, 2) in [0, 1]. Each point is lifted with the rendered depth and attached
+    to the body its segmentation id names; `mount` is the body the camera rides on (None: a fixed camera)."""
+    depth, seg = obs["depth"][view], obs["seg"][view]
+    K, E = obs["cams"][view]["K"], obs["cams"][view]["E"]
+    size = depth.shape[1]
+    q = points.astype(np.float64) * size
+    row, col, inside = pixel_index(q, *depth.shape)
+    z0, body = depth[row, col].astype(np.float64), seg[row, col].astype(np.int64)
+    poses0 = obs["body_poses"].astype(np.float64)
+    local = transform(invert(poses0[body]), backproject(q, z0, K, E))  # (N, 3) in each point's body frame
+    world = transform(poses[:, body], local[None])  # (H, N, 3)
+    if mount is not None:  # the camera moves with its body: E_t = E_0 . mount_0 . mount_t^-1
+        E4 = np.vstack([E, [0, 0, 0, 1]])
+        E = (E4 @ poses0[mount] @ invert(poses[:, mount]))[:, :3]
+    uv, _ = project(world, K, E)
+    valid = inside & (z0 > 0)  # no depth at the query (nothing hit): the point stays where it was asked
+    uv = np.where(valid[None, :, None], uv, q[None])
+    return (uv / size).astype(np.float32)

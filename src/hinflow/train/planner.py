@@ -28,6 +28,7 @@ from hinflow.errors import HinflowError, check_at_least, check_positive, check_w
 from hinflow.guards import check_loss
 from hinflow.options import MaybeInt
 from hinflow.planner.evaluate import evaluate_planner
+from hinflow.planner.events import evaluate_events, has_event_metrics
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
 from hinflow.resume import (
     STATE_FILE,
@@ -62,13 +63,16 @@ class TrainPlannerConfig:
     device: Device = "auto"  # auto: CUDA when torch sees a GPU, else the CPU
     precision: Precision = "auto"  # bf16 autocast over fp32 weights; auto: bf16 only where measured faster
     loader_workers: int = 0  # processes preparing batches ahead of the learner (for a GPU learner)
+    # held-out scripted-expert episodes, simulated after training, for the gripper-event metrics (errors near each
+    # grasp and release, event discrimination; hinflow.planner.events); ManiSkill tasks; 0 = none
+    event_episodes: int = 0
     model: PlannerConfig = field(default_factory=PlannerConfig)  # the track transformer
     augment: AugmentConfig = field(default_factory=AugmentConfig)  # image augmentation (tracks move along)
     progress: bool = True  # progress bar on stderr
 
     def __post_init__(self) -> None:
         check_at_least(self, 1, "steps", "batch_size", "log_every", "checkpoint_every", "max_episodes")
-        check_at_least(self, 0, "warmup", "threads", "loader_workers", "weight_decay")
+        check_at_least(self, 0, "warmup", "threads", "loader_workers", "weight_decay", "event_episodes")
         check_positive(self, "lr", "grad_clip")
         check_within(self, "val_fraction", 0, 1, high_open=True)
 
@@ -175,6 +179,13 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
         for name, m in result["eval"].items():
             if isinstance(m, dict):
                 log.scalars(m, cfg.steps, f"eval/{name}/")
+    if cfg.event_episodes:
+        result["events"] = {task: evaluate_events(model.eval(), task, cfg.event_episodes) if has_event_metrics(task)
+                            else {"skipped": "the event metrics simulate a ManiSkill task"}
+                            for task in sorted({ep.task for ep in train_eps + val_eps})}
+        for task, ev in result["events"].items():
+            if ev.get("discrimination") is not None:
+                log.scalars({"discrimination": ev["discrimination"]}, cfg.steps, f"eval/events/{task}/")
     log.close()
     (cfg.out / "planner_eval.json").write_text(json.dumps(result, indent=2) + "\n")
     return result
