@@ -8,9 +8,13 @@ Cells are written to benchmarks/results/oracle_flows/ as they finish and skipped
 over several sittings picks up where it stopped. Pretraining uses neither the planner nor the noise: a seed's
 pretrained policy is made once and copied into its other cells.
 
+`pretrained` evaluates a seed's pretrained policy alone at each noise level (minutes, not an online phase), to
+see where the start leaves the online phase room. `--demos 1` runs cells on one demo (their own root and names).
+
 Usage:
   python benchmarks/oracle_flows.py cost [--seeds 0 1 2]                 # oracle cost per planning step vs an env step
-  python benchmarks/oracle_flows.py run --noise 0 8 16 24 --seeds 0 1 2 [--root runs/oracle]
+  python benchmarks/oracle_flows.py run --noise 0 8 16 24 --seeds 0 1 2 [--root runs/oracle] [--demos 5]
+  python benchmarks/oracle_flows.py pretrained --noise 8 16 24 --seeds 0 [--root runs/oracle] [--demos 5]
   python benchmarks/oracle_flows.py summary                              # -> oracle_flows.json, docs/images/oracle_flows.png
 """
 from __future__ import annotations
@@ -33,12 +37,16 @@ CELLS = RESULTS / "oracle_flows"
 PLANNER_EVAL = RESULTS / "place-sphere_cpu_default_seed0" / "planner_eval.json"  # the learned planner, same task
 FIGURE = Path(__file__).resolve().parent.parent / "docs" / "images" / "oracle_flows.png"
 EVAL_EPISODES = 50
+DEMOS = 5  # the study's demo count; cells on another count are named and rooted apart
+
+
+GIT_AT_START = git_rev()  # a cell records the code it ran, not the checkout's state when it ended
 
 
 def _save_cell(name: str, payload: dict) -> Path:
     CELLS.mkdir(parents=True, exist_ok=True)
     path = CELLS / f"{name}.json"
-    payload = {"date": time.strftime("%Y-%m-%d %H:%M:%S"), "git": git_rev(), "machine": machine(),
+    payload = {"date": time.strftime("%Y-%m-%d %H:%M:%S"), "git": GIT_AT_START, "machine": machine(),
                "command": " ".join([Path(sys.executable).name] + sys.argv), **payload}
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(payload, indent=2) + "\n")
@@ -77,17 +85,51 @@ def cost(seeds: list[int]) -> None:
     print(json.dumps(json.loads((CELLS / "cost.json").read_text()), indent=2))
 
 
-def run_cell(noise: float, seed: int, root: Path) -> None:
-    from hinflow.diagnose.paired import compare, outcomes
-    from hinflow.eval.rollouts import evaluate
-    from hinflow.pipeline.run import RunConfig, run, run_dir
+def _cell_name(noise: float, seed: int, demos: int) -> str:
+    return ("" if demos == DEMOS else f"demos{demos}_") + f"noise{noise:g}_seed{seed}"
 
-    name = f"noise{noise:g}_seed{seed}"
+
+def _config(noise: float, seed: int, root: Path, demos: int):
+    from hinflow.pipeline.run import RunConfig
+
+    root = root if demos == DEMOS else root.with_name(f"{root.name}-demos{demos}")  # a root holds one demo count
+    return RunConfig(task=TASK, method="hinflow", planner="oracle", seed=seed, root=root, flow_noise=noise,
+                     demos=demos, tag=f"flow_noise={noise:g}" if noise else "")
+
+
+def pretrained_cell(noise: float, seed: int, root: Path, demos: int) -> None:
+    """The seed's pretrained policy (made by its noise-0 cell) on oracle flows with this noise, 50 seeds."""
+    from hinflow.diagnose.paired import outcomes
+    from hinflow.eval.rollouts import evaluate
+    from hinflow.pipeline.run import run_dir
+
+    name = "pretrained_" + _cell_name(noise, seed, demos)
     if (CELLS / f"{name}.json").exists():
         print(f"[oracle_flows] {name}: done before, skipped")
         return
-    cfg = RunConfig(task=TASK, method="hinflow", planner="oracle", seed=seed, root=root, flow_noise=noise,
-                    tag=f"flow_noise={noise:g}" if noise else "")
+    policy = run_dir(_config(0.0, seed, root, demos)) / "pretrain" / "policy.pt"
+    if not policy.exists():
+        raise SystemExit(f"{policy} not found: run the seed's noise-0 cell first")
+    out = run_dir(_config(noise, seed, root, demos)).with_name(f"pretrained_eval_seed{seed}_noise{noise:g}")
+    shutil.rmtree(out, ignore_errors=True)
+    t = time.perf_counter()
+    res = evaluate(policy, "oracle", EVAL_EPISODES, 0, out, videos=0, workers=2, flow_noise=noise)
+    _save_cell(name, {"task": TASK, "demos": demos, "flow_noise_px": noise, "seed": seed, "policy": str(policy),
+                      "success_pretrained": res["success_rate"], "outcomes_pretrained": outcomes(out),
+                      "oracle": res.get("oracle"), "wall_s": time.perf_counter() - t})
+    print(f"[oracle_flows] {name}: {res['success_rate']}")
+
+
+def run_cell(noise: float, seed: int, root: Path, demos: int = 5) -> None:
+    from hinflow.diagnose.paired import compare, outcomes
+    from hinflow.eval.rollouts import evaluate
+    from hinflow.pipeline.run import run, run_dir
+
+    name = _cell_name(noise, seed, demos)
+    if (CELLS / f"{name}.json").exists():
+        print(f"[oracle_flows] {name}: done before, skipped")
+        return
+    cfg = _config(noise, seed, root, demos)
     out = run_dir(cfg)
     if not (out / "pretrain" / "policy.pt").exists():  # a finished pretraining of this seed, from another cell
         done = sorted(p.parent for p in out.parent.glob(f"hinflow_oracle_seed{seed}*/pretrain/policy.pt"))
@@ -103,7 +145,7 @@ def run_cell(noise: float, seed: int, root: Path) -> None:
                  flow_noise=noise)
     pair = compare(outcomes(before), outcomes(out / "eval"))
     _save_cell(name, {
-        "task": TASK, "flow_noise_px": noise, "seed": seed, "run": str(out), "paired": pair,
+        "task": TASK, "demos": demos, "flow_noise_px": noise, "seed": seed, "run": str(out), "paired": pair,
         "success_pretrained": pair["success_before"], "success_online": pair["success_after"],
         "online_history": summary["online"]["history"], "oracle_in_final_eval": summary["eval"].get("oracle"),
         "run_stage_s": summary["stage_s"], "wall_s": time.perf_counter() - t, "budget": summary["budget"],
@@ -112,69 +154,94 @@ def run_cell(noise: float, seed: int, root: Path) -> None:
     print(f"[oracle_flows] {name}: {pair}")
 
 
+def _ceiling(pooled: dict) -> dict:
+    """The online phase's bar on right flows: +20 points pooled with p < 0.01, and 2x a start below 40 %."""
+    before, after = pooled["success_before"], pooled["success_after"]
+    return {"gain_points": 100 * (after - before), "sign_test_p": pooled["sign_test_p"],
+            "meets_gain": 100 * (after - before) >= 20 and pooled["sign_test_p"] < 0.01,
+            "meets_doubling": after >= 2 * before if before < 0.4 else None,
+            "room_points": 100 * (1 - before)}  # what an online phase could add at most
+
+
 def summary() -> None:
     from hinflow.diagnose.paired import compare
 
-    cells = [json.loads(p.read_text()) for p in sorted(CELLS.glob("noise*_seed*.json"))]
+    load = lambda pattern: [json.loads(p.read_text()) for p in sorted(CELLS.glob(pattern))]  # noqa: E731
+    cells = [c for c in load("*noise*_seed*.json") if "success_online" in c]  # online runs (any demo count)
+    alone = load("pretrained_*noise*_seed*.json")  # pretrained policies evaluated alone
     if not cells:
         raise SystemExit(f"no cells in {CELLS}: run `python benchmarks/oracle_flows.py run` first")
-    by_noise: dict[float, list[dict]] = {}
+    groups: dict[tuple, list[dict]] = {}
     for c in cells:
-        by_noise.setdefault(c["flow_noise_px"], []).append(c)
-    rows = []
-    for noise in sorted(by_noise):
-        cs = sorted(by_noise[noise], key=lambda c: c["seed"])
+        groups.setdefault((c.get("demos", DEMOS), c["flow_noise_px"]), []).append(c)
+    online_rows = []
+    for (demos, noise), cs in sorted(groups.items()):
+        cs = sorted(cs, key=lambda c: c["seed"])
         before = {(c["seed"], int(s)): v for c in cs for s, v in c["outcomes_pretrained"].items()}
         after = {(c["seed"], int(s)): v for c in cs for s, v in c["outcomes_online"].items()}
         pooled = compare(before, after)
         pre, onl = np.array([c["success_pretrained"] for c in cs]), np.array([c["success_online"] for c in cs])
-        rows.append({"flow_noise_px": noise, "seeds": [c["seed"] for c in cs],
-                     "success_pretrained": pre.tolist(), "success_online": onl.tolist(),
-                     "pretrained_mean": float(pre.mean()), "pretrained_std": float(pre.std()),
-                     "online_mean": float(onl.mean()), "online_std": float(onl.std()),
-                     "pooled": pooled, "gain_points": 100 * (pooled["success_after"] - pooled["success_before"]),
-                     "per_seed_p": [c["paired"]["sign_test_p"] for c in cs],
-                     "wall_s": [round(c["wall_s"]) for c in cs]})
+        online_rows.append({"demos": demos, "flow_noise_px": noise, "seeds": [c["seed"] for c in cs],
+                            "success_pretrained": pre.tolist(), "success_online": onl.tolist(),
+                            "pretrained_mean": float(pre.mean()), "pretrained_std": float(pre.std()),
+                            "online_mean": float(onl.mean()), "online_std": float(onl.std()), "pooled": pooled,
+                            "per_seed_p": [c["paired"]["sign_test_p"] for c in cs],
+                            "wall_s": [round(c["wall_s"]) for c in cs],
+                            **({"ceiling": _ceiling(pooled)} if noise == 0 else {})})
+    # the pretrained start at every noise level: from the online cells' own pretrained evaluation and alone
+    starts: dict[tuple, dict[int, float]] = {}
+    for c in cells + alone:
+        starts.setdefault((c.get("demos", DEMOS), c["flow_noise_px"]), {})[c["seed"]] = c["success_pretrained"]
+    start_rows = [{"demos": d, "flow_noise_px": n, "seeds": sorted(v), "success_pretrained": [v[k] for k in sorted(v)],
+                   "mean": float(np.mean(list(v.values())))} for (d, n), v in sorted(starts.items())]
     planner = json.loads(PLANNER_EVAL.read_text())["eval"]["planner"]
     # A noise of sigma px per axis displaces a track's last step by sigma * sqrt(pi / 2) on average (Rayleigh
     # mean): the learned planner's mean error at 16 steps, read as such a noise, is where it sits on this axis.
     planner_as_noise = planner["px_err_at_16"] / math.sqrt(math.pi / 2)
     cost_file = CELLS / "cost.json"
     payload = {
-        "task": TASK, "demos": 5, "budget": "hinflow run preset cpu (the CPU default), --planner oracle",
+        "task": TASK, "budget": "hinflow run preset cpu (the CPU default), --planner oracle",
         "evaluation": f"{EVAL_EPISODES} episodes, env seeds 0..{EVAL_EPISODES - 1}, pretrained and online paired",
-        "rows": rows,
+        "online": online_rows, "pretrained": start_rows,
         "oracle_cost": json.loads(cost_file.read_text()) if cost_file.exists() else None,
         "learned_planner": {"source": str(PLANNER_EVAL.relative_to(RESULTS.parent.parent)),
                             "px_err_at_8": planner["px_err_at_8"], "px_err_at_16": planner["px_err_at_16"],
                             "as_flow_noise_px": planner_as_noise},
         "commands": ["python benchmarks/oracle_flows.py cost --seeds 0 1 2",
-                     "python benchmarks/oracle_flows.py run --noise 0 8 16 24 --seeds 0 1 2 --root runs/oracle",
+                     "python benchmarks/oracle_flows.py run --noise 0 --seeds 0 --root runs/oracle",
+                     "python benchmarks/oracle_flows.py pretrained --noise 8 16 24 48 --seeds 0 --root runs/oracle",
+                     "python benchmarks/oracle_flows.py run --noise 0 --seeds 0 --demos 1 --root runs/oracle",
                      "python benchmarks/oracle_flows.py summary"],
     }
     write("oracle_flows", payload)
-    _figure(rows, planner, planner_as_noise)
+    _figure(online_rows, start_rows, planner, planner_as_noise)
 
 
-def _figure(rows: list[dict], planner: dict, planner_as_noise: float) -> None:
+def _figure(online_rows: list[dict], start_rows: list[dict], planner: dict, planner_as_noise: float) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    x = [r["flow_noise_px"] for r in rows]
-    fig, ax = plt.subplots(figsize=(5.4, 3.4), dpi=130)
-    for key, label, style in (("online", "after the online phase", "o-"), ("pretrained", "pretrained (BC, 5 demos)", "s--")):
-        m, s = np.array([r[f"{key}_mean"] for r in rows]), np.array([r[f"{key}_std"] for r in rows])
-        ax.errorbar(x, 100 * m, yerr=100 * s, fmt=style, capsize=3, label=label)
+    fig, ax = plt.subplots(figsize=(5.6, 3.5), dpi=130)
+    for demos, colour in ((DEMOS, "C0"), (1, "C1")):
+        st = [r for r in start_rows if r["demos"] == demos]
+        on = [r for r in online_rows if r["demos"] == demos]
+        if st:
+            ax.plot([r["flow_noise_px"] for r in st], [100 * r["mean"] for r in st], "s--", color=colour,
+                    label=f"pretrained, {demos} demo{'s' * (demos > 1)}")
+        if on:
+            ax.errorbar([r["flow_noise_px"] for r in on], [100 * r["online_mean"] for r in on],
+                        yerr=[100 * r["online_std"] for r in on], fmt="o", color=colour, capsize=3, ms=7,
+                        mfc="none", label=f"after the online phase, {demos} demo{'s' * (demos > 1)}")
     ax.axvline(planner_as_noise, color="grey", ls=":", lw=1)
-    ax.text(planner_as_noise, 2, f" learned planner\n (error @16 = {planner['px_err_at_16']:.1f} px)", fontsize=7,
-            color="grey", va="bottom")
-    n = ", ".join(sorted({str(len(r["seeds"])) for r in rows}))
-    ax.set(xlabel="flow noise σ (px at 128 px) on oracle flows", ylabel="success (%)", ylim=(0, 100),
-           title=f"Place Sphere, HinFlow on oracle flows ({n} seeds, mean ± std)")
-    ax.title.set_fontsize(9)
-    ax.set_xticks(sorted(set(x) | {0, 8, 16, 24}))
+    ax.text(planner_as_noise, 3, f" learned planner's error\n @16 steps ({planner['px_err_at_16']:.1f} px)",
+            fontsize=7, color="grey", va="bottom")
+    seeds = sorted({s for r in start_rows for s in r["seeds"]})
+    ax.set(xlabel="flow noise σ on oracle flows (px at 128 px)", ylabel="success, 50 episodes (%)", ylim=(0, 104),
+           title=f"Place Sphere (paper variant), HinFlow on oracle flows, seed{'s' * (len(seeds) > 1)} "
+                 f"{', '.join(map(str, seeds))}")
+    ax.title.set_fontsize(8.5)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower left")
     fig.tight_layout()
@@ -193,14 +260,21 @@ def main() -> None:
     r.add_argument("--noise", type=float, nargs="+", default=[0, 8, 16, 24])
     r.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     r.add_argument("--root", type=Path, default=Path("runs/oracle"))
+    r.add_argument("--demos", type=int, default=DEMOS)
+    e = sub.add_parser("pretrained")
+    e.add_argument("--noise", type=float, nargs="+", default=[8, 16, 24])
+    e.add_argument("--seeds", type=int, nargs="+", default=[0])
+    e.add_argument("--root", type=Path, default=Path("runs/oracle"))
+    e.add_argument("--demos", type=int, default=DEMOS)
     sub.add_parser("summary")
     args = p.parse_args()
     if args.cmd == "cost":
         cost(args.seeds)
-    elif args.cmd == "run":
+    elif args.cmd in ("run", "pretrained"):
+        cell = run_cell if args.cmd == "run" else pretrained_cell
         for seed in args.seeds:  # a seed's noise levels in a row: its pretraining is made once
             for noise in args.noise:
-                run_cell(noise, seed, args.root)
+                cell(noise, seed, args.root, args.demos)
     else:
         summary()
 
