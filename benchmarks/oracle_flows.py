@@ -35,6 +35,8 @@ from _common import RESULTS, git_rev, machine, write
 TASK = "maniskill/place-sphere"
 CELLS = RESULTS / "oracle_flows"
 PLANNER_EVAL = RESULTS / "place-sphere_cpu_default_seed0" / "planner_eval.json"  # the learned planner, same task
+# the same recipe (5 demos, seed 0, CPU default) on the learned planner's flows, its own pretrained policy
+LEARNED_RUN = (RESULTS / "online_gain.json", "maniskill/place-sphere (PlaceSphere-v2) CPU default, hinflow run seed 0")
 FIGURE = Path(__file__).resolve().parent.parent / "docs" / "images" / "oracle_flows.png"
 EVAL_EPISODES = 50
 DEMOS = 5  # the study's demo count; cells on another count are named and rooted apart
@@ -198,6 +200,7 @@ def summary() -> None:
     # A noise of sigma px per axis displaces a track's last step by sigma * sqrt(pi / 2) on average (Rayleigh
     # mean): the learned planner's mean error at 16 steps, read as such a noise, is where it sits on this axis.
     planner_as_noise = planner["px_err_at_16"] / math.sqrt(math.pi / 2)
+    learned = json.loads(LEARNED_RUN[0].read_text())["entries"][LEARNED_RUN[1]]["pooled"]
     cost_file = CELLS / "cost.json"
     payload = {
         "task": TASK, "budget": "hinflow run preset cpu (the CPU default), --planner oracle",
@@ -206,7 +209,8 @@ def summary() -> None:
         "oracle_cost": json.loads(cost_file.read_text()) if cost_file.exists() else None,
         "learned_planner": {"source": str(PLANNER_EVAL.relative_to(RESULTS.parent.parent)),
                             "px_err_at_8": planner["px_err_at_8"], "px_err_at_16": planner["px_err_at_16"],
-                            "as_flow_noise_px": planner_as_noise},
+                            "as_flow_noise_px": planner_as_noise,
+                            "run": {"source": f"{LEARNED_RUN[0].name}: {LEARNED_RUN[1]}", **learned}},
         "commands": ["python benchmarks/oracle_flows.py cost --seeds 0 1 2",
                      "python benchmarks/oracle_flows.py run --noise 0 --seeds 0 --root runs/oracle",
                      "python benchmarks/oracle_flows.py pretrained --noise 8 16 24 48 --seeds 0 --root runs/oracle",
@@ -214,36 +218,40 @@ def summary() -> None:
                      "python benchmarks/oracle_flows.py summary"],
     }
     write("oracle_flows", payload)
-    _figure(online_rows, start_rows, planner, planner_as_noise)
+    _figure(online_rows, start_rows, planner, planner_as_noise, learned)
 
 
-def _figure(online_rows: list[dict], start_rows: list[dict], planner: dict, planner_as_noise: float) -> None:
+def _figure(online_rows: list[dict], start_rows: list[dict], planner: dict, planner_as_noise: float,
+            learned: dict) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5.6, 3.5), dpi=130)
-    for demos, colour in ((DEMOS, "C0"), (1, "C1")):
+    fig, ax = plt.subplots(figsize=(6.0, 3.6), dpi=130)
+    for demos, colour, dx in ((DEMOS, "C0", 0.0), (1, "C1", 0.8)):  # 1-demo points nudged right to stay visible
         st = [r for r in start_rows if r["demos"] == demos]
         on = [r for r in online_rows if r["demos"] == demos]
         if st:
-            ax.plot([r["flow_noise_px"] for r in st], [100 * r["mean"] for r in st], "s--", color=colour,
+            ax.plot([r["flow_noise_px"] + dx for r in st], [100 * r["mean"] for r in st], "s--", color=colour,
                     label=f"pretrained, {demos} demo{'s' * (demos > 1)}")
         if on:
-            ax.errorbar([r["flow_noise_px"] for r in on], [100 * r["online_mean"] for r in on],
-                        yerr=[100 * r["online_std"] for r in on], fmt="o", color=colour, capsize=3, ms=7,
+            ax.errorbar([r["flow_noise_px"] + dx for r in on], [100 * r["online_mean"] for r in on],
+                        yerr=[100 * r["online_std"] for r in on], fmt="o", color=colour, capsize=3, ms=8,
                         mfc="none", label=f"after the online phase, {demos} demo{'s' * (demos > 1)}")
     ax.axvline(planner_as_noise, color="grey", ls=":", lw=1)
-    ax.text(planner_as_noise, 3, f" learned planner's error\n @16 steps ({planner['px_err_at_16']:.1f} px)",
-            fontsize=7, color="grey", va="bottom")
+    ax.plot([planner_as_noise], [100 * learned["success_before"]], "*", color="grey", ms=10,
+            label=f"learned planner's flows, 5 demos, pretrained (error @16 = {planner['px_err_at_16']:.2f} px)")
+    ax.plot([planner_as_noise], [100 * learned["success_after"]], "x", color="grey", ms=7,
+            label="learned planner's flows, after the online phase")
     seeds = sorted({s for r in start_rows for s in r["seeds"]})
-    ax.set(xlabel="flow noise σ on oracle flows (px at 128 px)", ylabel="success, 50 episodes (%)", ylim=(0, 104),
+    ax.set(xlabel="flow noise σ on oracle flows (px at 128 px)\nthe learned planner at the σ whose mean error @16 is its own",
+           ylabel="success, 50 episodes (%)", ylim=(0, 104),
            title=f"Place Sphere (paper variant), HinFlow on oracle flows, seed{'s' * (len(seeds) > 1)} "
                  f"{', '.join(map(str, seeds))}")
     ax.title.set_fontsize(8.5)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower left")
+    ax.legend(fontsize=6.5, loc="center right", bbox_to_anchor=(1.0, 0.38))
     fig.tight_layout()
     FIGURE.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(FIGURE)
