@@ -214,7 +214,7 @@ def summary() -> None:
         "commands": ["python benchmarks/oracle_flows.py cost --seeds 0 1 2",
                      "python benchmarks/oracle_flows.py run --noise 0 --seeds 0 --root runs/oracle",
                      "python benchmarks/oracle_flows.py pretrained --noise 8 16 24 48 --seeds 0 --root runs/oracle",
-                     "python benchmarks/oracle_flows.py run --noise 0 --seeds 0 --demos 1 --root runs/oracle",
+                     "python benchmarks/oracle_flows.py run --noise 0 --seeds 0 1 --demos 1 --root runs/oracle",
                      "python benchmarks/oracle_flows.py summary"],
     }
     write("oracle_flows", payload)
