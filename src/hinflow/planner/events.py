@@ -11,7 +11,7 @@ each step where the expert's gripper command changes sign:
   counterfactual ones (mean pixel distance over the gripper and wrist points and the 16 steps).
 
 Beside it, the planner's error on the same points at every step within ±8 steps of an event, at 4, 8 and 16
-steps ahead, with zero motion as the reference. Pixels are at 128 px.
+steps ahead, with zero motion and constant velocity as references. Pixels are at 128 px.
 """
 from __future__ import annotations
 
