@@ -40,7 +40,8 @@ import imageio.v3 as iio
 import numpy as np
 from tqdm import tqdm
 
-from hinflow.data.hdf5 import DatasetError, EpisodeData, ViewData, episode_files, read_episode, write_episode
+from hinflow.data.hdf5 import (DatasetError, EpisodeData, ViewData, check_new_folder, episode_files, read_episode,
+                               write_episode)
 from hinflow.errors import HinflowError
 from hinflow.tasks import TASKS, get_task, task_embedding, task_index
 from hinflow.tracking import Clip, make_tracker
@@ -93,8 +94,7 @@ def export_atm(src: Path, out: Path, tracker_name: str = "lk", tracker_checkpoin
     files = episode_files(src)
     if not files:
         raise DatasetError(f"{src}: no episode files")
-    if out.exists():
-        raise HinflowError(f"{out} already exists; choose another --out (nothing was written)")
+    check_new_folder(out)
     if not 0 <= val_fraction < 1:
         raise HinflowError(f"--val-fraction must be in [0, 1), got {val_fraction}")
     if tracker_name == "gt":
@@ -279,8 +279,7 @@ def import_atm(src: Path, out: Path, task: str | None = None, kind: str | None =
     not say: their actions make them demos, unless `videos` is asked (the actions are then dropped)."""
     src, out = Path(src), Path(out)
     files = atm_files(src)
-    if out.exists():
-        raise HinflowError(f"{out} already exists; choose another --out (nothing was written)")
+    check_new_folder(out)
     rng = np.random.default_rng(seed)
     episodes = [read_atm_episode(p, task, max_points, rng) for p in tqdm(files, desc="read atm", disable=not progress)]
     if kind == "videos":

@@ -213,6 +213,12 @@ def read_episode(path: str | Path) -> EpisodeData:
     return ep
 
 
+def check_new_folder(out: str | Path, error: type[HinflowError] = HinflowError) -> None:
+    """Exporters and importers write a new folder: one that exists stops them before anything is written."""
+    if Path(out).exists():
+        raise error(f"{out} already exists; choose another --out (nothing was written)")
+
+
 def episode_files(folder: str | Path) -> list[Path]:
     """Finished episode files of a dataset folder, in collection order (temporary files are not episodes)."""
     folder = Path(folder)

@@ -29,7 +29,7 @@ import imageio.v3 as iio
 import numpy as np
 from tqdm import tqdm
 
-from hinflow.data.hdf5 import EpisodeData, ViewData, non_finite, write_episode
+from hinflow.data.hdf5 import EpisodeData, ViewData, check_new_folder, non_finite, write_episode
 from hinflow.errors import HinflowError
 from hinflow.tasks import TASKS, get_task, task_embedding, task_index
 from hinflow.tracking import Clip, GridSampler, make_tracker
@@ -191,8 +191,7 @@ def import_videos(src: Path, out: Path, task: str, views: tuple[str, ...] = ("th
     src, out = Path(src), Path(out)
     if not src.is_dir():
         raise VideoImportError(f"{src}: no such folder")
-    if out.exists():
-        raise VideoImportError(f"{out} already exists; choose another --out (nothing was written)")
+    check_new_folder(out, VideoImportError)
     if tracker_name == "gt":
         raise VideoImportError("the ground-truth tracker needs simulator state; imported videos use --tracker lk or cotracker")
     folders = sorted(p for p in src.iterdir() if p.is_dir())

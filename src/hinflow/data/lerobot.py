@@ -34,7 +34,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from tqdm import tqdm
 
-from hinflow.data.hdf5 import DatasetError, EpisodeData, ViewData, episode_files, read_episode, write_episode
+from hinflow.data.hdf5 import (DatasetError, EpisodeData, ViewData, check_new_folder, episode_files, read_episode,
+                               write_episode)
 from hinflow.data.import_videos import import_videos
 from hinflow.errors import HinflowError
 
@@ -86,8 +87,7 @@ def export_lerobot(src: Path, out: Path, robot_type: str = "panda", progress: bo
     files = episode_files(src)
     if not files:
         raise DatasetError(f"{src}: no episode files")
-    if out.exists():
-        raise HinflowError(f"{out} already exists; choose another --out (nothing was written)")
+    check_new_folder(out)
     episodes = [read_episode(p) for p in tqdm(files, desc="read episodes", disable=not progress)]
     first = episodes[0]
     views = [v for v in VIEWS if v in first.views]
@@ -219,8 +219,7 @@ def import_lerobot(src: Path, out: Path, task: str | None = None, cameras: tuple
     features, the third-person one first; default: its first two)."""
     src, out = Path(src), Path(out)
     info, rows, table = read_lerobot(src)
-    if out.exists():
-        raise HinflowError(f"{out} already exists; choose another --out (nothing was written)")
+    check_new_folder(out)
     features = info["features"]
     ours = json.loads((src / "meta" / "hinflow.json").read_text()) if (src / "meta" / "hinflow.json").exists() else None
     videos = [k for k, f in features.items() if f.get("dtype") == "video"]
