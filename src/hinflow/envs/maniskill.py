@@ -250,6 +250,15 @@ class ManiSkillPhysics:
         # and success evaluation that env.step adds.
         self.sim._step_action(torch.as_tensor(np.asarray(action, np.float32).reshape(1, -1)))
 
+    def play(self, act, steps: int) -> np.ndarray:
+        """Step `act()`'s action `steps` times from the current state: the bodies' poses after each step,
+        (steps, num_ids, 4, 4)."""
+        poses = []
+        for _ in range(steps):
+            self.step(act())
+            poses.append(self.body_poses())
+        return np.stack(poses)
+
     def body_poses(self) -> np.ndarray:
         """(num_ids, 4, 4) float64 body -> world, indexed like ManiSkillEnv's segmentation ids."""
         raw = np.zeros((len(self._sapien), 7))

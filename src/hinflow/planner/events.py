@@ -102,12 +102,8 @@ def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0,
             if commands and np.sign(action[-1]) != np.sign(commands[-1]):  # an event: play the reversed command
                 physics.copy_from(env)
                 still = np.r_[np.zeros(3 + rot), commands[-1]].astype(np.float32)
-                poses = []
-                for _ in range(H):
-                    physics.step(still)
-                    poses.append(physics.body_poses())
-                counter[t] = np.stack([carry_points(obs, v, pts[i], np.stack(poses), mounts[v])
-                                       for i, v in enumerate(VIEWS)])
+                poses = physics.play(lambda: still, H)
+                counter[t] = np.stack([carry_points(obs, v, pts[i], poses, mounts[v]) for i, v in enumerate(VIEWS)])
             commands.append(float(action[-1]))
             obs, *_ = env.step(action)
             observations.append(obs)

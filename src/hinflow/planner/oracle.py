@@ -57,11 +57,7 @@ class OraclePlanner:
             self.stats["no_expert"] += 1
             out = np.repeat(points[:, None], self.horizon, 1).astype(np.float32)
         else:
-            poses = []
-            for _ in range(self.horizon):
-                self.physics.step(expert.act())
-                poses.append(self.physics.body_poses())
-            poses = np.stack(poses)
+            poses = self.physics.play(expert.act, self.horizon)
             out = np.stack([carry_points(obs, view, points[v], poses, self.mounts[view]) for v, view in enumerate(VIEWS)])
         self.stats["seconds"] += time.perf_counter() - start
         return out
