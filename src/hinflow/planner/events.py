@@ -15,10 +15,10 @@ steps ahead, with zero motion and constant velocity as references. Pixels are at
 """
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import torch
 
+from hinflow.agent.agent import resize
 from hinflow.envs import make_env
 from hinflow.envs.base import VIEWS
 from hinflow.errors import HinflowError
@@ -93,8 +93,7 @@ def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0,
         while not expert.done and len(commands) < spec.horizon:
             action = expert.act()
             pts = np.stack([samplers[v].sample(obs["seg"][v], rng) for v in VIEWS]) / image_size
-            img = torch.from_numpy(np.stack([cv2.resize(obs["rgb"][v], (size, size), interpolation=cv2.INTER_AREA)
-                                             .transpose(2, 0, 1) for v in VIEWS]))
+            img = torch.from_numpy(np.stack([resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS]))
             preds.append(planner.predict(img, torch.from_numpy(pts).float(), torch.full((len(VIEWS),), task_id),
                                          torch.arange(len(VIEWS))).numpy())
             queries.append(pts)
