@@ -1,11 +1,13 @@
-"""Train the CPU-default planner per task on its collected videos and write the held-out accuracy table.
+"""The planner table: held-out accuracy and gripper-event metrics of trained planners, beside zero motion and
+constant velocity, per task.
 
-Expects runs/data/<task short name>/videos (from `hinflow collect --kind videos`).
-Usage: python benchmarks/planner_eval.py [--tasks maniskill/place-sphere ...] [--steps 12000]
-       [--from-run DIR]  (read DIR/planner_eval.json of a finished `hinflow train-planner` instead of training)
-       [--events N]  (and the gripper-event metrics on N held-out simulated expert episodes, hinflow.planner.events)
-       -> benchmarks/results/planner_eval.json (merged with earlier tasks' entries; a task's previous entry is
-          kept under "previous" when its number of updates differs)
+Reads finished `hinflow train-planner` folders (their planner_eval.json: held-out errors at 4/8/16 steps, training
+wall time, s/update) and adds the gripper-event metrics on N held-out simulated expert episodes
+(hinflow.planner.events), with the expert's random timing (as the videos) and/or with fixed timing.
+Usage: python benchmarks/planner_eval.py --task maniskill/place-sphere \
+           --planner cpu=runs/planners/place-sphere/cpu --planner small=runs/planners/place-sphere/small \
+           [--events 30] [--event-timing random fixed]
+       -> benchmarks/results/planner_eval.json (other tasks' entries and other planners of the task are kept)
 """
 from __future__ import annotations
 
@@ -15,36 +17,54 @@ from pathlib import Path
 
 from _common import RESULTS, write
 
+HORIZONS = (4, 8, 16)
+REFERENCES = ("zero_motion", "constant_velocity")
+
+
+def targets(entry: dict) -> dict:
+    """The planner issue's targets for one planner entry: it beats both references at every horizon (held-out
+    videos), and its release discrimination (random timing, as the videos) is at least 0.8."""
+    ev = entry["eval"]
+    beats = all(ev["planner"][f"px_err_at_{s}"] < ev[r][f"px_err_at_{s}"] for s in HORIZONS for r in REFERENCES)
+    rel = entry.get("events", {}).get("random", {}).get("discrimination_by_kind", {}).get("release")
+    return {"beats_references_at_every_horizon": beats, "release_discrimination": rel,
+            "release_discrimination_at_least_0.8": None if rel is None else rel >= 0.8}
+
 
 def main() -> None:
     from hinflow.planner.checkpoint import load_planner
     from hinflow.planner.events import evaluate_events
-    from hinflow.train.planner import TrainPlannerConfig, train_planner
 
     p = argparse.ArgumentParser()
-    p.add_argument("--tasks", nargs="*", default=["maniskill/place-sphere"])
-    p.add_argument("--steps", type=int, default=12000)
-    p.add_argument("--from-run", type=Path, help="a finished train-planner output folder (one task)")
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--runs", type=Path, default=Path("runs"))
+    p.add_argument("--task", required=True)
+    p.add_argument("--planner", action="append", required=True, metavar="NAME=DIR",
+                   help="a finished train-planner output folder, under a name for the table")
     p.add_argument("--events", type=int, default=0, help="held-out episodes for the gripper-event metrics")
+    p.add_argument("--event-timing", nargs="+", default=["random"], choices=["random", "fixed"])
     args = p.parse_args()
     path = RESULTS / "planner_eval.json"
-    table = {k: v for k, v in json.loads(path.read_text()).items() if k.startswith(("maniskill/", "libero/"))} if path.exists() else {}
-    for task in args.tasks:
-        short = task.split("/")[-1]
-        cfg = TrainPlannerConfig(data=(args.runs / "data" / short / "videos",), out=args.runs / "planner" / short,
-                                 steps=args.steps, threads=args.threads, event_episodes=args.events)
-        res = json.loads((args.from_run / "planner_eval.json").read_text()) if args.from_run else train_planner(cfg)
-        if args.events and task not in res.get("events", {}):
-            res.setdefault("events", {})[task] = evaluate_events(load_planner(res["checkpoint"]), task, args.events)
-        old = table.get(task)
-        table[task] = {**res["eval"], "train_s": res["train_s"], "s_per_update": res["s_per_update"],
-                       "steps": res["steps"], "train_episodes": res["train_episodes"], "val_episodes": res["val_episodes"],
-                       "checkpoint": res["checkpoint"], **({"events": res["events"][task]} if args.events else {})}
-        if old is not None and old.get("steps") != res["steps"]:
-            table[task]["previous"] = {k: v for k, v in old.items() if k != "previous"}
-    write("planner_eval", {"note": "pixel errors at 128 px over visible positions of held-out episodes", **table})
+    old = json.loads(path.read_text()) if path.exists() else {}
+    tasks = old.get("tasks", {})
+    entries = tasks.setdefault(args.task, {})
+    for spec in args.planner:
+        name, _, folder = spec.partition("=")
+        res = json.loads((Path(folder) / "planner_eval.json").read_text())
+        cfg = json.loads((Path(folder) / "config.json").read_text())
+        entry = {"folder": folder, "data": cfg["data"], "model": cfg["model"], "batch_size": cfg["batch_size"],
+                 **{k: res[k] for k in ("steps", "train_s", "s_per_update", "device", "precision", "threads",
+                                        "train_episodes", "val_episodes")},
+                 "eval": res["eval"]}
+        if args.events:
+            planner = load_planner(res["checkpoint"])
+            entry["events"] = {t: evaluate_events(planner, args.task, args.events, fixed_timing=t == "fixed")
+                               for t in args.event_timing}
+        entry["targets"] = targets(entry)
+        entries[name] = entry
+        print(f"{args.task} {name}: {entry['targets']}", flush=True)
+    keep = {k: v for k, v in old.items() if k in ("earlier",)}
+    write("planner_eval", {"note": "pixel errors at 128 px over visible positions of each planner's held-out "
+                                   "episodes (eval) and near the gripper events of simulated held-out expert "
+                                   "episodes (events; hinflow.planner.events)", **keep, "tasks": tasks})
 
 
 if __name__ == "__main__":

@@ -23,3 +23,16 @@ def test_pull_cube_tool_expert_pulls_a_cube_at_the_edge_of_reach():
         env.close()
     assert start > 0.82  # the far state this test is about
     assert ep.succeeded and end < 0.6, f"cube ended {end:.3f} m from the base (success needs < 0.6)"
+
+
+def test_fixed_timing_keeps_the_randomised_paths_without_random_speed_and_pauses():
+    from hinflow.experts.waypoints import Waypoint, WaypointFollower
+
+    wps = [Waypoint(lambda: np.array([0.1, 0.0, 0.0])), Waypoint(lambda: np.array([0.0, 0.1, 0.0]))]
+    rngs = [np.random.default_rng(3), np.random.default_rng(3)]
+    diverse = WaypointFollower(wps, tcp=lambda: np.zeros(3), rng=rngs[0], diverse=True)
+    fixed = WaypointFollower(wps, tcp=lambda: np.zeros(3), rng=rngs[1], diverse=True, fixed_timing=True)
+    assert fixed.speed_scale == 1.0 and not fixed.pauses.any()
+    assert diverse.speed_scale < 1.0  # uniform(0.6, 1.0)
+    # the same draws were made, so every later draw of the episode (offsets, noise) is the randomised expert's
+    assert rngs[0].random() == rngs[1].random()

@@ -64,3 +64,26 @@ def test_tiny_planner_overfits_one_episode_below_1px():
     # the references are evaluated on the same data: constant velocity is exact here, zero motion is not
     assert res["constant_velocity"]["px_err_at_16"] < 1e-3
     assert res["zero_motion"]["px_err_at_16"] > 10
+
+
+def test_a_128px_planner_with_64_image_tokens_trains_and_predicts():
+    """The CPU planner's input size: 128 px in 16 px patches (64 image tokens), 4-step track tokens."""
+    torch.manual_seed(0)
+    cfg = PlannerConfig(image_size=128, patch_size=16, track_patch=4, dim=32, depth=1, heads=2, num_points=6,
+                        num_tasks=3, mask_ratio=0.0, lambda_image=0.0)
+    m = TrackTransformer(cfg)
+    assert m.num_img == 64 and m.num_tp == 4
+    ds = PlannerDataset([_moving_square_episode(S=128)], views=["third"])
+    batch = {k: torch.stack([ds[i][k] for i in range(len(ds))]) for k in ds[0]}
+    assert batch["image"].shape[-2:] == (128, 128)
+    before = evaluate_planner(m, ds)["planner"]["px_err_at_16"]
+    opt = torch.optim.Adam(m.parameters(), 1e-3)
+    for _ in range(150):
+        loss, _ = m.loss(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    res = evaluate_planner(m, ds)
+    pred = m.predict(batch["image"][:2], batch["points"][:2], batch["task_id"][:2], batch["view_id"][:2])
+    assert pred.shape == (2, 16, 6, 2)
+    assert res["planner"]["px_err_at_16"] < 0.25 * before, (before, res)

@@ -26,6 +26,9 @@ class Collect:
     # Independent draws of query points stored per step; training picks one per sample (demos: more flows from
     # the same few episodes; the authors' code keeps 16)
     point_sets: int = 1
+    # videos: the expert's randomised paths at one speed and without its random pauses, so that when the gripper
+    # closes or opens is not random given the frame
+    fixed_timing: bool = False
     progress: bool = True  # progress bar on stderr
 
     def __post_init__(self) -> None:
@@ -37,6 +40,6 @@ class Collect:
 
         m = collect(self.task, self.episodes, self.kind, self.out, self.seed, self.resume, self.image_size,
                     self.action_noise, self.keep_failures, progress=self.progress, workers=self.workers,
-                    point_sets=self.point_sets)
+                    point_sets=self.point_sets, fixed_timing=self.fixed_timing)
         print(f"{self.out}: {m['written']} {self.kind} episodes of {m['task']}; expert success "
               f"{m['successes']}/{m['attempts']} = {m['expert_success_rate']:.1%}")

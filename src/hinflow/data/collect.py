@@ -60,14 +60,14 @@ def _write_manifest(out: Path, manifest: dict) -> None:
 
 
 def _attempt(env, spec, kind: str, ep_seed: int, image_size: int, action_noise: float, keep_failures: bool,
-             point_sets: int = 1):
+             point_sets: int = 1, fixed_timing: bool = False):
     """One expert episode from env seed `ep_seed` -> (succeeded, its on-disk record or None). Everything random in it
     draws from a generator seeded by `ep_seed`, so the result does not depend on which process ran it."""
     rng = np.random.default_rng(ep_seed)
     holder = {"done_for": 0}
 
     def on_reset(_obs):
-        holder["expert"] = make_expert(spec.name, env, rng, diverse=(kind == "videos"))
+        holder["expert"] = make_expert(spec.name, env, rng, diverse=(kind == "videos"), fixed_timing=fixed_timing)
 
     def act(_obs):
         a = holder["expert"].act()
@@ -99,8 +99,9 @@ class _Attempts:
     """Expert attempts for seeds base, base+1, ... returned strictly in seed order. With workers > 1 they run in
     spawned processes (each with its own env), `workers + 1` seeds ahead of the one being written."""
 
-    def __init__(self, spec, kind, image_size, action_noise, keep_failures, point_sets, workers: int):
-        self.spec, self.args, self.workers = spec, (kind, image_size, action_noise, keep_failures, point_sets), workers
+    def __init__(self, spec, kind, image_size, action_noise, keep_failures, point_sets, fixed_timing, workers: int):
+        self.spec, self.workers = spec, workers
+        self.args = (kind, image_size, action_noise, keep_failures, point_sets, fixed_timing)
         if workers > 1:
             self.pool = SpawnPool(workers, _worker_env, spec.name, image_size)
             self.queue = InOrder(self.pool, workers + 1, "seed")
@@ -155,8 +156,9 @@ def check_task_variant(folder: Path, task: str) -> None:
 
 def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | None = None, resume: bool = False,
             image_size: int = 128, action_noise: float = 0.0, keep_failures: bool = False,
-            progress: bool = True, workers: int = 1, point_sets: int = 1) -> dict:
+            progress: bool = True, workers: int = 1, point_sets: int = 1, fixed_timing: bool = False) -> dict:
     """`point_sets` > 1 labels every step with that many independent draws of query points (label_clip).
+    `fixed_timing` (videos): the randomised expert's paths without its random speed scale and pauses.
     `workers` > 1 runs the expert in that many processes. The seeds, their order and the manifest are the same
     as with one; the episodes too, up to simulator noise (an env's state after earlier episodes shifts PhysX's
     poses by ~1e-5 m, so the same seed can differ in a few edge pixels between two env instances)."""
@@ -184,7 +186,7 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
         if held != image_size:  # one dataset, one resolution
             raise HinflowError(f"{out} holds {held} px episodes ({p.name}); resume it with --image-size {held}, or "
                                f"collect {image_size} px into another --out")
-    for key, value in (("action_noise", action_noise), ("keep_failures", keep_failures)):
+    for key, value in (("action_noise", action_noise), ("keep_failures", keep_failures), ("fixed_timing", fixed_timing)):
         if key in manifest and manifest[key] != value:
             raise HinflowError(f"{out} was collected with --{key.replace('_', '-')} {manifest[key]}, not {value}: "
                                f"resume it with the same, or collect into another --out")
@@ -195,13 +197,13 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
                 "attempts": attempts, "successes": max(manifest.get("successes", 0), len(existing)),
                 "written": len(existing),
                 "image_size": image_size, "action_noise": action_noise, "keep_failures": keep_failures,
-                "point_sets": point_sets}
+                "point_sets": point_sets, "fixed_timing": fixed_timing}
     manifest["expert_success_rate"] = manifest["successes"] / manifest["attempts"] if manifest["attempts"] else 0.0
 
     written = len(existing)
     if written >= episodes:
         return manifest
-    attempts_runner = _Attempts(spec, kind, image_size, action_noise, keep_failures, point_sets, workers)
+    attempts_runner = _Attempts(spec, kind, image_size, action_noise, keep_failures, point_sets, fixed_timing, workers)
     bar = tqdm(total=episodes, initial=written, desc=f"collect {kind} {spec.name}", unit="ep", disable=not progress)
     try:
         while written < episodes:

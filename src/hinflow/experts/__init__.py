@@ -15,15 +15,18 @@ EXPERTS = {name: _BACKENDS[t.backend].EXPERTS[t.expert] for name, t in TASKS.ite
            if t.expert in _BACKENDS[t.backend].EXPERTS}
 
 
-def make_expert(task_name: str, env, rng: np.random.Generator, diverse: bool = False) -> WaypointFollower:
-    """Build the expert for the episode that `env` was just reset to."""
+def make_expert(task_name: str, env, rng: np.random.Generator, diverse: bool = False,
+                fixed_timing: bool = False) -> WaypointFollower:
+    """Build the expert for the episode that `env` was just reset to. `fixed_timing`: diverse paths without the
+    random speed scale and pauses (WaypointFollower)."""
     spec = get_task(task_name)
     if spec.name not in EXPERTS:
         raise HinflowError(f"no scripted expert for {task_name!r}; experts exist for: {', '.join(sorted(EXPERTS))}")
     mod = _BACKENDS[spec.backend]
     sim = env.sim
     return WaypointFollower(EXPERTS[spec.name](sim, rng, diverse), tcp=lambda: mod.tcp(sim), rng=rng, diverse=diverse,
-                            action_scale=mod.ACTION_SCALE, rotation_dofs=len(spec.rotation_dofs))
+                            action_scale=mod.ACTION_SCALE, rotation_dofs=len(spec.rotation_dofs),
+                            fixed_timing=fixed_timing)
 
 
 # Tasks whose expert can start from any state (the oracle planner's): backend FROM_STATE, keyed by TaskSpec.expert.

@@ -3,7 +3,9 @@
 An expert is a list of `Waypoint`s whose targets are functions of privileged simulator state, evaluated every
 step (so a push follows the object it pushes). The follower turns the error to the current target into a
 clipped, speed-capped delta-position action. Diversity for video collection comes from a per-episode random
-speed scale, random pauses between waypoints and small random offsets chosen by the task's expert.
+speed scale, random pauses between waypoints and small random offsets chosen by the task's expert. With
+`fixed_timing` the speed scale and pauses are still drawn (so the offsets and every later draw of an episode stay
+those of the randomised expert) but not used: the same paths, at one speed, without pauses.
 """
 from __future__ import annotations
 
@@ -30,7 +32,8 @@ class Waypoint:
 
 class WaypointFollower:
     def __init__(self, waypoints: list[Waypoint], tcp: Callable[[], np.ndarray], rng: np.random.Generator,
-                 diverse: bool = False, gain: float = 1.0, action_scale: float = ACTION_SCALE, rotation_dofs: int = 0):
+                 diverse: bool = False, gain: float = 1.0, action_scale: float = ACTION_SCALE, rotation_dofs: int = 0,
+                 fixed_timing: bool = False):
         self.wps = waypoints
         self.rotation_dofs = rotation_dofs  # actions between translation and gripper (zero unless a waypoint turns)
         self.action_scale = action_scale  # metres of target offset per unit action
@@ -39,6 +42,8 @@ class WaypointFollower:
         self.gain = gain
         self.speed_scale = rng.uniform(0.6, 1.0) if diverse else 1.0
         self.pauses = rng.integers(0, 4, len(waypoints)) if diverse else np.zeros(len(waypoints), int)
+        if fixed_timing:
+            self.speed_scale, self.pauses = 1.0, np.zeros(len(waypoints), int)
         self.i = 0
         self._held = 0
         self._steps = 0

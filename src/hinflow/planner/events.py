@@ -65,8 +65,9 @@ def has_event_metrics(task: str) -> bool:
 
 @torch.no_grad()
 def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0, image_size: int = 128,
-                    task_id: int | None = None) -> dict:
-    """The planner's event metrics over `episodes` held-out expert episodes of `task` (a simulated task)."""
+                    task_id: int | None = None, fixed_timing: bool = False) -> dict:
+    """The planner's event metrics over `episodes` held-out expert episodes of `task` (a simulated task).
+    `fixed_timing`: the expert's paths without its random speed scale and pauses (`collect --fixed-timing`)."""
     spec = get_task(task)
     if not has_event_metrics(task):
         raise HinflowError(f"{task}: the gripper-event metrics simulate ManiSkill tasks only")
@@ -88,7 +89,7 @@ def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0,
         seed = seed0 + k
         rng = np.random.default_rng(seed)
         obs, _ = env.reset(seed=seed)
-        expert = make_expert(spec.name, env, rng, diverse=True)
+        expert = make_expert(spec.name, env, rng, diverse=True, fixed_timing=fixed_timing)
         observations, commands, queries, preds, counter = [obs], [], [], [], {}
         while not expert.done and len(commands) < spec.horizon:
             action = expert.act()
@@ -152,6 +153,7 @@ def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0,
     gt, nvis = stack(near_gt), stack(near_vis)
     return {
         "episodes": episodes, "seeds": f"{seed0}..{seed0 + episodes - 1}", "events": len(rows),
+        "expert_timing": "fixed" if fixed_timing else "random",
         "discrimination": frac(rows),
         "discrimination_by_kind": {kind: frac([r for r in rows if r["kind"] == kind]) for kind in ("grasp", "release")},
         **{f"{name}_discrimination": frac(rows, f"{name}_discriminated") for name in ("zero_motion", "constant_velocity")},
