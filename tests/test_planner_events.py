@@ -35,8 +35,8 @@ def test_discrimination_on_a_case_with_a_known_answer():
 
 @pytest.mark.sim
 def test_event_metrics_on_simulated_place_sphere_episodes():
-    """A planner that predicts no motion: two events per episode (grasp, release), none discriminated, and its
-    errors near them equal the zero-motion reference; the counterfactual differs from what happened."""
+    """A planner that predicts no motion: two events per episode (grasp, release), none discriminated (by either
+    test), and its errors near them equal the zero-motion reference; the counterfactual differs from what happened."""
     from hinflow.planner.events import evaluate_events
 
     class NoMotion:
@@ -52,6 +52,9 @@ def test_event_metrics_on_simulated_place_sphere_episodes():
     assert res["discrimination"] == 0.0 == res["zero_motion_discrimination"]
     assert res["near_events"]["planner"] == res["near_events"]["zero_motion"]
     assert res["achieved_vs_counterfactual_px"] > 1.0
+    # the arm-still test: what the fingers alone change is smaller, but there, and no motion is never closer to it
+    assert res["arm_still_discrimination"] == 0.0 == res["zero_motion_arm_still_discrimination"]
+    assert 0.1 < res["arm_still_vs_counterfactual_px"] < res["achieved_vs_counterfactual_px"]
 
 
 @pytest.mark.sim

@@ -10,6 +10,13 @@ each step where the expert's gripper command changes sign:
 - the event is **discriminated** when the planner's prediction is closer to the achieved flows than to the
   counterfactual ones (mean pixel distance over the gripper and wrist points and the 16 steps).
 
+What happened also moves the arm within the 16 steps (the expert lifts after grasping and rises after releasing),
+and the counterfactual keeps it still, so a planner that gets the arm's motion right passes that test even if
+its fingers and the object do nothing. The **arm-still** test isolates the gripper: the prediction must be
+closer to the state played on with the arm still and the gripper *as commanded* than to the same with the
+command reversed (the release probe's "release" against "hold"); the two differ only in the fingers and what
+they hold.
+
 Beside it, the planner's error on the same points at every step within ±8 steps of an event, at 4, 8 and 16
 steps ahead, with zero motion and constant velocity as references. Pixels are at 128 px.
 """
@@ -90,7 +97,7 @@ def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0,
         rng = np.random.default_rng(seed)
         obs, _ = env.reset(seed=seed)
         expert = make_expert(spec.name, env, rng, diverse=True, fixed_timing=fixed_timing)
-        observations, commands, queries, preds, counter = [obs], [], [], [], {}
+        observations, commands, queries, preds, counter, arm_still = [obs], [], [], [], {}, {}
         while not expert.done and len(commands) < spec.horizon:
             action = expert.act()
             pts = np.stack([samplers[v].sample(obs["seg"][v], rng) for v in VIEWS]) / image_size
@@ -101,9 +108,13 @@ def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0,
             t = len(commands)
             if commands and np.sign(action[-1]) != np.sign(commands[-1]):  # an event: play the reversed command
                 physics.copy_from(env)
-                still = np.r_[np.zeros(3 + rot), commands[-1]].astype(np.float32)
-                poses = physics.play(lambda: still, H)
+                reversed_ = np.r_[np.zeros(3 + rot), commands[-1]].astype(np.float32)
+                poses = physics.play(lambda: reversed_, H)
                 counter[t] = np.stack([carry_points(obs, v, pts[i], poses, mounts[v]) for i, v in enumerate(VIEWS)])
+                physics.copy_from(env)
+                as_commanded = np.r_[np.zeros(3 + rot), action[-1]].astype(np.float32)
+                poses = physics.play(lambda: as_commanded, H)
+                arm_still[t] = np.stack([carry_points(obs, v, pts[i], poses, mounts[v]) for i, v in enumerate(VIEWS)])
             commands.append(float(action[-1]))
             obs, *_ = env.step(action)
             observations.append(obs)
@@ -132,6 +143,10 @@ def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0,
                          "achieved_vs_counterfactual_px": distance(achieved, counter[t], mask),
                          "discriminated": discriminates(pred, achieved, counter[t], mask),
                          **{f"{name}_discriminated": discriminates(ref[t], achieved, counter[t], mask)
+                            for name, ref in refs.items()},
+                         "arm_still_vs_counterfactual_px": distance(arm_still[t], counter[t], mask),
+                         "arm_still_discriminated": discriminates(pred, arm_still[t], counter[t], mask),
+                         **{f"{name}_arm_still_discriminated": discriminates(ref[t], arm_still[t], counter[t], mask)
                             for name, ref in refs.items()}})
             for s in range(max(0, t - WINDOW), min(T - H, t + WINDOW + 1)):
                 near["planner"].append(preds[s].transpose(0, 2, 1, 3)[mask])  # (P, H, 2): the masked points
@@ -158,6 +173,12 @@ def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0,
         "discrimination_by_kind": {kind: frac([r for r in rows if r["kind"] == kind]) for kind in ("grasp", "release")},
         **{f"{name}_discrimination": frac(rows, f"{name}_discriminated") for name in ("zero_motion", "constant_velocity")},
         "achieved_vs_counterfactual_px": float(np.mean([r["achieved_vs_counterfactual_px"] for r in rows])),
+        "arm_still_discrimination": frac(rows, "arm_still_discriminated"),
+        "arm_still_discrimination_by_kind": {kind: frac([r for r in rows if r["kind"] == kind], "arm_still_discriminated")
+                                             for kind in ("grasp", "release")},
+        **{f"{name}_arm_still_discrimination": frac(rows, f"{name}_arm_still_discriminated")
+           for name in ("zero_motion", "constant_velocity")},
+        "arm_still_vs_counterfactual_px": float(np.mean([r["arm_still_vs_counterfactual_px"] for r in rows])),
         "near_events": {**{name: _errors(stack(parts), gt, nvis) for name, parts in near.items()},
                         "window": WINDOW, "points": "third-person gripper points and the wrist grid"},
         "rows": rows,
