@@ -192,5 +192,6 @@ def test_prefetching_loader_trains_the_same_planner(tiny_pipeline, tmp_path):
                                  model=PlannerConfig(image_size=32, patch_size=16, dim=32, depth=1, heads=2))
         res = train_planner(cfg)
         assert (res["device"], res["precision"]) == ("cpu", "fp32")
+        assert 0.0 <= res["data_wait_s"] < res["train_s"]  # the learner's time blocked on the loader, of the loop's
         weights.append(load_checkpoint(tmp_path / f"w{workers}" / "planner.pt", "planner")["state_dict"])
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])

@@ -84,6 +84,24 @@ def _augmented(batch: dict, cfg: TrainPlannerConfig, gen) -> dict:
     return dict(batch, image=img, points=pts, tracks=trk)
 
 
+class WaitTimer:
+    """Wraps a batch iterator and adds up the seconds the learner waited for it: a loader that keeps up costs
+    the learner next to nothing; one that starves it shows here."""
+
+    def __init__(self, batches):
+        self.batches, self.seconds = iter(batches), 0.0
+
+    def __iter__(self):
+        return self
+
+    def __next__(self):
+        t = time.perf_counter()
+        try:
+            return next(self.batches)
+        finally:
+            self.seconds += time.perf_counter() - t
+
+
 def split_episodes(files: list, val_fraction: float, seed: int):
     rng = np.random.default_rng(seed)
     order = rng.permutation(len(files))
@@ -125,8 +143,9 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
     step0 = resumed["step"] if resumed else 0
     loader = resumable_loader(train_ds, cfg.steps, cfg.batch_size, cfg.seed, step0, device, cfg.loader_workers)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
-    batches = iter(loader)
+    batches = WaitTimer(loader)
     first = to_device(next(batches), device)
+    batches.seconds = 0.0  # the first batch includes starting the loader's workers, before the clock starts
     if resumed:
         precision = restore_training_state(resumed, model, opt, sched, gen, cfg.precision)
     else:
@@ -153,8 +172,9 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
             sched.step()
             if step % cfg.log_every == 0 or step == cfg.steps:
                 log.scalars({"total": loss.item(), "track": info["track"], "image": info["image"]}, step, "losses/")
-                log.scalars({"lr": sched.get_last_lr()[0],
-                             "updates_per_s": (step - step0) / (time.perf_counter() - t0)}, step, "charts/")
+                elapsed = time.perf_counter() - t0
+                log.scalars({"lr": sched.get_last_lr()[0], "updates_per_s": (step - step0) / elapsed,
+                             "data_wait_fraction": batches.seconds / elapsed}, step, "charts/")
                 bar.set_postfix(track_px=f"{np.sqrt(info['track']) * 128:.2f}")
             if step % cfg.checkpoint_every == 0 and step < cfg.steps:
                 save_training_state(cfg.out / STATE_FILE, "planner-state", step, model, opt, sched, gen, precision)
@@ -171,6 +191,7 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
                                                     "tasks": sorted({ep.task for ep in train_eps + val_eps})})
     (cfg.out / STATE_FILE).unlink(missing_ok=True)  # the finished planner supersedes the training state
     result = {"train_s": train_s, "s_per_update": train_s / max(cfg.steps - step0, 1), "steps": cfg.steps,
+              "data_wait_s": batches.seconds,  # of train_s, waiting for batches
               "resumed_at": step0 if cfg.resume else None,
               "device": device.type, "precision": precision, "threads": torch.get_num_threads(),
               "train_episodes": len(train_files), "val_episodes": len(val_files), "checkpoint": str(ckpt)}
