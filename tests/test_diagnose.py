@@ -108,3 +108,20 @@ def test_stages_and_release_probe_on_place_sphere(tiny_pipeline, tmp_path):
     asked = row["asked"][str(p["policy"])]
     assert set(asked) >= {"planner", "release", "hold", "lower"}
     assert (tmp_path / "probe.json").exists()
+    d = {c: np.mean([row["planner_vs"][c][k] for k in ("third/gripper", "wrist/grid")]) for c in ("release", "hold")}
+    assert r["planner_asks"]["release+0"]["nearer_release"] == f"{int(d['release'] < d['hold'])}/1"
+
+
+def test_planner_asks_counts_the_steps_whose_flows_are_nearer_release():
+    from hinflow.diagnose.release_probe import planner_asks
+
+    def row(release, offset, to_release, to_hold):
+        return {"offset_from_expert_release": release, "offset_from_expert_grasp": offset,
+                "planner_vs": {"release": {"third/gripper": to_release, "wrist/grid": to_release, "third/bin": 99.0},
+                               "hold": {"third/gripper": to_hold, "wrist/grid": to_hold, "third/bin": 0.0}}}
+
+    rows = [row(0, 40, 1.0, 2.0), row(0, 40, 3.0, 2.0), row(-30, 2, 1.0, 5.0), row(None, None, 1.0, 2.0)]
+    out = planner_asks(rows)
+    assert out["release+0"]["nearer_release"] == "1/2" and out["release+0"]["to_release_px"] == 2.0
+    assert out["grasp+2"]["nearer_release"] == "1/1"  # the nearer event names the row; third/bin does not count
+    assert out["all"]["nearer_release"] == "1/1"

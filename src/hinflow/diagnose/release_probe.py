@@ -178,6 +178,27 @@ def opens_summary(rows: list[dict]) -> dict:
     return {p: {n: {k: f"{o}/{m}" for k, (o, m) in sorted(d.items())} for n, d in v.items()} for p, v in out.items()}
 
 
+def planner_asks(rows: list[dict], groups=("third/gripper", "wrist/grid")) -> dict:
+    """By offset from the expert's nearer gripper event: in how many asked steps the planner's flows are nearer
+    the "release" continuation than the "hold" one, over the points the gripper decides (mean of the groups'
+    distances), and the mean of those distances."""
+    out = {}
+    for row in rows:
+        r, g = row["offset_from_expert_release"], row["offset_from_expert_grasp"]
+        key = "all" if r is None else f"release{r:+d}" if abs(r) <= abs(g) else f"grasp{g:+d}"
+        d = {c: float(np.mean([row["planner_vs"][c][k] for k in groups if k in row["planner_vs"][c]]))
+             for c in ("release", "hold")}
+        c = out.setdefault(key, {"nearer_release": 0, "asked": 0, "to_release_px": [], "to_hold_px": []})
+        c["nearer_release"] += d["release"] < d["hold"]
+        c["asked"] += 1
+        c["to_release_px"].append(d["release"])
+        c["to_hold_px"].append(d["hold"])
+    return {k: {"nearer_release": f"{v['nearer_release']}/{v['asked']}",
+                "to_release_px": round(float(np.mean(v["to_release_px"])), 2),
+                "to_hold_px": round(float(np.mean(v["to_hold_px"])), 2), "points": list(groups)}
+            for k, v in sorted(out.items())}
+
+
 def release_probe(cfg: ReleaseProbeConfig) -> dict:
     if not cfg.policies or not cfg.seeds:
         raise HinflowError("give at least one policy and one seed")
@@ -214,4 +235,5 @@ def release_probe(cfg: ReleaseProbeConfig) -> dict:
     return write_result(cfg.out, "release_probe", {
         "policies": [str(q) for q in cfg.policies], "acting": "expert" if cfg.expert else str(cfg.policies[0]),
         "planner": str(cfg.planner) if cfg.planner else "recorded in the first policy", "seeds": list(cfg.seeds),
-        "continuations": {k: list(v) for k, v in CONTINUATIONS.items()}, "opens": opens_summary(rows), "rows": rows})
+        "continuations": {k: list(v) for k, v in CONTINUATIONS.items()}, "opens": opens_summary(rows),
+        "planner_asks": planner_asks(rows), "rows": rows})
