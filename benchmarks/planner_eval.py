@@ -12,10 +12,15 @@ Usage: python benchmarks/planner_eval.py --task maniskill/place-sphere \
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
+import sys
+import time
 from pathlib import Path
 
-from _common import RESULTS, write
+import torch
+
+from _common import RESULTS, git_rev, write
 
 HORIZONS = (4, 8, 16)
 REFERENCES = ("zero_motion", "constant_velocity")
@@ -41,30 +46,39 @@ def main() -> None:
                    help="a finished train-planner output folder, under a name for the table")
     p.add_argument("--events", type=int, default=0, help="held-out episodes for the gripper-event metrics")
     p.add_argument("--event-timing", nargs="+", default=["random"], choices=["random", "fixed"])
+    p.add_argument("--threads", type=int, default=1, help="torch threads of the planner's predictions")
     args = p.parse_args()
+    torch.set_num_threads(args.threads)
     path = RESULTS / "planner_eval.json"
-    old = json.loads(path.read_text()) if path.exists() else {}
-    tasks = old.get("tasks", {})
-    entries = tasks.setdefault(args.task, {})
+    entries = {}
     for spec in args.planner:
         name, _, folder = spec.partition("=")
         res = json.loads((Path(folder) / "planner_eval.json").read_text())
         cfg = json.loads((Path(folder) / "config.json").read_text())
-        entry = {"folder": folder, "data": cfg["data"], "model": cfg["model"], "batch_size": cfg["batch_size"],
-                 **{k: res[k] for k in ("steps", "train_s", "s_per_update", "device", "precision", "threads",
-                                        "train_episodes", "val_episodes")},
+        entry = {"command": " ".join(["python"] + sys.argv), "git": git_rev(), "folder": folder, "data": cfg["data"],
+                 "model": cfg["model"], "batch_size": cfg["batch_size"],
+                 **{k: res.get(k) for k in ("steps", "train_s", "s_per_update", "data_wait_s", "device", "precision",
+                                            "threads", "train_episodes", "val_episodes")},
                  "eval": res["eval"]}
         if args.events:
             planner = load_planner(res["checkpoint"])
-            entry["events"] = {t: evaluate_events(planner, args.task, args.events, fixed_timing=t == "fixed")
-                               for t in args.event_timing}
+            entry["events"] = {}
+            for timing in args.event_timing:
+                t0 = time.perf_counter()
+                ev = evaluate_events(planner, args.task, args.events, fixed_timing=timing == "fixed")
+                entry["events"][timing] = {**ev, "seconds": time.perf_counter() - t0}
         entry["targets"] = targets(entry)
         entries[name] = entry
         print(f"{args.task} {name}: {entry['targets']}", flush=True)
-    keep = {k: v for k, v in old.items() if k in ("earlier",)}
-    write("planner_eval", {"note": "pixel errors at 128 px over visible positions of each planner's held-out "
-                                   "episodes (eval) and near the gripper events of simulated held-out expert "
-                                   "episodes (events; hinflow.planner.events)", **keep, "tasks": tasks})
+    with open(path.with_suffix(".lock"), "w") as lock:  # evaluations of other planners may finish meanwhile
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        old = json.loads(path.read_text()) if path.exists() else {}
+        tasks = old.get("tasks", {})
+        tasks.setdefault(args.task, {}).update(entries)
+        keep = {k: v for k, v in old.items() if k in ("earlier",)}
+        write("planner_eval", {"note": "pixel errors at 128 px over visible positions of each planner's held-out "
+                                       "episodes (eval) and near the gripper events of simulated held-out expert "
+                                       "episodes (events; hinflow.planner.events)", **keep, "tasks": tasks})
 
 
 if __name__ == "__main__":
