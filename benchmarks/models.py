@@ -95,6 +95,7 @@ def main() -> None:
         "load_avg_1m_before": load_before,
         "planner": {
             "cpu_default": planner_case(PlannerConfig(), 32, cpu),
+            "small": planner_case(PlannerConfig.small(), 32, cpu),
             "paper": planner_case(PlannerConfig.paper(), 64, paper),
         },
         "policy": {

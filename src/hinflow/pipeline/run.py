@@ -113,6 +113,7 @@ class RunConfig:
 
 
 _CPU_MODELS = dict(models="cpu", planner_batch=32, planner_lr=5e-4, policy_batch=32, seed_steps=0)
+_SMALL_MODELS = dict(_CPU_MODELS, models="small")  # the 64 px planner: minutes-long demos and seconds-long tests
 
 PRESETS = {
     # CPU default, sized by measurement for a 2-core machine (docs/performance.md, "Budgets").
@@ -120,7 +121,9 @@ PRESETS = {
     # (docs/experiments/2026-12-13-place-sphere-v1-ema-and-learning-rate.md); one env worker makes them fit the
     # hour. With it 3 seeds did not gain, and neither did the in-process loop on the same exploration-noise
     # streams: the outcome is luck at this budget (docs/experiments/2026-12-14-place-sphere-v1-*).
-    "cpu": dict(videos=300, demos=5, planner_steps=12_000, pretrain_steps=3000, online_steps=20_000, utd=0.5,
+    # The planner: 128 px (64 image tokens), 18,000 updates in 51 min on one core
+    # (docs/experiments/2026-12-15-place-sphere-planner-128px.md).
+    "cpu": dict(videos=300, demos=5, planner_steps=18_000, pretrain_steps=3000, online_steps=20_000, utd=0.5,
                 ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=50, online_eval_every=5000, online_eval_episodes=10,
                 point_sets=1, checkpoint_every=500, episode_steps=None, **_CPU_MODELS),
     # The paper's sizes and schedule (appendix; the authors' conf/): planner 128 px, dim 384, depth 8, dropout 0.2,
@@ -134,10 +137,10 @@ PRESETS = {
                   seed_steps=4000, episode_steps=None),
     "demo": dict(videos=20, demos=5, planner_steps=300, pretrain_steps=600, online_steps=1500, utd=0.5,
                  ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=10, online_eval_every=750, online_eval_episodes=10,
-                 point_sets=1, checkpoint_every=100, episode_steps=None, **_CPU_MODELS),
+                 point_sets=1, checkpoint_every=100, episode_steps=None, **_SMALL_MODELS),
     "tiny": dict(videos=2, demos=2, planner_steps=5, pretrain_steps=5, online_steps=40, utd=0.5,
                  ema_decay=0.0, demo_fraction=0.0, env_workers=0, eval_episodes=1, online_eval_every=20, online_eval_episodes=1,
-                 point_sets=1, checkpoint_every=5, episode_steps=30, **_CPU_MODELS),
+                 point_sets=1, checkpoint_every=5, episode_steps=30, **_SMALL_MODELS),
 }
 PRESETS["default"] = PRESETS["cpu"]  # the CPU preset's earlier name
 
@@ -154,7 +157,7 @@ def model_configs(cfg: RunConfig, b: dict):
     """(planner config, policy config) of the preset's model sizes."""
     if b["models"] == "paper":
         return PlannerConfig.paper(), PolicyConfig.paper()
-    return PlannerConfig(), cfg.policy
+    return (PlannerConfig.small() if b["models"] == "small" else PlannerConfig()), cfg.policy
 
 
 def run_dir(cfg: RunConfig) -> Path:

@@ -1,7 +1,8 @@
 """How sharp is a planner at the gripper events? Errors near each grasp and release, and event discrimination.
 
 The grasp and release signal lives on a handful of points: the gripper's in the third-person view and the wrist
-camera's grid. On held-out scripted-expert episodes (simulated live, with the diversity of the video set), at
+camera's grid. On held-out scripted-expert episodes (simulated live, with the diversity of the video set, and
+16 steps of holding still once the expert is done, so that an event near the end has its continuation), at
 each step where the expert's gripper command changes sign:
 
 - the **achieved** continuation: where the query points sampled there go over the next 16 steps (ground truth);
@@ -98,8 +99,10 @@ def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0,
         obs, _ = env.reset(seed=seed)
         expert = make_expert(spec.name, env, rng, diverse=True, fixed_timing=fixed_timing)
         observations, commands, queries, preds, counter, arm_still = [obs], [], [], [], {}, {}
-        while not expert.done and len(commands) < spec.horizon:
+        done_for = 0  # steps since the expert finished: it holds still for a horizon, so a late event has its 16 steps
+        while done_for < H and len(commands) < spec.horizon:
             action = expert.act()
+            done_for += expert.done
             pts = np.stack([samplers[v].sample(obs["seg"][v], rng) for v in VIEWS]) / image_size
             img = torch.from_numpy(np.stack([resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS]))
             preds.append(planner.predict(img, torch.from_numpy(pts).float(), torch.full((len(VIEWS),), task_id),

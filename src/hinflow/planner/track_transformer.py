@@ -21,7 +21,9 @@ from hinflow.layers import transformer
 
 @dataclass
 class PlannerConfig:
-    image_size: int = 64  # input pixels (square); frames are resized
+    # The defaults are the CPU planner: 64 image tokens, sized by measurement to train 18,000 updates in under an
+    # hour on one core (benchmarks/planner_sizing.py; docs/experiments/2026-12-15-place-sphere-planner-128px.md).
+    image_size: int = 128  # input pixels (square); frames are resized
     patch_size: int = 16  # pixels per image patch token (image_size / patch_size squared tokens)
     horizon: int = 16  # future positions predicted per point
     track_patch: int = 16  # future steps per track token (paper/ATM: 4)
@@ -37,6 +39,11 @@ class PlannerConfig:
     lambda_track: float = 10.0  # weight of the track loss
     lambda_image: float = 1.0  # weight of the masked-image reconstruction loss
     invisible_weight: float = 0.1  # ATM weights the loss of occluded positions by 0.1
+
+    @classmethod
+    def small(cls) -> "PlannerConfig":
+        """The earlier CPU planner: 64 px (16 image tokens), twice as fast per update; the demo and test presets'."""
+        return cls(image_size=64)
 
     @classmethod
     def paper(cls) -> "PlannerConfig":

@@ -47,7 +47,7 @@ from hinflow.tasks import TASKS
 class TrainPlannerConfig:
     data: tuple[Path, ...] = (Path("runs/data/place-sphere/videos"),)  # folders of video episodes
     out: Path = Path("runs/planner")  # new folder for planner.pt, planner_eval.json, config.json, logs
-    steps: int = 12_000  # updates (4,000 beat the reference predictors but steered PlaceSphere to 0 %)
+    steps: int = 18_000  # updates (51 min on one core at 128 px in bf16; docs/experiments/2026-12-15-*-planner-128px)
     batch_size: int = 32  # samples per update
     lr: float = 5e-4  # AdamW peak learning rate (linear warm-up, then cosine to 0)
     weight_decay: float = 1e-4  # AdamW
