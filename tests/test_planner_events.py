@@ -55,6 +55,8 @@ def test_event_metrics_on_simulated_place_sphere_episodes():
     # the arm-still test: what the fingers alone change is smaller, but there, and no motion is never closer to it
     assert res["arm_still_discrimination"] == 0.0 == res["zero_motion_arm_still_discrimination"]
     assert 0.1 < res["arm_still_vs_counterfactual_px"] < res["achieved_vs_counterfactual_px"]
+    assert res["first_8_steps"] == {"discrimination_by_kind": {"grasp": 0.0, "release": 0.0},
+                                    "arm_still_discrimination_by_kind": {"grasp": 0.0, "release": 0.0}}
 
 
 @pytest.mark.sim

@@ -39,6 +39,7 @@ from hinflow.tracking.gt import GroundTruthTracker
 from hinflow.tracking.label import FLOW_HORIZON, default_samplers
 
 WINDOW = 8  # steps either side of an event whose predictions count as "near" it
+POLICY_STEPS = 8  # the flow steps a policy acts on (the paper's 8 of 16): both tests again over these alone
 EVENT_SEED0 = 4_000_000  # held-out episodes: seeds disjoint from videos, demos, evaluation and online episodes
 
 
@@ -147,6 +148,9 @@ def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0,
                          "discriminated": discriminates(pred, achieved, counter[t], mask),
                          **{f"{name}_discriminated": discriminates(ref[t], achieved, counter[t], mask)
                             for name, ref in refs.items()},
+                         **{f"{k}_first_{POLICY_STEPS}": discriminates(pred[:, :POLICY_STEPS], ref[:, :POLICY_STEPS],
+                                                                       counter[t][:, :POLICY_STEPS], mask)
+                            for k, ref in (("discriminated", achieved), ("arm_still_discriminated", arm_still[t]))},
                          "arm_still_vs_counterfactual_px": distance(arm_still[t], counter[t], mask),
                          "arm_still_discriminated": discriminates(pred, arm_still[t], counter[t], mask),
                          **{f"{name}_arm_still_discriminated": discriminates(ref[t], arm_still[t], counter[t], mask)
@@ -182,6 +186,10 @@ def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0,
         **{f"{name}_arm_still_discrimination": frac(rows, f"{name}_arm_still_discriminated")
            for name in ("zero_motion", "constant_velocity")},
         "arm_still_vs_counterfactual_px": float(np.mean([r["arm_still_vs_counterfactual_px"] for r in rows])),
+        f"first_{POLICY_STEPS}_steps": {  # what the policy sees of a plan
+            f"{name}_by_kind": {kind: frac([r for r in rows if r["kind"] == kind], f"{key}_first_{POLICY_STEPS}")
+                                for kind in ("grasp", "release")}
+            for name, key in (("discrimination", "discriminated"), ("arm_still_discrimination", "arm_still_discriminated"))},
         "near_events": {**{name: _errors(stack(parts), gt, nvis) for name, parts in near.items()},
                         "window": WINDOW, "points": "third-person gripper points and the wrist grid"},
         "rows": rows,
