@@ -3,10 +3,10 @@ constant velocity, per task.
 
 Reads finished `hinflow train-planner` folders (their planner_eval.json: held-out errors at 4/8/16 steps, training
 wall time, s/update) and adds the gripper-event metrics on N held-out simulated expert episodes
-(hinflow.planner.events), with the expert's random timing (as the videos) and/or with fixed timing.
+(hinflow.planner.events), with the expert's fixed timing (as videos are collected by default) and/or random.
 Usage: python benchmarks/planner_eval.py --task maniskill/place-sphere \
            --planner cpu=runs/planners/place-sphere/cpu --planner small=runs/planners/place-sphere/small \
-           [--events 30] [--event-timing random fixed]
+           [--events 30] [--event-timing fixed random]
        -> benchmarks/results/planner_eval.json (other tasks' entries and other planners of the task are kept)
 """
 from __future__ import annotations
@@ -27,13 +27,13 @@ REFERENCES = ("zero_motion", "constant_velocity")
 
 
 def targets(entry: dict) -> dict:
-    """The planner issue's targets for one planner entry: it beats both references at every horizon (held-out
-    videos), and its release discrimination (random timing, as the videos) is at least 0.8."""
+    """The targets for one planner entry: it beats both references at every horizon (held-out videos), and its
+    release discrimination is at least 0.8 (per timing of the held-out expert episodes)."""
     ev = entry["eval"]
     beats = all(ev["planner"][f"px_err_at_{s}"] < ev[r][f"px_err_at_{s}"] for s in HORIZONS for r in REFERENCES)
-    rel = entry.get("events", {}).get("random", {}).get("discrimination_by_kind", {}).get("release")
+    rel = {t: e["discrimination_by_kind"]["release"] for t, e in entry.get("events", {}).items() if e.get("events")}
     return {"beats_references_at_every_horizon": beats, "release_discrimination": rel,
-            "release_discrimination_at_least_0.8": None if rel is None else rel >= 0.8}
+            "release_discrimination_at_least_0.8": {t: r is not None and r >= 0.8 for t, r in rel.items()}}
 
 
 def main() -> None:
@@ -45,7 +45,8 @@ def main() -> None:
     p.add_argument("--planner", action="append", required=True, metavar="NAME=DIR",
                    help="a finished train-planner output folder, under a name for the table")
     p.add_argument("--events", type=int, default=0, help="held-out episodes for the gripper-event metrics")
-    p.add_argument("--event-timing", nargs="+", default=["random"], choices=["random", "fixed"])
+    p.add_argument("--event-timing", nargs="+", default=["fixed"], choices=["fixed", "random"],
+                   help="the held-out expert's timing: fixed (as videos are collected by default) or random")
     p.add_argument("--threads", type=int, default=1, help="torch threads of the planner's predictions")
     args = p.parse_args()
     torch.set_num_threads(args.threads)

@@ -26,9 +26,9 @@ class Collect:
     # Independent draws of query points stored per step; training picks one per sample (demos: more flows from
     # the same few episodes; the authors' code keeps 16)
     point_sets: int = 1
-    # videos: the expert's randomised paths at one speed and without its random pauses, so that when the gripper
-    # closes or opens is not random given the frame
-    fixed_timing: bool = False
+    # videos: the expert's randomised paths at one speed and without random pauses, so that when the gripper closes
+    # or opens is not random given the frame (--no-fixed-timing: with them, as video sets before 2026-12-15)
+    fixed_timing: bool = True
     progress: bool = True  # progress bar on stderr
 
     def __post_init__(self) -> None:

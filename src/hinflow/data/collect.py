@@ -156,9 +156,10 @@ def check_task_variant(folder: Path, task: str) -> None:
 
 def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | None = None, resume: bool = False,
             image_size: int = 128, action_noise: float = 0.0, keep_failures: bool = False,
-            progress: bool = True, workers: int = 1, point_sets: int = 1, fixed_timing: bool = False) -> dict:
+            progress: bool = True, workers: int = 1, point_sets: int = 1, fixed_timing: bool = True) -> dict:
     """`point_sets` > 1 labels every step with that many independent draws of query points (label_clip).
-    `fixed_timing` (videos): the randomised expert's paths without its random speed scale and pauses.
+    `fixed_timing` (videos): the randomised expert's paths without its random speed scale and pauses; False adds
+    them (a one-frame planner then cannot tell when the gripper will act: the planner experiment of 2026-12-15).
     `workers` > 1 runs the expert in that many processes. The seeds, their order and the manifest are the same
     as with one; the episodes too, up to simulator noise (an env's state after earlier episodes shifts PhysX's
     poses by ~1e-5 m, so the same seed can differ in a few edge pixels between two env instances)."""
@@ -186,6 +187,8 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
         if held != image_size:  # one dataset, one resolution
             raise HinflowError(f"{out} holds {held} px episodes ({p.name}); resume it with --image-size {held}, or "
                                f"collect {image_size} px into another --out")
+    if kind == "videos" and manifest:  # video sets from before the option have the random timing
+        manifest.setdefault("fixed_timing", False)
     for key, value in (("action_noise", action_noise), ("keep_failures", keep_failures), ("fixed_timing", fixed_timing)):
         if key in manifest and manifest[key] != value:
             raise HinflowError(f"{out} was collected with --{key.replace('_', '-')} {manifest[key]}, not {value}: "
@@ -197,7 +200,7 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
                 "attempts": attempts, "successes": max(manifest.get("successes", 0), len(existing)),
                 "written": len(existing),
                 "image_size": image_size, "action_noise": action_noise, "keep_failures": keep_failures,
-                "point_sets": point_sets, "fixed_timing": fixed_timing}
+                "point_sets": point_sets, **({"fixed_timing": fixed_timing} if kind == "videos" else {})}
     manifest["expert_success_rate"] = manifest["successes"] / manifest["attempts"] if manifest["attempts"] else 0.0
 
     written = len(existing)

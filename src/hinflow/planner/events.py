@@ -74,9 +74,10 @@ def has_event_metrics(task: str) -> bool:
 
 @torch.no_grad()
 def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0, image_size: int = 128,
-                    task_id: int | None = None, fixed_timing: bool = False) -> dict:
+                    task_id: int | None = None, fixed_timing: bool = True) -> dict:
     """The planner's event metrics over `episodes` held-out expert episodes of `task` (a simulated task).
-    `fixed_timing`: the expert's paths without its random speed scale and pauses (`collect --fixed-timing`)."""
+    `fixed_timing`: the expert's paths without its random speed scale and pauses, as `collect` records videos
+    by default; False: with them (`collect --no-fixed-timing`)."""
     spec = get_task(task)
     if not has_event_metrics(task):
         raise HinflowError(f"{task}: the gripper-event metrics simulate ManiSkill tasks only")
