@@ -27,7 +27,7 @@ class Collect:
     # the same few episodes; the authors' code keeps 16)
     point_sets: int = 1
     # videos: the expert's randomised paths at one speed and without random pauses, so that when the gripper closes
-    # or opens is not random given the frame (--no-fixed-timing: with them, as video sets before 2026-12-15)
+    # or opens is not random given the frame (--no-fixed-timing: with them, as the stock-task experiments' video sets)
     fixed_timing: bool = True
     progress: bool = True  # progress bar on stderr
 
