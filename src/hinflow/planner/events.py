@@ -72,6 +72,15 @@ def has_event_metrics(task: str) -> bool:
     return get_task(task).backend == "maniskill"
 
 
+def _arm_still(physics, env, obs, pts: np.ndarray, mounts: dict, rot: int, gripper: float) -> np.ndarray:
+    """Flows (V, H, N, 2) in [0, 1] of the query points `pts` over FLOW_HORIZON steps played on from env's state
+    in the camera-free copy, with the arm still and the gripper command held at `gripper`."""
+    physics.copy_from(env)
+    still = np.r_[np.zeros(3 + rot), gripper].astype(np.float32)
+    poses = physics.play(lambda: still, FLOW_HORIZON)
+    return np.stack([carry_points(obs, v, pts[i], poses, mounts[v]) for i, v in enumerate(VIEWS)])
+
+
 @torch.no_grad()
 def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0, image_size: int = 128,
                     task_id: int | None = None, fixed_timing: bool = True) -> dict:
@@ -111,15 +120,9 @@ def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0,
                                          torch.arange(len(VIEWS))).numpy())
             queries.append(pts)
             t = len(commands)
-            if commands and np.sign(action[-1]) != np.sign(commands[-1]):  # an event: play the reversed command
-                physics.copy_from(env)
-                reversed_ = np.r_[np.zeros(3 + rot), commands[-1]].astype(np.float32)
-                poses = physics.play(lambda: reversed_, H)
-                counter[t] = np.stack([carry_points(obs, v, pts[i], poses, mounts[v]) for i, v in enumerate(VIEWS)])
-                physics.copy_from(env)
-                as_commanded = np.r_[np.zeros(3 + rot), action[-1]].astype(np.float32)
-                poses = physics.play(lambda: as_commanded, H)
-                arm_still[t] = np.stack([carry_points(obs, v, pts[i], poses, mounts[v]) for i, v in enumerate(VIEWS)])
+            if commands and np.sign(action[-1]) != np.sign(commands[-1]):  # an event: play the arm still from here
+                counter[t] = _arm_still(physics, env, obs, pts, mounts, rot, commands[-1])  # the command reversed
+                arm_still[t] = _arm_still(physics, env, obs, pts, mounts, rot, action[-1])  # ... and as commanded
             commands.append(float(action[-1]))
             obs, *_ = env.step(action)
             observations.append(obs)
