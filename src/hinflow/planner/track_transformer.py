@@ -42,7 +42,7 @@ class PlannerConfig:
 
     @classmethod
     def small(cls) -> "PlannerConfig":
-        """The earlier CPU planner: 64 px (16 image tokens), twice as fast per update; the demo and test presets'."""
+        """The 64 px planner (16 image tokens), half the time per update: the demo and tiny presets'."""
         return cls(image_size=64)
 
     @classmethod
