@@ -28,6 +28,20 @@ def _moving_square_episode(T=8, N=6, S=32, seed=0):
                        {"third": vd}, task_id=1)
 
 
+def _whole_batch(ds) -> dict:
+    return {k: torch.stack([ds[i][k] for i in range(len(ds))]) for k in ds[0]}
+
+
+def _fit(model, batch: dict, steps: int) -> None:
+    """Full-batch Adam steps on the planner's loss."""
+    opt = torch.optim.Adam(model.parameters(), 1e-3)
+    for _ in range(steps):
+        loss, _ = model.loss(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+
 def test_shapes_and_masking():
     m = TrackTransformer(_tiny())
     B = 3
@@ -52,13 +66,7 @@ def test_tiny_planner_overfits_one_episode_below_1px():
     torch.manual_seed(0)
     ds = PlannerDataset([_moving_square_episode()], views=["third"])
     m = TrackTransformer(_tiny(mask_ratio=0.0, lambda_image=0.0))
-    opt = torch.optim.Adam(m.parameters(), 1e-3)
-    batch = {k: torch.stack([ds[i][k] for i in range(len(ds))]) for k in ds[0]}
-    for _ in range(400):
-        loss, _ = m.loss(batch)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+    _fit(m, _whole_batch(ds), 400)
     res = evaluate_planner(m, ds)
     assert res["planner"]["px_err_at_16"] < 1.0, res
     # the references are evaluated on the same data: constant velocity is exact here, zero motion is not
@@ -74,15 +82,10 @@ def test_a_128px_planner_with_64_image_tokens_trains_and_predicts():
     m = TrackTransformer(cfg)
     assert m.num_img == 64 and m.num_tp == 4
     ds = PlannerDataset([_moving_square_episode(S=128)], views=["third"])
-    batch = {k: torch.stack([ds[i][k] for i in range(len(ds))]) for k in ds[0]}
+    batch = _whole_batch(ds)
     assert batch["image"].shape[-2:] == (128, 128)
     before = evaluate_planner(m, ds)["planner"]["px_err_at_16"]
-    opt = torch.optim.Adam(m.parameters(), 1e-3)
-    for _ in range(150):
-        loss, _ = m.loss(batch)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+    _fit(m, batch, 150)
     res = evaluate_planner(m, ds)
     pred = m.predict(batch["image"][:2], batch["points"][:2], batch["task_id"][:2], batch["view_id"][:2])
     assert pred.shape == (2, 16, 6, 2)
