@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import time
 from dataclasses import asdict
 
@@ -38,7 +37,7 @@ def _batch(cfg, batch: int) -> dict:
 
 
 def time_case(cfg, batch: int, repeats: int) -> dict:
-    from hinflow.compute import autocast
+    from hinflow.compute import autocast, interleaved_medians
     from hinflow.planner.track_transformer import TrackTransformer
     from hinflow.train.planner import TrainPlannerConfig, _augmented
 
@@ -60,12 +59,7 @@ def time_case(cfg, batch: int, repeats: int) -> dict:
         opt.step()
         return time.perf_counter() - t
 
-    step("fp32"), step("bf16")
-    times = {"fp32": [], "bf16": []}
-    for _ in range(repeats):
-        for p in times:
-            times[p].append(step(p))
-    med = {p: statistics.median(v) for p, v in times.items()}
+    med = interleaved_medians(step, repeats)
     tokens = (cfg.image_size // cfg.patch_size) ** 2 + cfg.horizon // cfg.track_patch * cfg.num_points + 1
     return {"config": asdict(cfg), "batch": batch, "tokens": tokens, "image_tokens": (cfg.image_size // cfg.patch_size) ** 2,
             "params": sum(p.numel() for p in model.parameters()),

@@ -108,7 +108,6 @@ def measure_update(model: torch.nn.Module, loss_fn: Callable, batch: dict, devic
     """Median seconds per update (forward, backward, AdamW step) of a copy of `model` on `batch`, in fp32 and
     bf16, interleaved so that a change of machine load hits both. The model, its RNG state and the global RNG
     are left as they were."""
-    times: dict[str, list[float]] = {"fp32": [], "bf16": []}
     with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
         probe = copy.deepcopy(model).to(device).train()
         opt = torch.optim.AdamW(probe.parameters(), lr=1e-6)
@@ -124,10 +123,17 @@ def measure_update(model: torch.nn.Module, loss_fn: Callable, batch: dict, devic
                 torch.cuda.synchronize(device)
             return time.perf_counter() - t
 
-        step("fp32"), step("bf16")  # warm-up: first calls pay for kernel selection and allocation
-        for _ in range(repeats):
-            for p in ("fp32", "bf16"):
-                times[p].append(step(p))
+        return interleaved_medians(step, repeats)
+
+
+def interleaved_medians(step: Callable[[str], float], repeats: int) -> dict[str, float]:
+    """Median of `step(precision)` -> seconds over `repeats` rounds of fp32 then bf16, after one warm-up of each
+    (first calls pay for kernel selection and allocation); interleaved so that a change of load hits both."""
+    times: dict[str, list[float]] = {"fp32": [], "bf16": []}
+    step("fp32"), step("bf16")
+    for _ in range(repeats):
+        for p in times:
+            times[p].append(step(p))
     return {p: statistics.median(v) for p, v in times.items()}
 
 
