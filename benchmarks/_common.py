@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -13,11 +12,10 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def machine() -> dict:
-    try:
-        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
-    except (OSError, StopIteration):
-        cpu = platform.processor()
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": sys.version.split()[0], "load_avg_1m_at_start": os.getloadavg()[0]}
+    from hinflow.compute import cpu_bf16, cpu_name
+
+    return {"cpu": cpu_name(), "cpu_bf16": cpu_bf16(), "cores": os.cpu_count(), "python": sys.version.split()[0],
+            "load_avg_1m_at_start": os.getloadavg()[0]}
 
 
 def git_rev() -> str:

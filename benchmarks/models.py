@@ -39,7 +39,7 @@ def _row(model, loss_fn, batch, act, repeats: int, batch_size: int) -> dict:
 
     cpu = torch.device("cpu")
     if not bf16_native(cpu):
-        raise SystemExit("this CPU has no AMX tiles: bf16 would be emulated; nothing to compare")
+        raise SystemExit("this CPU has neither AMX tiles nor AVX512-BF16: bf16 would be emulated; nothing to compare")
     t = measure_update(model, loss_fn, batch, cpu, repeats)
     model.eval()
     act32, act16 = _act_ms(act, max(5, repeats), "fp32"), _act_ms(act, max(5, repeats), "bf16")

@@ -123,11 +123,24 @@ def test_auto_measures_once_and_caches(tmp_path, monkeypatch):
     assert compute.choose_precision("auto", CPU, model, loss_fn, batch, log=lambda *a: None) == "bf16"
     assert compute.choose_precision("auto", CPU, model, loss_fn, batch, log=lambda *a: None) == "bf16"
     assert len(calls) == 1 and (tmp_path / "precision.json").exists()
+    monkeypatch.setattr(compute, "cpu_name", lambda: "another CPU")  # a cache carried to another machine
+    assert compute.choose_precision("auto", CPU, model, loss_fn, batch, log=lambda *a: None) == "bf16"
+    assert len(calls) == 2
     monkeypatch.setattr(compute, "measure_update", lambda *a, **k: {"fp32": 1.0, "bf16": 0.99})
     other, b2, _ = _planner_and_batch(B=4)  # another batch shape is another measurement: bf16 not faster
     assert compute.choose_precision("auto", CPU, other, loss_fn, b2, log=lambda *a: None) == "fp32"
     monkeypatch.setattr(compute, "bf16_native", lambda device: False)
     assert compute.choose_precision("auto", CPU, model, loss_fn, batch) == "fp32"  # no native bf16: never
+
+
+@pytest.mark.parametrize("amx, avx512_bf16, expected", [(True, False, "amx"), (False, True, "avx512_bf16"),
+                                                        (True, True, "amx"), (False, False, "none")])
+def test_cpu_bf16_instructions(monkeypatch, amx, avx512_bf16, expected):
+    """AMX tiles and AVX512-BF16 (AMD Zen 4, Intel Cooper Lake) both count as native bf16; neither is emulation."""
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: amx, raising=False)
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: avx512_bf16, raising=False)
+    assert compute.cpu_bf16() == expected
+    assert compute.bf16_native(CPU) is (expected != "none")
 
 
 def test_measure_update_leaves_model_and_rng_alone():

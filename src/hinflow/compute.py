@@ -4,9 +4,10 @@
 `--precision auto|fp32|bf16`: bf16 is autocast over fp32 master weights (optimizer state and checkpoints stay
 fp32, so a checkpoint is the same whatever trained it). On the CPU the attention inside autocast stays fp32
 (hinflow.layers.EncoderLayer): CPU flash attention is several times slower in bf16 than in fp32, and keeping it
-fp32 is what makes bf16 pay. `auto` trains in bf16 on a CUDA GPU that has it; on a CPU only where it has AMX
-tiles (elsewhere bf16 is emulated and slower) *and* a short side-by-side measurement of the model's own update
-shows bf16 faster; the answer is cached per model, batch and thread count in $HINFLOW_CACHE/precision.json.
+fp32 is what makes bf16 pay. `auto` trains in bf16 on a CUDA GPU that has it; on a CPU only where it has bf16
+instructions (AMX tiles or AVX512-BF16; elsewhere bf16 is emulated and slower) *and* a short side-by-side
+measurement of the model's own update shows bf16 faster; the answer is cached per CPU model, model, batch and
+thread count in $HINFLOW_CACHE/precision.json.
 Acting always uses fp32 on the CPU (at batch 1 bf16 does not pay there).
 
 Threads: `threads_for(n)` splits the cores that are free now (cores minus the 1-minute load average) between
@@ -20,6 +21,7 @@ import copy
 import hashlib
 import json
 import os
+import platform
 import statistics
 import sys
 import time
@@ -47,11 +49,29 @@ def resolve_device(name: str = "auto") -> torch.device:
 
 
 def bf16_native(device: torch.device) -> bool:
-    """Does this device run bf16 arithmetic natively (CUDA with bf16, a CPU with AMX tiles)?"""
+    """Does this device run bf16 arithmetic natively (CUDA with bf16; a CPU with AMX tiles or AVX512-BF16, whose
+    bf16 dot products oneDNN uses)?"""
     if device.type == "cuda":
         return torch.cuda.is_bf16_supported()
-    is_amx = getattr(torch.cpu, "_is_amx_tile_supported", None)
-    return bool(is_amx and is_amx())
+    return cpu_bf16() != "none"
+
+
+def cpu_name() -> str:
+    """The CPU's model name (what /proc/cpuinfo says), or the platform's guess."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            return next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        return platform.processor()
+
+
+def cpu_bf16() -> str:
+    """Which bf16 instructions this CPU has: "amx", "avx512_bf16" or "none"."""
+    for name, check in (("amx", "_is_amx_tile_supported"), ("avx512_bf16", "_is_avx512_bf16_supported")):
+        fn = getattr(torch.cpu, check, None)
+        if fn is not None and fn():
+            return name
+    return "none"
 
 
 def autocast(device: torch.device, precision: str):
@@ -140,7 +160,8 @@ def interleaved_medians(step: Callable[[str], float], repeats: int) -> dict[str,
 def _cache_key(model: torch.nn.Module, batch: dict, device: torch.device) -> str:
     shapes = {k: tuple(v.shape) for k, v in batch.items() if isinstance(v, torch.Tensor)}
     cfg = getattr(model, "cfg", None)
-    raw = json.dumps([type(model).__name__, repr(cfg), sorted(shapes.items()), device.type, torch.get_num_threads(),
+    where = cpu_name() if device.type == "cpu" else torch.cuda.get_device_name(device)
+    raw = json.dumps([type(model).__name__, repr(cfg), sorted(shapes.items()), device.type, where, torch.get_num_threads(),
                       torch.__version__], default=str)
     return hashlib.sha1(raw.encode()).hexdigest()[:16]
 
@@ -156,7 +177,7 @@ def choose_precision(name: str, device: torch.device, model: torch.nn.Module | N
         return "fp32"
     if name == "bf16":
         if not bf16_native(device):
-            what = "this GPU" if device.type == "cuda" else "this CPU (no AMX tiles)"
+            what = "this GPU" if device.type == "cuda" else "this CPU (neither AMX tiles nor AVX512-BF16)"
             raise HinflowError(f"--precision bf16: {what} has no native bf16; use --precision fp32 (or auto)")
         return "bf16"
     if name != "auto":
