@@ -136,7 +136,7 @@ def test_auto_measures_once_and_caches(tmp_path, monkeypatch):
 @pytest.mark.parametrize("amx, avx512_bf16, expected", [(True, False, "amx"), (False, True, "avx512_bf16"),
                                                         (True, True, "amx"), (False, False, "none")])
 def test_cpu_bf16_instructions(monkeypatch, amx, avx512_bf16, expected):
-    """AMX tiles and AVX512-BF16 (AMD Zen 4, Intel Cooper Lake) both count as native bf16; neither is emulation."""
+    """AMX tiles or AVX512-BF16 (recent AMD EPYC, Intel Cooper Lake) is native bf16; with neither it is emulated."""
     monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: amx, raising=False)
     monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: avx512_bf16, raising=False)
     assert compute.cpu_bf16() == expected
