@@ -19,8 +19,8 @@ import torch
 
 from _common import write
 
-CANDIDATES = {  # name -> PlannerConfig overrides (all 128 px, patch 16: 64 image tokens)
-    "cpu_default_64px": dict(),
+CANDIDATES = {  # name -> PlannerConfig overrides or a named config (small: 64 px; the others 128 px, 64 image tokens)
+    "small_64px": "small",
     "d128_L4_tp16": dict(image_size=128),
     "d128_L4_tp4": dict(image_size=128, track_patch=4),
     "d192_L6_tp4": dict(image_size=128, track_patch=4, dim=192, depth=6, heads=6),
@@ -83,7 +83,7 @@ def main() -> None:
     for name, over in CANDIDATES.items():
         if args.only and name not in args.only:
             continue
-        cfg = PlannerConfig.paper() if over == "paper" else PlannerConfig(**over)
+        cfg = {"paper": PlannerConfig.paper, "small": PlannerConfig.small}[over]() if isinstance(over, str) else PlannerConfig(**over)
         reps = 2 if over == "paper" else args.repeats
         rows[name] = time_case(cfg, 64 if over == "paper" else args.batch, reps)
         best = min(rows[name]["s_per_update"]["fp32"], rows[name]["s_per_update"]["bf16"])
