@@ -1,6 +1,7 @@
 """Device and precision: bf16 trains like fp32, checkpoints do not depend on what trained them, auto decides once."""
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -208,3 +209,30 @@ def test_prefetching_loader_trains_the_same_planner(tiny_pipeline, tmp_path):
         assert 0.0 <= res["data_wait_s"] < res["train_s"]  # the learner's time blocked on the loader, of the loop's
         weights.append(load_checkpoint(tmp_path / f"w{workers}" / "planner.pt", "planner")["state_dict"])
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+
+
+@pytest.mark.sim
+def test_minutes_sizes_the_planner_steps_from_a_timed_update_and_a_resume_keeps_them(tiny_pipeline, tmp_path):
+    from hinflow.planner.track_transformer import PlannerConfig
+    from hinflow.runlog import load_checkpoint, read_config
+    from hinflow.train.planner import TrainPlannerConfig, train_planner
+
+    out = tmp_path / "sized"
+    cfg = TrainPlannerConfig(data=(tiny_pipeline["demos"],), out=out, minutes=0.02, batch_size=4, val_fraction=0.0,
+                             progress=False, threads=1, precision="fp32",
+                             model=PlannerConfig(image_size=32, patch_size=16, dim=32, depth=1, heads=2))
+    res = train_planner(cfg)
+    sized = res["sized"]
+    assert sized["steps"] == int(0.02 * 60 / sized["measured_s_per_update"]) >= 1
+    assert res["steps"] == sized["steps"] != cfg.steps  # --steps (18,000 by default) gave way to the timing
+    assert read_config(out)["steps"] == sized["steps"] and load_checkpoint(out / "planner.pt", "planner")["step"] == sized["steps"]
+    # a stage stopped before its first checkpoint, resumed: the recorded steps stand, not a new timing
+    (out / "planner.pt").unlink()
+    again = train_planner(replace(cfg, resume=True))
+    assert again["sized"] == {"minutes": 0.02, "steps": sized["steps"], "kept_from": "config.json"}
+    assert again["steps"] == sized["steps"]
+    (out / "planner.pt").unlink()
+    with pytest.raises(HinflowError, match="other settings: minutes"):
+        train_planner(replace(cfg, resume=True, minutes=0.5))
+    with pytest.raises(HinflowError, match="--minutes must be above 0"):
+        TrainPlannerConfig(minutes=0)

@@ -123,27 +123,42 @@ def _write_cache(cache: dict) -> None:
         pass  # a read-only cache only costs a re-measurement next time
 
 
+def _update_timer(model: torch.nn.Module, loss_fn: Callable, batch: dict, device: torch.device):
+    """`step(precision) -> seconds` of one update (forward, backward, AdamW step) of a copy of `model` on `batch`."""
+    probe = copy.deepcopy(model).to(device).train()
+    opt = torch.optim.AdamW(probe.parameters(), lr=1e-6)
+
+    def step(precision: str) -> float:
+        t = time.perf_counter()
+        with autocast(device, precision):
+            loss = loss_fn(probe, batch)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
+        return time.perf_counter() - t
+
+    return step
+
+
 def measure_update(model: torch.nn.Module, loss_fn: Callable, batch: dict, device: torch.device,
                    repeats: int = MEASURE_REPEATS) -> dict[str, float]:
     """Median seconds per update (forward, backward, AdamW step) of a copy of `model` on `batch`, in fp32 and
     bf16, interleaved so that a change of machine load hits both. The model, its RNG state and the global RNG
     are left as they were."""
     with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
-        probe = copy.deepcopy(model).to(device).train()
-        opt = torch.optim.AdamW(probe.parameters(), lr=1e-6)
+        return interleaved_medians(_update_timer(model, loss_fn, batch, device), repeats)
 
-        def step(precision: str) -> float:
-            t = time.perf_counter()
-            with autocast(device, precision):
-                loss = loss_fn(probe, batch)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            if device.type == "cuda":
-                torch.cuda.synchronize(device)
-            return time.perf_counter() - t
 
-        return interleaved_medians(step, repeats)
+def seconds_per_update(model: torch.nn.Module, loss_fn: Callable, batch: dict, device: torch.device,
+                       precision: str, repeats: int = MEASURE_REPEATS) -> float:
+    """Median seconds per update of a copy of `model` on `batch` in one precision, after one warm-up update, on
+    the machine as loaded now; the model and the RNGs are left as they were (what `--minutes` sizes runs by)."""
+    with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
+        step = _update_timer(model, loss_fn, batch, device)
+        step(precision)
+        return statistics.median(step(precision) for _ in range(repeats))
 
 
 def interleaved_medians(step: Callable[[str], float], repeats: int) -> dict[str, float]:

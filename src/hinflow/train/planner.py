@@ -3,12 +3,14 @@ from __future__ import annotations
 
 import itertools
 import json
+import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import torch
+from torch.utils.data import default_collate
 from tqdm import tqdm
 
 from hinflow.compute import (
@@ -18,6 +20,7 @@ from hinflow.compute import (
     choose_precision,
     cpu_state_dict,
     resolve_device,
+    seconds_per_update,
     threads_for,
     to_device,
 )
@@ -26,7 +29,7 @@ from hinflow.data.datasets import PlannerDataset, load_episodes
 from hinflow.data.hdf5 import episode_files, open_episode
 from hinflow.errors import HinflowError, check_at_least, check_positive, check_within
 from hinflow.guards import check_loss
-from hinflow.options import MaybeInt
+from hinflow.options import MaybeFloat, MaybeInt
 from hinflow.planner.evaluate import evaluate_planner
 from hinflow.planner.events import evaluate_events, has_event_metrics
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
@@ -36,10 +39,11 @@ from hinflow.resume import (
     open_stage,
     restore_training_state,
     resumable_loader,
+    sample_order,
     save_training_state,
     stop_if_interrupted,
 )
-from hinflow.runlog import RunLogger, save_checkpoint, write_config
+from hinflow.runlog import RunLogger, read_config, save_checkpoint, write_config
 from hinflow.tasks import TASKS
 
 
@@ -48,6 +52,9 @@ class TrainPlannerConfig:
     data: tuple[Path, ...] = (Path("runs/data/place-sphere/videos"),)  # folders of video episodes
     out: Path = Path("runs/planner")  # new folder for planner.pt, planner_eval.json, config.json, logs
     steps: int = 18_000  # updates (51 min on one core at 128 px in bf16; docs/experiments/2026-12-15-*-planner-128px)
+    # size --steps to this many minutes of updates instead, from a timing of the model's update on this machine as
+    # loaded at the start (loading and evaluation not counted); a resumed stage keeps the steps it was sized to
+    minutes: MaybeFloat = None
     batch_size: int = 32  # samples per update
     lr: float = 5e-4  # AdamW peak learning rate (linear warm-up, then cosine to 0)
     weight_decay: float = 1e-4  # AdamW
@@ -73,7 +80,7 @@ class TrainPlannerConfig:
     def __post_init__(self) -> None:
         check_at_least(self, 1, "steps", "batch_size", "log_every", "checkpoint_every", "max_episodes")
         check_at_least(self, 0, "warmup", "threads", "loader_workers", "weight_decay", "event_episodes")
-        check_positive(self, "lr", "grad_clip")
+        check_positive(self, "lr", "grad_clip", "minutes")
         check_within(self, "val_fraction", 0, 1, high_open=True)
 
 
@@ -114,8 +121,22 @@ RESUME_MAY_DIFFER = {"threads", "device", "precision", "loader_workers", "progre
                      "checkpoint_every"}
 
 
+def sized_steps(cfg: TrainPlannerConfig, model: TrackTransformer, batch: dict, device, precision: str) -> dict:
+    """How many updates fit `cfg.minutes` here: one update of `model` on `batch` (augmentation included) timed on
+    the machine as loaded now."""
+    gen = torch.Generator().manual_seed(cfg.seed + 2)  # its own stream: training's augmentation is untouched
+    s = seconds_per_update(model, lambda m, b: m.loss(_augmented(b, cfg, gen))[0], batch, device, precision)
+    return {"minutes": cfg.minutes, "measured_s_per_update": s, "steps": max(1, int(cfg.minutes * 60 / s))}
+
+
 def train_planner(cfg: TrainPlannerConfig) -> dict:
-    resumed = open_stage(cfg.out, cfg, "planner", "planner.pt", "planner-state", RESUME_MAY_DIFFER, ("data",))
+    # a stage sized by --minutes records the steps it was sized to; resumed, it keeps them
+    may_differ = RESUME_MAY_DIFFER | ({"steps"} if cfg.minutes is not None else set())
+    resumed = open_stage(cfg.out, cfg, "planner", "planner.pt", "planner-state", may_differ, ("data",))
+    sizing = None
+    if cfg.resume and cfg.minutes is not None and (old := read_config(cfg.out)) is not None:
+        cfg, sizing = replace(cfg, steps=int(old["steps"])), {"minutes": cfg.minutes, "steps": int(old["steps"]),
+                                                               "kept_from": "config.json"}
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(threads_for(1, cfg.threads))
     device = resolve_device(cfg.device)
@@ -136,10 +157,23 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
     val_eps = load_episodes(val_files, cfg.model.image_size)
     model_cfg = replace(cfg.model, num_tasks=max(cfg.model.num_tasks, len(TASKS)))
     model = TrackTransformer(model_cfg).to(device)
+    train_ds = PlannerDataset(train_eps)
+    # a batch of training samples to time updates on (--precision auto, --minutes)
+    first = to_device(default_collate([train_ds[i] for i in sample_order(len(train_ds), 1, cfg.batch_size, cfg.seed)]),
+                      device)
+    if resumed:
+        precision = resumed["precision"]
+    else:
+        precision = choose_precision(cfg.precision, device, model,
+                                     lambda m, b: m.loss(_augmented(b, cfg, gen=None))[0], first)
+    if cfg.minutes is not None and sizing is None:
+        sizing = sized_steps(cfg, model, first, device, precision)
+        cfg = replace(cfg, steps=sizing["steps"])
+        print(f"[hinflow] train-planner --minutes {cfg.minutes:g}: {sizing['measured_s_per_update']:.3f} s per "
+              f"update ({precision}) -> --steps {cfg.steps}", file=sys.stderr, flush=True)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: min(1.0, (s + 1) / cfg.warmup) * 0.5 * (1 + np.cos(np.pi * min(s, cfg.steps) / cfg.steps)))
-    train_ds = PlannerDataset(train_eps)
     step0 = resumed["step"] if resumed else 0
     loader = resumable_loader(train_ds, cfg.steps, cfg.batch_size, cfg.seed, step0, device, cfg.loader_workers)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
@@ -148,9 +182,6 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
     batches.seconds = 0.0  # the first batch includes starting the loader's workers, before the clock starts
     if resumed:
         precision = restore_training_state(resumed, model, opt, sched, gen, cfg.precision)
-    else:
-        precision = choose_precision(cfg.precision, device, model,
-                                     lambda m, b: m.loss(_augmented(b, cfg, gen=None))[0], first)
     write_config(cfg.out, cfg)
     log = RunLogger(cfg.out, resume_step=step0 if cfg.resume else None, config=cfg)  # the folder was checked first
     model.train()
@@ -192,7 +223,7 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
     (cfg.out / STATE_FILE).unlink(missing_ok=True)  # the finished planner supersedes the training state
     result = {"train_s": train_s, "s_per_update": train_s / max(cfg.steps - step0, 1), "steps": cfg.steps,
               "data_wait_s": batches.seconds,  # of train_s, waiting for batches
-              "resumed_at": step0 if cfg.resume else None,
+              "resumed_at": step0 if cfg.resume else None, "sized": sizing,
               "device": device.type, "precision": precision, "threads": torch.get_num_threads(),
               "train_episodes": len(train_files), "val_episodes": len(val_files), "checkpoint": str(ckpt)}
     if val_eps:
