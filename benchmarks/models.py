@@ -7,7 +7,9 @@ hits both; the 1-minute load average is recorded before and after. `auto` is wha
 these timings (bf16 where its update takes < 95 % of fp32's; acting stays fp32 on the CPU). On a CPU without bf16
 instructions (neither AMX nor AVX512-BF16) bf16 is emulated and timed all the same, to show what `auto` avoids
 there without measuring. The results of an earlier run on another CPU are kept under `other_cpus`.
-Usage: python benchmarks/models.py [--paper-repeats 2] [--cpu-repeats 5] [--threads 1]
+`--sizes cpu` leaves the paper sizes out (on a CPU without bf16 instructions their emulated bf16 update takes
+minutes).
+Usage: python benchmarks/models.py [--paper-repeats 2] [--cpu-repeats 5] [--threads 1] [--sizes cpu paper]
        -> benchmarks/results/models.json
 """
 from __future__ import annotations
@@ -104,6 +106,7 @@ def main() -> None:
     p.add_argument("--paper-repeats", type=int, default=2)
     p.add_argument("--cpu-repeats", type=int, default=5)
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--sizes", nargs="+", choices=["cpu", "paper"], default=["cpu", "paper"])
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
@@ -116,17 +119,17 @@ def main() -> None:
         "threads": args.threads,
         "bf16_native": bf16_native(torch.device("cpu")),
         "load_avg_1m_before": load_before,
-        "planner": {
-            "cpu_default": planner_case(PlannerConfig(), 32, cpu),
-            "small": planner_case(PlannerConfig.small(), 32, cpu),
-            "paper": planner_case(PlannerConfig.paper(), 64, paper),
-        },
-        "policy": {
-            "cpu_default": policy_case(PolicyConfig(), 32, cpu),
-            "cpu_default_flow16": policy_case(PolicyConfig(flow_len=16), 32, cpu),
-            "paper": policy_case(PolicyConfig.paper(), 64, paper),
-        },
+        "sizes": args.sizes,
+        "planner": {}, "policy": {},
     }
+    if "cpu" in args.sizes:
+        result["planner"]["cpu_default"] = planner_case(PlannerConfig(), 32, cpu)
+        result["planner"]["small"] = planner_case(PlannerConfig.small(), 32, cpu)
+        result["policy"]["cpu_default"] = policy_case(PolicyConfig(), 32, cpu)
+        result["policy"]["cpu_default_flow16"] = policy_case(PolicyConfig(flow_len=16), 32, cpu)
+    if "paper" in args.sizes:
+        result["planner"]["paper"] = planner_case(PlannerConfig.paper(), 64, paper)
+        result["policy"]["paper"] = policy_case(PolicyConfig.paper(), 64, paper)
     result["load_avg_1m_at_end"] = os.getloadavg()[0]
     result["other_cpus"] = other_cpus(here)
     write("models", result)
