@@ -51,7 +51,7 @@ from hinflow.tasks import TASKS
 class TrainPlannerConfig:
     data: tuple[Path, ...] = (Path("runs/data/place-sphere/videos"),)  # folders of video episodes
     out: Path = Path("runs/planner")  # new folder for planner.pt, planner_eval.json, config.json, logs
-    steps: int = 18_000  # updates (51 min on one core at 128 px in bf16; docs/experiments/2026-12-15-*-planner-128px)
+    steps: int = 18_000  # updates (51 min on one core of an AMX Xeon at 128 px in bf16; docs/performance.md)
     # size --steps to this many minutes of updates instead, from a timing of the model's update on this machine as
     # loaded at the start (loading and evaluation not counted); a resumed stage keeps the steps it was sized to
     minutes: MaybeFloat = None
