@@ -60,11 +60,11 @@ def _train(model, batch, loss_fn, precision, steps=40):
 @pytest.mark.parametrize("make", [_planner_and_batch, _policy_and_batch], ids=["planner", "policy"])
 def test_bf16_training_follows_fp32(make):
     """The same tiny run in fp32 and bf16 (fp32 master weights): at every step the two losses differ by at most
-    5 % of the starting loss, and both fall."""
+    5 % of the starting loss, and both fall. On a CPU without bf16 instructions torch emulates bf16, so the
+    arithmetic is checked there too; only --precision bf16 is refused."""
     if not compute.bf16_native(CPU):
         with pytest.raises(HinflowError, match="no native bf16"):
             compute.choose_precision("bf16", CPU)
-        return
     m32, batch, loss_fn = make()
     m16, _, _ = make()
     assert all(torch.equal(a, b) for a, b in zip(m32.state_dict().values(), m16.state_dict().values()))
@@ -85,10 +85,9 @@ def test_encoder_layer_is_the_torch_layer_outside_cpu_autocast():
     x = torch.randn(3, 7, 32)
     mask = torch.triu(torch.full((7, 7), float("-inf")), 1)
     assert torch.equal(ours(x, src_mask=mask), ref(x, src_mask=mask))
-    if compute.bf16_native(CPU):
-        with torch.autocast("cpu", dtype=torch.bfloat16):
-            y = ours(x, src_mask=mask)
-        torch.testing.assert_close(y.float(), ref(x, src_mask=mask), atol=0.05, rtol=0.05)
+    with torch.autocast("cpu", dtype=torch.bfloat16):  # native or emulated bf16: the same layer within bf16's error
+        y = ours(x, src_mask=mask)
+    torch.testing.assert_close(y.float(), ref(x, src_mask=mask), atol=0.05, rtol=0.05)
 
 
 def test_checkpoints_do_not_depend_on_what_trained_them(tmp_path):
@@ -98,8 +97,7 @@ def test_checkpoints_do_not_depend_on_what_trained_them(tmp_path):
     from hinflow.runlog import load_checkpoint, save_checkpoint
 
     model, batch, loss_fn = _policy_and_batch()
-    precision = "bf16" if compute.bf16_native(CPU) else "fp32"
-    _train(model, batch, loss_fn, precision, steps=5)
+    _train(model, batch, loss_fn, "bf16", steps=5)  # emulated where the CPU has no bf16 instructions
     save_checkpoint(tmp_path / "p.pt", {"kind": "policy", "config": model.cfg, "state_dict": compute.cpu_state_dict(model)})
     ck = load_checkpoint(tmp_path / "p.pt", "policy")
     assert all(v.device.type == "cpu" and v.dtype == torch.float32 for v in ck["state_dict"].values())
