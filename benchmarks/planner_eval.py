@@ -20,7 +20,7 @@ from pathlib import Path
 
 import torch
 
-from _common import RESULTS, git_rev, write
+from _common import RESULTS, git_rev, machine, write
 
 HORIZONS = (4, 8, 16)
 REFERENCES = ("zero_motion", "constant_velocity")
@@ -33,7 +33,8 @@ def targets(entry: dict) -> dict:
     beats = all(ev["planner"][f"px_err_at_{s}"] < ev[r][f"px_err_at_{s}"] for s in HORIZONS for r in REFERENCES)
     rel = {t: e["discrimination_by_kind"]["release"] for t, e in entry.get("events", {}).items() if e.get("events")}
     return {"beats_references_at_every_horizon": beats, "release_discrimination": rel,
-            "release_discrimination_at_least_0.8": {t: r is not None and r >= 0.8 for t, r in rel.items()}}
+            # a task whose expert never releases (PokeCube, PullCubeTool hold their tool) has no release to score
+            "release_discrimination_at_least_0.8": {t: r >= 0.8 for t, r in rel.items() if r is not None}}
 
 
 def main() -> None:
@@ -59,7 +60,8 @@ def main() -> None:
         entry = {"command": " ".join(["python"] + sys.argv), "git": git_rev(), "folder": folder, "data": cfg["data"],
                  "model": cfg["model"], "batch_size": cfg["batch_size"],
                  **{k: res.get(k) for k in ("steps", "train_s", "s_per_update", "data_wait_s", "device", "precision",
-                                            "threads", "train_episodes", "val_episodes")},
+                                            "threads", "train_episodes", "val_episodes", "sized")},
+                 "cpu": machine()["cpu"],  # this evaluation's; the planner trained where `folder` was made
                  "eval": res["eval"]}
         if args.events:
             planner = load_planner(res["checkpoint"])
