@@ -13,7 +13,10 @@ from hinflow.errors import HinflowError
 FRESH_PROCESS = r"""
 import json, sys
 import numpy as np
+import torch
 from hinflow.agent import HinFlowAgent
+
+torch.set_num_threads(int(sys.argv[3]))  # the testing process's: a reduction split over other threads rounds otherwise
 
 agent = HinFlowAgent.from_pretrained(sys.argv[1])
 data = np.load(sys.argv[2], allow_pickle=False)
@@ -44,7 +47,10 @@ def observations(env, size: int, steps: int = 6) -> list[dict]:
 def act_in_fresh_process(agent_dir, obs: list[dict], tmp_path) -> dict:
     np.savez(tmp_path / "obs.npz", **{f"{k}_{v}": np.stack([o[k][v] for o in obs]) for k in ("rgb", "seg")
                                       for v in ("third", "wrist")}, proprio=np.stack([o["proprio"] for o in obs]))
-    r = subprocess.run([sys.executable, "-c", FRESH_PROCESS, str(agent_dir), str(tmp_path / "obs.npz")],
+    import torch
+
+    r = subprocess.run([sys.executable, "-c", FRESH_PROCESS, str(agent_dir), str(tmp_path / "obs.npz"),
+                        str(torch.get_num_threads())],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     return json.loads(r.stdout.strip().splitlines()[-1])
