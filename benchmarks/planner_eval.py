@@ -61,7 +61,7 @@ def main() -> None:
                  "model": cfg["model"], "batch_size": cfg["batch_size"],
                  **{k: res.get(k) for k in ("steps", "train_s", "s_per_update", "data_wait_s", "device", "precision",
                                             "threads", "train_episodes", "val_episodes", "sized")},
-                 "cpu": machine()["cpu"],  # this evaluation's; the planner trained where `folder` was made
+                 "cpu": machine()["cpu"],  # the CPU this evaluation ran on
                  "eval": res["eval"]}
         if args.events:
             planner = load_planner(res["checkpoint"])

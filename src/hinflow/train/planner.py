@@ -159,15 +159,15 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
     model = TrackTransformer(model_cfg).to(device)
     train_ds = PlannerDataset(train_eps)
     # a batch of training samples to time updates on (--precision auto, --minutes)
-    first = to_device(default_collate([train_ds[i] for i in sample_order(len(train_ds), 1, cfg.batch_size, cfg.seed)]),
+    probe = to_device(default_collate([train_ds[i] for i in sample_order(len(train_ds), 1, cfg.batch_size, cfg.seed)]),
                       device)
     if resumed:
         precision = resumed["precision"]
     else:
         precision = choose_precision(cfg.precision, device, model,
-                                     lambda m, b: m.loss(_augmented(b, cfg, gen=None))[0], first)
+                                     lambda m, b: m.loss(_augmented(b, cfg, gen=None))[0], probe)
     if cfg.minutes is not None and sizing is None:
-        sizing = sized_steps(cfg, model, first, device, precision)
+        sizing = sized_steps(cfg, model, probe, device, precision)
         cfg = replace(cfg, steps=sizing["steps"])
         print(f"[hinflow] train-planner --minutes {cfg.minutes:g}: {sizing['measured_s_per_update']:.3f} s per "
               f"update ({precision}) -> --steps {cfg.steps}", file=sys.stderr, flush=True)
