@@ -129,3 +129,36 @@ def test_exploration_is_a_wrapper_the_deployed_agent_does_not_carry():
     a = noisy(obs)
     agent.reset()
     assert not np.array_equal(a, agent(obs)) and np.all(np.abs(a) <= 1)
+
+
+def test_a_two_frame_planner_is_given_the_frame_the_agent_saw_before():
+    import torch
+
+    from hinflow.agent import HinFlowAgent
+    from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
+    from hinflow.policy.configuration import PolicyConfig
+    from hinflow.policy.modeling import FlowPolicy
+    from hinflow.tracking.samplers import GridSampler
+
+    torch.manual_seed(0)
+    cfg = PolicyConfig(image_size=32, dim=32, spatial_depth=1, temporal_depth=1, heads=2, head_hidden=32,
+                       conv_channels=8)
+    planner = TrackTransformer(PlannerConfig(image_size=32, patch_size=16, dim=32, depth=1, heads=2, frames=2))
+    seen = []
+    predict = planner.predict
+    planner.predict = lambda image, *a: (seen.append(image.clone()), predict(image, *a))[1]
+    agent = HinFlowAgent(FlowPolicy(cfg), planner, {"third": GridSampler(64), "wrist": GridSampler(64)}, 0,
+                         np.random.default_rng(0), env_image_size=64)
+    rng = np.random.default_rng(1)
+    frames = [{v: rng.integers(0, 255, (64, 64, 3), dtype=np.uint8) for v in ("third", "wrist")} for _ in range(3)]
+    agent.reset()
+    for rgb in frames:
+        agent({"rgb": rgb, "seg": {}, "proprio": np.zeros(8, np.float32)})
+    small = [np.stack([cv2.resize(f[v], (32, 32), interpolation=cv2.INTER_AREA).transpose(2, 0, 1)
+                       for v in ("third", "wrist")]) for f in frames]
+    assert [s.shape for s in seen] == [(2, 2, 3, 32, 32)] * 3  # (views, frames, 3, H, W)
+    np.testing.assert_array_equal(seen[0].numpy(), np.stack([small[0], small[0]], 1))  # the first frame, repeated
+    np.testing.assert_array_equal(seen[2].numpy(), np.stack([small[1], small[2]], 1))
+    agent.reset()  # a new episode starts from its own first frame
+    agent({"rgb": frames[2], "seg": {}, "proprio": np.zeros(8, np.float32)})
+    np.testing.assert_array_equal(seen[3].numpy(), np.stack([small[2], small[2]], 1))

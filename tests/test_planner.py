@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 import torch
 
 from hinflow.data.datasets import PlannerDataset
@@ -90,3 +91,56 @@ def test_a_128px_planner_with_64_image_tokens_trains_and_predicts():
     pred = m.predict(batch["image"][:2], batch["points"][:2], batch["task_id"][:2], batch["view_id"][:2])
     assert pred.shape == (2, 16, 6, 2)
     assert res["planner"]["px_err_at_16"] < 0.25 * before, (before, res)
+
+
+def _back_and_forth_episodes(T=12, N=6, S=32):
+    """Two squares over the same positions, one moving right and one moving left at 1 px a frame, with the same
+    query points at the same position: a frame alone cannot say which way the square goes, the frame before it can."""
+    eps = []
+    for e, direction in enumerate((1.0, -1.0)):
+        v = np.array([direction, 0.0]) / S
+        video = np.zeros((T, S, S, 3), np.uint8)
+        pts = np.zeros((T, N, 2), np.float32)
+        for t in range(T):
+            x0 = 4 + (t if direction > 0 else T - 1 - t)
+            video[t, 10:16, x0 : x0 + 6] = 255
+            pts[t] = (np.array([x0, 10]) + np.random.default_rng(x0).uniform(0, 6, (N, 2))) / S
+        tracks = pts[:, None] + np.arange(17)[None, :, None, None] * v
+        vd = ViewData(video, pts, tracks.astype(np.float32), np.ones((T, 17, N), bool), past=pts - v,
+                      past_vis=np.ones((T, N), bool))
+        eps.append(EpisodeData("maniskill/place-sphere", "videos", e, np.zeros((T, 8), np.float32), np.zeros(T, bool),
+                               {"third": vd}, task_id=1))
+    return eps
+
+
+def test_the_planner_dataset_stacks_each_step_after_the_frames_before_it():
+    ep = _moving_square_episode(T=5)
+    video = ep.views["third"].video
+    one, two = PlannerDataset([ep], views=["third"]), PlannerDataset([ep], views=["third"], frames=2)
+    assert one[3]["image"].shape == (3, 32, 32) and two[3]["image"].shape == (2, 3, 32, 32)
+    np.testing.assert_array_equal(two[3]["image"].numpy(), video[[2, 3]].transpose(0, 3, 1, 2))
+    np.testing.assert_array_equal(two[0]["image"].numpy(), video[[0, 0]].transpose(0, 3, 1, 2))  # repeats at the start
+    np.testing.assert_array_equal(two[3]["image"][-1].numpy(), one[3]["image"].numpy())
+
+
+def test_a_two_frame_planner_predicts_the_motion_a_single_frame_cannot_show():
+    eps = _back_and_forth_episodes()
+    errors = {}
+    for frames in (1, 2):
+        torch.manual_seed(0)
+        ds = PlannerDataset(eps, views=["third"], frames=frames)
+        m = TrackTransformer(PlannerConfig(image_size=32, patch_size=8, dim=32, depth=1, heads=2, num_points=6,
+                                           num_tasks=3, mask_ratio=0.0, lambda_image=0.0, frames=frames))
+        _fit(m, _whole_batch(ds), 200)
+        errors[frames] = evaluate_planner(m, ds)["planner"]["px_err_at_4"]
+    # one frame: each input is seen going both ways (but at the first step), so at best it stands still: 4 px off
+    assert errors[1] > 3.0, errors
+    assert errors[2] < 1.0, errors
+
+
+def test_a_planner_refuses_images_with_the_wrong_number_of_frames():
+    m = TrackTransformer(_tiny(frames=2))
+    pts, ids = torch.rand(2, 6, 2), torch.zeros(2, dtype=torch.long)
+    with pytest.raises(ValueError, match="takes 2 frame"):
+        m.predict(torch.zeros(2, 3, 32, 32, dtype=torch.uint8), pts, ids, ids)
+    assert m.predict(torch.zeros(2, 2, 3, 32, 32, dtype=torch.uint8), pts, ids, ids).shape == (2, 16, 6, 2)

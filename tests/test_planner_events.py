@@ -42,6 +42,7 @@ def test_event_metrics_on_simulated_place_sphere_episodes():
     class NoMotion:
         class cfg:
             image_size = 32
+            frames = 1
 
         def predict(self, image, points, task_id, view_id):
             assert image.shape[-2:] == (32, 32) and points.shape[0] == 2

@@ -114,6 +114,8 @@ class HinFlowAgent:
     def reset(self) -> None:
         self.frames = {v: deque(maxlen=self.cfg.frame_stack) for v in VIEWS}
         self.proprio = deque(maxlen=self.cfg.frame_stack)
+        planner_frames = getattr(getattr(self.planner, "cfg", None), "frames", 1)  # the oracle has no config
+        self.planner_frames = {v: deque(maxlen=planner_frames) for v in VIEWS}  # at the planner's image size
         for s in self.samplers.values():
             s.reset()
         self.policy.reset()
@@ -124,6 +126,11 @@ class HinFlowAgent:
             while len(self.frames[v]) < self.cfg.frame_stack - 1:  # start of an episode: repeat the first frame
                 self.frames[v].append(img)
             self.frames[v].append(img)
+            if self.planner is not None and not getattr(self.planner, "is_oracle", False):
+                small = resize(obs["rgb"][v], self.planner.cfg.image_size).transpose(2, 0, 1)
+                while len(self.planner_frames[v]) < self.planner_frames[v].maxlen - 1:
+                    self.planner_frames[v].append(small)
+                self.planner_frames[v].append(small)
         while len(self.proprio) < self.cfg.frame_stack - 1:
             self.proprio.append(obs["proprio"])
         self.proprio.append(obs["proprio"])
@@ -138,13 +145,24 @@ class HinFlowAgent:
         if getattr(self.planner, "is_oracle", False):  # hinflow.planner.oracle: reads the simulator, not pixels
             pred = self.planner.predict_from_obs(obs, pts)
         else:
-            size = self.planner.cfg.image_size
-            img = torch.from_numpy(np.stack([resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS]))
+            img = self.planner_input(obs)
             pred = self.planner.predict(img, torch.from_numpy(pts).float(), torch.full((len(VIEWS),), self.task_id),
                                         torch.arange(len(VIEWS))).numpy()
         if self.flow_noise > 0:
             pred = pred + self.perturbation(pred.shape)
         return np.concatenate([pts[:, None], pred[:, :L]], 1).astype(np.float32)
+
+    def planner_input(self, obs) -> torch.Tensor:
+        """The planner's image input for `obs`: (V, 3, H, W), or (V, frames, 3, H, W) with the frames the agent saw
+        before it (pushed by policy_action; an observation not pushed is planned on alone, its frame repeated)."""
+        cfg = self.planner.cfg
+        now = np.stack([resize(obs["rgb"][v], cfg.image_size).transpose(2, 0, 1) for v in VIEWS])
+        if cfg.frames == 1:
+            return torch.from_numpy(now)
+        seen = [np.stack(self.planner_frames[v]) for v in VIEWS]
+        if any(len(s) != cfg.frames or not np.array_equal(s[-1], n) for s, n in zip(seen, now)):
+            return torch.from_numpy(np.repeat(now[:, None], cfg.frames, 1))
+        return torch.from_numpy(np.stack(seen))
 
     def perturbation(self, shape) -> np.ndarray:
         """The paper's flow noise for predictions of `shape` (V, H, N, 2): per point one offset (dx, dy) ~

@@ -51,17 +51,28 @@ def load_episodes(sources: Sequence[str | Path | EpisodeData] | str | Path, imag
     return eps
 
 
+def stack_frames(video: np.ndarray, frames: int) -> np.ndarray:
+    """video (T, ...) of one view -> the planner's input at every step: itself for one frame, else (T, frames, ...)
+    with each step's `frames - 1` predecessors before it (the first frame repeats before the start)."""
+    if frames == 1:
+        return video
+    idx = np.clip(np.arange(len(video))[:, None] + np.arange(1 - frames, 1)[None], 0, None)
+    return video[idx]
+
+
 class PlannerDataset(Dataset):
     """Items: one view of one step.
 
     image (3, H, W) uint8; points (N, 2) query points in [0, 1]; tracks (H_f, N, 2) their next H_f positions;
     vis (H_f, N) bool; task_id () long; view_id () long (0 third, 1 wrist). Of several query-point sets per step
-    (ViewData.point_sets) the planner reads the first.
+    (ViewData.point_sets) the planner reads the first. With `frames` > 1 (PlannerConfig.frames) the image is
+    (frames, 3, H, W): steps t - frames + 1 .. t, the first frame repeated before the start.
     """
 
-    def __init__(self, episodes: list[EpisodeData], views: Sequence[str] = VIEW_ORDER):
+    def __init__(self, episodes: list[EpisodeData], views: Sequence[str] = VIEW_ORDER, frames: int = 1):
         self.episodes = episodes
         self.views = list(views)
+        self.frames = frames
         self.index = [(e, t, v) for e, ep in enumerate(episodes) for v in range(len(self.views))
                       for t in range(ep.num_steps)]
 
@@ -73,8 +84,10 @@ class PlannerDataset(Dataset):
         ep = self.episodes[e]
         vd = ep.views[self.views[v]]
         c = vd.point_set(0)
+        steps = np.clip(np.arange(t - self.frames + 1, t + 1), 0, None)
+        image = np.moveaxis(vd.video[t] if self.frames == 1 else vd.video[steps], -1, -3)  # (..., 3, H, W)
         return {
-            "image": torch.from_numpy(vd.video[t].transpose(2, 0, 1).copy()),
+            "image": torch.from_numpy(image.copy()),
             "points": torch.from_numpy(vd.tracks[t, 0, c].astype(np.float32)),
             "tracks": torch.from_numpy(vd.tracks[t, 1:, c].astype(np.float32)),
             "vis": torch.from_numpy(vd.vis[t, 1:, c].copy()),

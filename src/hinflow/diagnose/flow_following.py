@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from hinflow.agent.agent import resize
+from hinflow.data.datasets import stack_frames
 from hinflow.data.hdf5 import episode_files, read_episode
 from hinflow.diagnose.output import check_out, write_result
 from hinflow.diagnose.rollout_stats import rollout_files
@@ -45,7 +46,8 @@ def episode_following(ep, planner, k: int) -> dict:
         if T < 1:
             continue
         size = planner.cfg.image_size
-        img = torch.from_numpy(np.stack([resize(f, size) for f in vd.video[:T]]).transpose(0, 3, 1, 2).copy())
+        frames = np.stack([resize(f, size) for f in vd.video[:T]]).transpose(0, 3, 1, 2)
+        img = torch.from_numpy(stack_frames(frames, planner.cfg.frames).copy())
         with torch.no_grad():
             pred = planner.predict(img, torch.from_numpy(vd.points[:T]).float(), torch.full((T,), ep.task_id),
                                    torch.full((T,), v)).numpy()[:, k - 1, :n]  # (T, n, 2): position at t + k

@@ -110,12 +110,15 @@ def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0,
         obs, _ = env.reset(seed=seed)
         expert = make_expert(spec.name, env, rng, diverse=True, fixed_timing=fixed_timing)
         observations, commands, queries, preds, counter, arm_still = [obs], [], [], [], {}, {}
+        window = []  # the planner's last input frames, oldest first
         done_for = 0  # steps since the expert finished: it holds still for a horizon, so a late event has its 16 steps
         while done_for < H and len(commands) < spec.horizon:
             action = expert.act()
             done_for += expert.done
             pts = np.stack([samplers[v].sample(obs["seg"][v], rng) for v in VIEWS]) / image_size
-            img = torch.from_numpy(np.stack([resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS]))
+            img = np.stack([resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS])
+            window = (window + [img])[-planner.cfg.frames:] if window else [img] * planner.cfg.frames
+            img = torch.from_numpy(np.stack(window, 1) if planner.cfg.frames > 1 else img)  # (V, frames, 3, H, W)
             preds.append(planner.predict(img, torch.from_numpy(pts).float(), torch.full((len(VIEWS),), task_id),
                                          torch.arange(len(VIEWS))).numpy())
             queries.append(pts)

@@ -5,7 +5,8 @@ reconstruction loss), track patches (each = one query point over `track_patch` f
 only the query position, as in ATM's "mask track as first"), and one task+view token. A transformer mixes them;
 track tokens decode to the points' next `horizon` positions, image tokens to the patch pixels.
 
-Shapes: image (B, 3, H, W) uint8; points (B, N, 2) in [0, 1]; returns tracks (B, horizon, N, 2) in [0, 1].
+Shapes: image (B, 3, H, W) uint8 (with `frames` > 1: (B, frames, 3, H, W), oldest first, the last one the
+current frame); points (B, N, 2) in [0, 1]; returns tracks (B, horizon, N, 2) in [0, 1].
 """
 from __future__ import annotations
 
@@ -39,6 +40,9 @@ class PlannerConfig:
     lambda_track: float = 10.0  # weight of the track loss
     lambda_image: float = 1.0  # weight of the masked-image reconstruction loss
     invisible_weight: float = 0.1  # ATM weights the loss of occluded positions by 0.1
+    # input frames: 1 = the current one (paper, ATM); 2 = also the previous one, stacked as channels of each patch
+    # (the same tokens, so nearly the same cost). One frame cannot show how fast the points move right now.
+    frames: int = 1
 
     @classmethod
     def small(cls) -> "PlannerConfig":
@@ -71,12 +75,14 @@ class TrackTransformer(nn.Module):
         super().__init__()
         if cfg.image_size % cfg.patch_size or cfg.horizon % cfg.track_patch:
             raise ValueError("image_size must be a multiple of patch_size and horizon of track_patch")
+        if cfg.frames < 1:
+            raise ValueError("frames must be at least 1")
         self.cfg = cfg
         g = cfg.image_size // cfg.patch_size
         self.num_img = g * g
         self.num_tp = cfg.horizon // cfg.track_patch
         d = cfg.dim
-        self.patch_embed = nn.Conv2d(3, d, cfg.patch_size, cfg.patch_size)
+        self.patch_embed = nn.Conv2d(3 * cfg.frames, d, cfg.patch_size, cfg.patch_size)
         self.register_buffer("img_pos", _sincos_2d(g, g, d)[None], persistent=False)
         self.register_buffer("track_pos", _sincos_1d(self.num_tp, d)[None, :, None], persistent=False)
         self.mask_token = nn.Parameter(torch.zeros(1, 1, d))
@@ -95,11 +101,18 @@ class TrackTransformer(nn.Module):
     def normalise(image: torch.Tensor) -> torch.Tensor:
         return image.float() / 127.5 - 1.0 if image.dtype == torch.uint8 else image * 2 - 1
 
+    def _channels(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, 3, H, W) or (B, frames, 3, H, W) -> (B, 3 frames, H, W), refusing the wrong number of frames."""
+        F_ = self.cfg.frames
+        if (F_ == 1 and image.dim() == 4) or (image.dim() == 5 and image.shape[1] == F_):
+            return image.flatten(1, 2) if image.dim() == 5 else image
+        raise ValueError(f"this planner takes {F_} frame(s) per sample: image of shape {tuple(image.shape)}")
+
     def forward(self, image: torch.Tensor, points: torch.Tensor, task_id: torch.Tensor, view_id: torch.Tensor,
                 mask_ratio: float = 0.0):
         """-> tracks (B, horizon, N, 2) in [0, 1], reconstructed patches (B, num_img, 3 p^2), image mask (B, num_img)."""
         B, N, _ = points.shape
-        x_img = self.patch_embed(self.normalise(image)).flatten(2).transpose(1, 2)  # (B, P, d)
+        x_img = self.patch_embed(self.normalise(self._channels(image))).flatten(2).transpose(1, 2)  # (B, P, d)
         mask = torch.rand(B, self.num_img, device=image.device) < mask_ratio
         x_img = torch.where(mask[..., None], self.mask_token.expand(B, self.num_img, -1), x_img) + self.img_pos
         x_trk = self.point_embed(points * 2 - 1)[:, None] + self.track_pos  # (B, num_tp, N, d)
@@ -115,6 +128,8 @@ class TrackTransformer(nn.Module):
         return tracks, rec, mask
 
     def patchify(self, image: torch.Tensor) -> torch.Tensor:
+        """The current frame's patches (the reconstruction target)."""
+        image = image[:, -1] if image.dim() == 5 else image
         p = self.cfg.patch_size
         return rearrange(self.normalise(image), "b c (h p) (w q) -> b (h w) (p q c)", p=p, q=p)
 

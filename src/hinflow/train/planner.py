@@ -157,7 +157,7 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
     val_eps = load_episodes(val_files, cfg.model.image_size)
     model_cfg = replace(cfg.model, num_tasks=max(cfg.model.num_tasks, len(TASKS)))
     model = TrackTransformer(model_cfg).to(device)
-    train_ds = PlannerDataset(train_eps)
+    train_ds = PlannerDataset(train_eps, frames=cfg.model.frames)
     # a batch of training samples to time updates on (--precision auto, --minutes)
     probe = to_device(default_collate([train_ds[i] for i in sample_order(len(train_ds), 1, cfg.batch_size, cfg.seed)]),
                       device)
@@ -227,7 +227,7 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
               "device": device.type, "precision": precision, "threads": torch.get_num_threads(),
               "train_episodes": len(train_files), "val_episodes": len(val_files), "checkpoint": str(ckpt)}
     if val_eps:
-        result["eval"] = evaluate_planner(model, PlannerDataset(val_eps))
+        result["eval"] = evaluate_planner(model, PlannerDataset(val_eps, frames=cfg.model.frames))
         for name, m in result["eval"].items():
             if isinstance(m, dict):
                 log.scalars(m, cfg.steps, f"eval/{name}/")

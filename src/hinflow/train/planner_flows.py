@@ -7,7 +7,7 @@ import numpy as np
 import torch
 
 from hinflow.agent.agent import resize
-from hinflow.data.datasets import VIEW_ORDER
+from hinflow.data.datasets import VIEW_ORDER, stack_frames
 from hinflow.tracking.samplers import GridSampler
 
 
@@ -25,7 +25,8 @@ def with_planner_flows(episodes, planner, grid_views=("third", "wrist"), batch: 
             pts = GridSampler(H).sample() / H  # the grid is fixed: same points every frame
             T = len(vd.video)
             q = torch.from_numpy(np.repeat(pts[None], T, 0)).float()
-            imgs = torch.from_numpy(np.stack([resize(f, size).transpose(2, 0, 1) for f in vd.video]))
+            imgs = torch.from_numpy(stack_frames(np.stack([resize(f, size).transpose(2, 0, 1) for f in vd.video]),
+                                              planner.cfg.frames))
             preds = [planner.predict(imgs[i:i + batch], q[i:i + batch],
                                      torch.full((len(q[i:i + batch]),), ep.task_id),
                                      torch.full((len(q[i:i + batch]),), VIEW_ORDER.index(view))).numpy()
