@@ -60,6 +60,7 @@ CASES = [
     ("train-planner", "--batch-size 0", "train-planner --data {ws}/videos --out {ws}/new/a --batch-size 0"),
     ("train-planner", "--val-fraction 1.5", "train-planner --data {ws}/videos --out {ws}/new/a --val-fraction 1.5"),
     ("train-planner", "--lr 0", "train-planner --data {ws}/videos --out {ws}/new/a --lr 0"),
+    ("train-planner", "--frames 0", "train-planner --data {ws}/videos --out {ws}/new/a --frames 0"),
     ("train-planner", "a data folder that does not exist", "train-planner --data {ws}/new/v --out {ws}/new/a"),
     ("train-planner", "a data folder with no episodes", "train-planner --data {ws}/empty --out {ws}/new/a"),
     ("train-planner", "videos with NaN tracks", "train-planner --data {ws}/nan_tracks --out {ws}/new/a"),

@@ -8,6 +8,7 @@ CASES = [
     ("collect --point-sets 0 --out {out}", "--point-sets must be at least 1, not 0"),
     ("train-planner --steps -1 --out {out}", "--steps must be at least 1, not -1"),
     ("train-planner --batch-size 0 --out {out}", "--batch-size must be at least 1, not 0"),
+    ("train-planner --frames 0 --out {out}", "--frames must be at least 1, not 0"),
     ("train-planner --val-fraction 1.0 --out {out}", "--val-fraction must be in [0, 1), not 1.0"),
     ("pretrain --batch-size 0 --out {out}", "--batch-size must be at least 1, not 0"),
     ("pretrain --lr 0 --out {out}", "--lr must be above 0, not 0.0"),

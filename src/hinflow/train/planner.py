@@ -80,6 +80,7 @@ class TrainPlannerConfig:
     def __post_init__(self) -> None:
         check_at_least(self, 1, "steps", "batch_size", "log_every", "checkpoint_every", "max_episodes")
         check_at_least(self, 0, "warmup", "threads", "loader_workers", "weight_decay", "event_episodes")
+        check_at_least(self.model, 1, "frames")
         check_positive(self, "lr", "grad_clip", "minutes")
         check_within(self, "val_fraction", 0, 1, high_open=True)
 
