@@ -59,6 +59,13 @@ def make_query_samplers(method, spec, body_names, image_size: int) -> dict:
     return samplers
 
 
+def _push_padded(window: deque, item) -> None:
+    """Append to a fixed-length window; at the start of an episode the first item fills the places before it."""
+    while len(window) < window.maxlen - 1:
+        window.append(item)
+    window.append(item)
+
+
 class HinFlowAgent:
     def __init__(self, policy: FlowPolicy, planner: TrackTransformer | None, samplers: dict, task_id: int,
                  rng: np.random.Generator | None = None, env_image_size: int = 128, meta: dict | None = None):
@@ -123,17 +130,11 @@ class HinFlowAgent:
     def _push(self, obs) -> None:
         for v in VIEWS:
             img = resize(obs["rgb"][v], self.cfg.image_size)
-            while len(self.frames[v]) < self.cfg.frame_stack - 1:  # start of an episode: repeat the first frame
-                self.frames[v].append(img)
-            self.frames[v].append(img)
-            if self.planner is not None and not getattr(self.planner, "is_oracle", False):
+            _push_padded(self.frames[v], img)
+            if self.planner_frames[v].maxlen > 1:  # a one-frame planner reads only the observation it plans on
                 small = resize(obs["rgb"][v], self.planner.cfg.image_size).transpose(2, 0, 1)
-                while len(self.planner_frames[v]) < self.planner_frames[v].maxlen - 1:
-                    self.planner_frames[v].append(small)
-                self.planner_frames[v].append(small)
-        while len(self.proprio) < self.cfg.frame_stack - 1:
-            self.proprio.append(obs["proprio"])
-        self.proprio.append(obs["proprio"])
+                _push_padded(self.planner_frames[v], small)
+        _push_padded(self.proprio, obs["proprio"])
 
     @torch.no_grad()
     def plan(self, obs) -> np.ndarray:
