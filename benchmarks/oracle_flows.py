@@ -57,7 +57,8 @@ def _save_cell(name: str, payload: dict) -> Path:
 
 
 def cost(seeds: list[int]) -> None:
-    """Seconds per env step and per oracle plan on the states of expert episodes (both from the same states)."""
+    """Seconds per env step and per oracle plan on the states of expert episodes (all from the same states), the
+    plan with the camera-free scene's SAPIEN-arithmetic arm (the default) and with ManiSkill's own controller."""
     from hinflow.envs import make_env
     from hinflow.experts import make_expert
     from hinflow.planner.oracle import OraclePlanner
@@ -65,7 +66,7 @@ def cost(seeds: list[int]) -> None:
     from hinflow.tracking.label import default_samplers
 
     env = make_env(TASK, image_size=128)
-    oracle = OraclePlanner(env)
+    oracles = {"sapien_arm": OraclePlanner(env), "stock_arm": OraclePlanner(env, sapien_arm=False)}
     samplers = default_samplers(get_task(TASK), env.body_names, 128)
     env_s, steps = 0.0, 0
     for seed in seeds:
@@ -73,17 +74,23 @@ def cost(seeds: list[int]) -> None:
         expert, rng = make_expert(TASK, env, np.random.default_rng(seed)), np.random.default_rng(seed)
         while not expert.done and steps < 10_000:
             pts = np.stack([samplers[v].sample(obs["seg"][v], rng) for v in ("third", "wrist")]) / 128
-            oracle.predict_from_obs(obs, pts)
+            for oracle in oracles.values():
+                oracle.predict_from_obs(obs, pts)
             t = time.perf_counter()
             obs, *_ = env.step(expert.act())
             env_s += time.perf_counter() - t
             steps += 1
-    plan_s = oracle.stats["seconds"] / oracle.stats["plans"]
-    _save_cell("cost", {"task": TASK, "seeds": seeds, "plans": oracle.stats["plans"], "s_per_env_step": env_s / steps,
-                        "s_per_plan": plan_s, "plan_over_env_step": plan_s / (env_s / steps),
+    plan_s = {k: o.stats["seconds"] / o.stats["plans"] for k, o in oracles.items()}
+    _save_cell("cost", {"task": TASK, "seeds": seeds, "plans": oracles["sapien_arm"].stats["plans"],
+                        "s_per_env_step": env_s / steps, "s_per_plan": plan_s["sapien_arm"],
+                        "plan_over_env_step": plan_s["sapien_arm"] / (env_s / steps),
+                        "s_per_plan_stock_arm": plan_s["stock_arm"],
+                        "stock_arm_plan_over_env_step": plan_s["stock_arm"] / (env_s / steps),
                         "note": "env step: ManiSkillEnv.step at 128 px (physics, two cameras rendered, observation); "
                                 "plan: the state copied, the expert run 16 steps in the camera-free scene, the "
-                                "query points carried; both on the states of the expert's own episodes"})
+                                "query points carried; sapien_arm: that scene's arm controller with its pose "
+                                "arithmetic done by SAPIEN (hinflow.envs.maniskill_fast_arm, the default), "
+                                "stock_arm: ManiSkill's own; all on the states of the expert's own episodes"})
     print(json.dumps(json.loads((CELLS / "cost.json").read_text()), indent=2))
 
 

@@ -57,6 +57,42 @@ def test_oracle_flows_are_the_flows_of_the_expert_going_on_from_the_same_state(p
     oracle.close()
 
 
+def test_the_camera_free_scene_arm_sets_the_joint_targets_mani_skills_own_controller_sets(place_sphere_env):
+    """The copy's arm does its pose arithmetic with SAPIEN (hinflow.envs.maniskill_fast_arm); from the same states
+    and actions it aims the joints where ManiSkill's controller does, and the acting env keeps ManiSkill's."""
+    import torch
+    from mani_skill.agents.controllers.pd_ee_pose import PDEEPosController
+
+    from hinflow.envs.maniskill_fast_arm import SapienPoseArm
+    from hinflow.experts import make_expert
+
+    env = place_sphere_env
+    fast, stock = env.physics_copy(), env.physics_copy(sapien_arm=False)
+    arms = [ph.sim.agent.controller.controllers["arm"] for ph in (fast, stock)]
+    assert type(arms[0]) is SapienPoseArm and type(arms[1]) is PDEEPosController
+    assert type(env.sim.agent.controller.controllers["arm"]) is PDEEPosController
+    obs, _ = env.reset(seed=5)
+    expert, rng, checked = make_expert(TASK, env, np.random.default_rng(0)), np.random.default_rng(2), 0
+    while not expert.done and checked < 40:
+        action = expert.act()
+        for ph in (fast, stock):
+            ph.copy_from(env)
+        poses = [arm.ee_pose_at_base.raw_pose for arm in arms]
+        assert torch.allclose(poses[0], poses[1], atol=2e-6), poses
+        probe = torch.as_tensor(rng.uniform(-1, 1, (1, 3)), dtype=torch.float32)  # any action, not just the expert's
+        targets = []
+        for arm in arms:
+            arm.set_action(probe)
+            targets.append(arm._target_qpos.clone())
+        assert torch.allclose(targets[0], targets[1], atol=1e-5), targets
+        assert torch.allclose(arms[0]._target_pose.raw_pose, arms[1]._target_pose.raw_pose, atol=2e-6)
+        env.step(action)
+        checked += 1
+    assert checked >= 30
+    fast.close()
+    stock.close()
+
+
 def test_oracle_gives_zero_motion_and_counts_it_where_no_expert_can_go_on(place_sphere_env):
     import torch
 

@@ -214,9 +214,10 @@ class ManiSkillEnv(gym.Env):
         mount = self.u._sensors[self._cams[view]].config.mount
         return None if mount is None else self.body_names.index(mount.name)
 
-    def physics_copy(self) -> "ManiSkillPhysics":
-        """A second scene of this task with no cameras, to step copies of this one's state (hinflow.planner.oracle)."""
-        return ManiSkillPhysics(self)
+    def physics_copy(self, sapien_arm: bool = True) -> "ManiSkillPhysics":
+        """A second scene of this task with no cameras, to step copies of this one's state (hinflow.planner.oracle).
+        sapien_arm: its arm controller's pose arithmetic done by SAPIEN (hinflow.envs.maniskill_fast_arm)."""
+        return ManiSkillPhysics(self, sapien_arm)
 
     def close(self):
         self._env.close()
@@ -227,7 +228,7 @@ class ManiSkillPhysics:
     state copied from a ManiSkillEnv steps ahead at a fraction of an env step's cost. Built once; `copy_from`
     overwrites its state (robot, objects, velocities), which is all a scene of a fixed-geometry task holds."""
 
-    def __init__(self, env: ManiSkillEnv):
+    def __init__(self, env: ManiSkillEnv, sapien_arm: bool = True):
         spec = env.spec_
         self._env = gym.make(spec.env_id, obs_mode="none", control_mode=spec.control_mode, sim_backend="physx_cpu",
                              render_backend="none", num_envs=1, robot_uids="panda_wristcam",
@@ -241,6 +242,10 @@ class ManiSkillPhysics:
             raise RuntimeError(f"{spec.name}: the camera-free copy numbers its bodies differently")
         # SAPIEN's own objects (num_envs=1): their poses read ~3x faster than through ManiSkill's batched structs
         self._sapien = [None if o is None else o._objs[0] for o in self._body_objs]
+        if sapien_arm:
+            from hinflow.envs.maniskill_fast_arm import use_sapien_pose_arithmetic
+
+            use_sapien_pose_arithmetic(self.sim.agent.controller)
 
     def copy_from(self, env: ManiSkillEnv) -> None:
         self.sim.set_state_dict(env.sim.get_state_dict())

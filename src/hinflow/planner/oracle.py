@@ -34,13 +34,15 @@ def is_oracle(planner) -> bool:
 class OraclePlanner:
     is_oracle = True
 
-    def __init__(self, env, horizon: int = FLOW_HORIZON):
+    def __init__(self, env, horizon: int = FLOW_HORIZON, sapien_arm: bool = True):
+        """sapien_arm=False: the camera-free scene keeps ManiSkill's own arm controller (to measure what
+        hinflow.envs.maniskill_fast_arm saves)."""
         if not hasattr(env, "physics_copy"):
             raise HinflowError(f"{env.spec_.name}: oracle flows need a simulator whose state can be copied "
                                f"(ManiSkill tasks)")
         check_state_expert(env.spec_.name)
         self.env, self.horizon = env, horizon
-        self.physics = env.physics_copy()
+        self.physics = env.physics_copy(sapien_arm)
         self.mounts = {view: env.camera_mount(view) for view in VIEWS}
         self.rng = np.random.default_rng(0)  # the expert runs without video diversity: nothing is drawn from it
         # plans made, plans with no expert (zero motion), seconds spent planning
