@@ -195,7 +195,8 @@ def summary() -> None:
                             "pretrained_mean": float(pre.mean()), "pretrained_std": float(pre.std()),
                             "online_mean": float(onl.mean()), "online_std": float(onl.std()), "pooled": pooled,
                             "per_seed_p": [c["paired"]["sign_test_p"] for c in cs],
-                            "wall_s": [round(c["wall_s"]) for c in cs],
+                            "wall_s": [round(c["wall_s"]) for c in cs], "git": [c["git"] for c in cs],
+                            "cpu": [c["machine"]["cpu"] for c in cs],
                             **({"ceiling": _ceiling(pooled)} if noise == 0 else {})})
     # the pretrained start at every noise level: from the online cells' own pretrained evaluation and alone
     starts: dict[tuple, dict[int, float]] = {}
@@ -222,6 +223,7 @@ def summary() -> None:
                      "python benchmarks/oracle_flows.py run --noise 0 --seeds 0 --root runs/oracle",
                      "python benchmarks/oracle_flows.py pretrained --noise 8 16 24 48 --seeds 0 --root runs/oracle",
                      "python benchmarks/oracle_flows.py run --noise 0 --seeds 0 1 --demos 1 --root runs/oracle",
+                     "python benchmarks/oracle_flows.py run --noise 0 8 16 24 --seeds 2 0 1 --demos 1 --root runs/oracle",
                      "python benchmarks/oracle_flows.py summary"],
     }
     write("oracle_flows", payload)
