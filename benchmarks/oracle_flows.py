@@ -10,10 +10,12 @@ pretrained policy is made once and copied into its other cells.
 
 `pretrained` evaluates a seed's pretrained policy alone at each noise level (minutes, not an online phase), to
 see where the start leaves the online phase room. `--demos 1` runs cells on one demo (their own root and names).
+`run --jobs N` runs N cells at once, each in its own process: a seed's later cells wait for its first cell's
+pretraining and copy it. On a 2-core CPU three cells side by side gave about twice the env steps of one.
 
 Usage:
   python benchmarks/oracle_flows.py cost [--seeds 0 1 2]                 # oracle cost per planning step vs an env step
-  python benchmarks/oracle_flows.py run --noise 0 8 16 24 --seeds 0 1 2 [--root runs/oracle] [--demos 5]
+  python benchmarks/oracle_flows.py run --noise 0 8 16 24 --seeds 0 1 2 [--root runs/oracle] [--demos 5] [--jobs 3]
   python benchmarks/oracle_flows.py pretrained --noise 8 16 24 --seeds 0 [--root runs/oracle] [--demos 5]
   python benchmarks/oracle_flows.py summary                              # -> oracle_flows.json, docs/images/oracle_flows.png
 """
@@ -129,6 +131,49 @@ def pretrained_cell(noise: float, seed: int, root: Path, demos: int) -> None:
     print(f"[oracle_flows] {name}: {res['success_rate']}")
 
 
+def _finished_pretraining(runs: Path, seed: int) -> list[Path]:
+    """The seed's pretrain folders under `runs` whose policy is saved and whose training state is gone."""
+    from hinflow.resume import STATE_FILE
+
+    dirs = [runs / f"hinflow_oracle_seed{seed}", *runs.glob(f"hinflow_oracle_seed{seed}__*")]
+    return sorted(d / "pretrain" for d in dirs
+                  if (d / "pretrain" / "policy.pt").exists() and not (d / "pretrain" / STATE_FILE).exists())
+
+
+def run_side_by_side(cells: list[tuple[float, int]], jobs: int, command, pretrained, log_dir: Path,
+                     poll_s: float = 10.0) -> list[tuple[float, int]]:
+    """Run (noise, seed) cells as subprocesses, `jobs` at a time, and return the ones that failed.
+
+    A seed's first cell pretrains; the seed's other cells start only once `pretrained(seed)` says that pretraining
+    is finished, and copy it (run_cell), so a seed is pretrained once however many of its cells run at once.
+    """
+    import subprocess
+
+    log_dir.mkdir(parents=True, exist_ok=True)
+    waiting, running, failed = list(cells), {}, []
+    while waiting or running:
+        for cell, (proc, log) in list(running.items()):
+            if proc.poll() is not None:
+                log.close()
+                del running[cell]
+                if proc.returncode:
+                    failed.append(cell)
+                print(f"[oracle_flows] noise {cell[0]:g} seed {cell[1]}: "
+                      f"{'failed, exit ' + str(proc.returncode) if proc.returncode else 'done'} ({log.name})")
+        for cell in list(waiting):
+            if len(running) >= jobs:
+                break
+            if any(s == cell[1] for _, s in running) and not pretrained(cell[1]):
+                continue  # its seed is being pretrained by a running cell
+            waiting.remove(cell)
+            log = open(log_dir / f"noise{cell[0]:g}_seed{cell[1]}.log", "w")
+            running[cell] = (subprocess.Popen(command(cell), stdout=log, stderr=subprocess.STDOUT), log)
+            print(f"[oracle_flows] noise {cell[0]:g} seed {cell[1]}: started ({log.name})")
+        if waiting or running:
+            time.sleep(poll_s)
+    return failed
+
+
 def run_cell(noise: float, seed: int, root: Path, demos: int = 5) -> None:
     from hinflow.diagnose.paired import compare, outcomes
     from hinflow.eval.rollouts import evaluate
@@ -141,7 +186,7 @@ def run_cell(noise: float, seed: int, root: Path, demos: int = 5) -> None:
     cfg = _config(noise, seed, root, demos)
     out = run_dir(cfg)
     if not (out / "pretrain" / "policy.pt").exists():  # a finished pretraining of this seed, from another cell
-        done = sorted(p.parent for p in out.parent.glob(f"hinflow_oracle_seed{seed}*/pretrain/policy.pt"))
+        done = _finished_pretraining(out.parent, seed)
         if done:
             out.mkdir(parents=True, exist_ok=True)
             shutil.copytree(done[0], out / "pretrain")
@@ -278,6 +323,8 @@ def main() -> None:
     r.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     r.add_argument("--root", type=Path, default=Path("runs/oracle"))
     r.add_argument("--demos", type=int, default=DEMOS)
+    r.add_argument("--jobs", type=int, default=1,
+                   help="cells at once, each its own process logged under <root>/logs (a seed pretrains once)")
     e = sub.add_parser("pretrained")
     e.add_argument("--noise", type=float, nargs="+", default=[8, 16, 24])
     e.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -287,6 +334,20 @@ def main() -> None:
     args = p.parse_args()
     if args.cmd == "cost":
         cost(args.seeds)
+    elif args.cmd == "run" and args.jobs > 1:
+        from hinflow.pipeline.run import run_dir
+
+        cells = [(n, s) for s in args.seeds for n in args.noise
+                 if not (CELLS / f"{_cell_name(n, s, args.demos)}.json").exists()]
+        runs = run_dir(_config(0.0, 0, args.root, args.demos)).parent
+        command = lambda cell: [sys.executable, __file__, "run", "--noise", f"{cell[0]:g}", "--seeds",  # noqa: E731
+                                str(cell[1]), "--demos", str(args.demos), "--root", str(args.root)]
+        if not cells:
+            print("[oracle_flows] every cell asked for is done")
+        failed = cells and run_side_by_side(cells, args.jobs, command, lambda s: bool(_finished_pretraining(runs, s)),
+                                            runs.parent.parent / "logs")
+        if failed:
+            raise SystemExit(f"{len(failed)} cell(s) failed: {failed}; their logs say why")
     elif args.cmd in ("run", "pretrained"):
         cell = run_cell if args.cmd == "run" else pretrained_cell
         for seed in args.seeds:  # a seed's noise levels in a row: its pretraining is made once
