@@ -344,8 +344,9 @@ def main() -> None:
                                 str(cell[1]), "--demos", str(args.demos), "--root", str(args.root)]
         if not cells:
             print("[oracle_flows] every cell asked for is done")
-        failed = cells and run_side_by_side(cells, args.jobs, command, lambda s: bool(_finished_pretraining(runs, s)),
-                                            runs.parent.parent / "logs")
+            return
+        failed = run_side_by_side(cells, args.jobs, command, lambda s: bool(_finished_pretraining(runs, s)),
+                                  runs.parent.parent / "logs")
         if failed:
             raise SystemExit(f"{len(failed)} cell(s) failed: {failed}; their logs say why")
     elif args.cmd in ("run", "pretrained"):
