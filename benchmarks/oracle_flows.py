@@ -100,12 +100,15 @@ def _cell_name(noise: float, seed: int, demos: int) -> str:
     return ("" if demos == DEMOS else f"demos{demos}_") + f"noise{noise:g}_seed{seed}"
 
 
+def _root(root: Path, demos: int) -> Path:
+    return root if demos == DEMOS else root.with_name(f"{root.name}-demos{demos}")  # a root holds one demo count
+
+
 def _config(noise: float, seed: int, root: Path, demos: int):
     from hinflow.pipeline.run import RunConfig
 
-    root = root if demos == DEMOS else root.with_name(f"{root.name}-demos{demos}")  # a root holds one demo count
-    return RunConfig(task=TASK, method="hinflow", planner="oracle", seed=seed, root=root, flow_noise=noise,
-                     demos=demos, tag=f"flow_noise={noise:g}" if noise else "")
+    return RunConfig(task=TASK, method="hinflow", planner="oracle", seed=seed, root=_root(root, demos),
+                     flow_noise=noise, demos=demos, tag=f"flow_noise={noise:g}" if noise else "")
 
 
 def pretrained_cell(noise: float, seed: int, root: Path, demos: int) -> None:
@@ -131,11 +134,13 @@ def pretrained_cell(noise: float, seed: int, root: Path, demos: int) -> None:
     print(f"[oracle_flows] {name}: {res['success_rate']}")
 
 
-def _finished_pretraining(runs: Path, seed: int) -> list[Path]:
-    """The seed's pretrain folders under `runs` whose policy is saved and whose training state is gone."""
+def _finished_pretraining(seed: int, root: Path, demos: int) -> list[Path]:
+    """The seed's pretrain folders, any noise, whose policy is saved and whose training state is gone."""
+    from hinflow.pipeline.run import run_dir
     from hinflow.resume import STATE_FILE
 
-    dirs = [runs / f"hinflow_oracle_seed{seed}", *runs.glob(f"hinflow_oracle_seed{seed}__*")]
+    plain = run_dir(_config(0.0, seed, root, demos))  # a noisy cell's folder is this one's name plus its tag
+    dirs = [plain, *plain.parent.glob(f"{plain.name}__*")]
     return sorted(d / "pretrain" for d in dirs
                   if (d / "pretrain" / "policy.pt").exists() and not (d / "pretrain" / STATE_FILE).exists())
 
@@ -186,7 +191,7 @@ def run_cell(noise: float, seed: int, root: Path, demos: int = 5) -> None:
     cfg = _config(noise, seed, root, demos)
     out = run_dir(cfg)
     if not (out / "pretrain" / "policy.pt").exists():  # a finished pretraining of this seed, from another cell
-        done = _finished_pretraining(out.parent, seed)
+        done = _finished_pretraining(seed, root, demos)
         if done:
             out.mkdir(parents=True, exist_ok=True)
             shutil.copytree(done[0], out / "pretrain")
@@ -335,18 +340,16 @@ def main() -> None:
     if args.cmd == "cost":
         cost(args.seeds)
     elif args.cmd == "run" and args.jobs > 1:
-        from hinflow.pipeline.run import run_dir
-
         cells = [(n, s) for s in args.seeds for n in args.noise
                  if not (CELLS / f"{_cell_name(n, s, args.demos)}.json").exists()]
-        runs = run_dir(_config(0.0, 0, args.root, args.demos)).parent
         command = lambda cell: [sys.executable, __file__, "run", "--noise", f"{cell[0]:g}", "--seeds",  # noqa: E731
                                 str(cell[1]), "--demos", str(args.demos), "--root", str(args.root)]
         if not cells:
             print("[oracle_flows] every cell asked for is done")
             return
-        failed = run_side_by_side(cells, args.jobs, command, lambda s: bool(_finished_pretraining(runs, s)),
-                                  runs.parent.parent / "logs")
+        failed = run_side_by_side(cells, args.jobs, command,
+                                  lambda s: bool(_finished_pretraining(s, args.root, args.demos)),
+                                  _root(args.root, args.demos) / "logs")
         if failed:
             raise SystemExit(f"{len(failed)} cell(s) failed: {failed}; their logs say why")
     elif args.cmd in ("run", "pretrained"):
