@@ -3,9 +3,9 @@
 At num_envs=1 on the CPU, most of a `pd_ee_delta_pos` control step is not physics but ManiSkill's batched torch
 quaternion arithmetic: each pose product or inverse is some 80 tiny tensor ops, and a step makes five of them
 (the end effector's pose in the base frame twice, the target pose once). SAPIEN's own pose product gives the same
-poses to float32 rounding (2e-6) in microseconds, and the target pose's arithmetic is ManiSkill's bit for bit. The oracle planner steps the camera-free scene 16 times per planning step, so there the
-arithmetic decides its cost (benchmarks/oracle_flows.py cost). The env the policy acts in keeps ManiSkill's
-controller untouched.
+poses to float32 rounding (2e-6) in microseconds, and the target pose's arithmetic is ManiSkill's bit for bit.
+The oracle planner steps the camera-free scene 16 times per planning step, so there the arithmetic decides its
+cost (benchmarks/oracle_flows.py cost). The env the policy acts in keeps ManiSkill's controller untouched.
 """
 from __future__ import annotations
 
