@@ -207,6 +207,7 @@ def run_cell(noise: float, seed: int, root: Path, demos: int = 5) -> None:
         "task": TASK, "demos": demos, "flow_noise_px": noise, "seed": seed, "run": str(out), "paired": pair,
         "success_pretrained": pair["success_before"], "success_online": pair["success_after"],
         "online_history": summary["online"]["history"], "oracle_in_final_eval": summary["eval"].get("oracle"),
+        "mean_steps_online": summary["eval"]["mean_steps"],  # noise shows in how long successes take
         "run_stage_s": summary["stage_s"], "wall_s": time.perf_counter() - t, "budget": summary["budget"],
         "outcomes_pretrained": outcomes(before), "outcomes_online": outcomes(out / "eval"),
         "config": json.loads(json.dumps(asdict(cfg), default=str))})
