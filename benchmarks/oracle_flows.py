@@ -39,7 +39,8 @@ CELLS = RESULTS / "oracle_flows"
 PLANNER_EVAL = RESULTS / "place-sphere_cpu_default_seed0" / "planner_eval.json"  # the learned planner, same task
 # the same recipe (5 demos, seed 0, CPU default) on the learned planner's flows, its own pretrained policy
 LEARNED_RUN = (RESULTS / "online_gain.json", "maniskill/place-sphere (PlaceSphere-v2) CPU default, hinflow run seed 0")
-FIGURE = Path(__file__).resolve().parent.parent / "docs" / "images" / "oracle_flows.png"
+REPO = Path(__file__).resolve().parent.parent
+FIGURE = REPO / "docs" / "images" / "oracle_flows.png"
 EVAL_EPISODES = 50
 DEMOS = 5  # the study's demo count; cells on another count are named and rooted apart
 
@@ -47,11 +48,18 @@ DEMOS = 5  # the study's demo count; cells on another count are named and rooted
 GIT_AT_START = git_rev()  # a cell records the code it ran, not the checkout's state when it ended
 
 
+def _command() -> str:
+    """The command line as a reader would type it from the repository root, whichever way it was started
+    (`--jobs` starts cells with this file's absolute path)."""
+    script = Path(__file__).resolve().relative_to(REPO).as_posix()
+    return " ".join(["python", script] + sys.argv[1:])
+
+
 def _save_cell(name: str, payload: dict) -> Path:
     CELLS.mkdir(parents=True, exist_ok=True)
     path = CELLS / f"{name}.json"
     payload = {"date": time.strftime("%Y-%m-%d %H:%M:%S"), "git": GIT_AT_START, "machine": machine(),
-               "command": " ".join([Path(sys.executable).name] + sys.argv), **payload}
+               "command": _command(), **payload}
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(payload, indent=2) + "\n")
     tmp.replace(path)

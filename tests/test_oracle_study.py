@@ -45,3 +45,9 @@ def test_a_seeds_later_cells_wait_for_its_pretraining_and_no_more_than_jobs_run_
     spans = [(start[k], end[k]) for k in start]
     for t0, _ in spans:  # at no cell's start were more than `jobs` cells running
         assert sum(a <= t0 + 1e-6 and t0 < b for a, b in spans) <= 2
+
+
+def test_a_cell_records_its_command_as_typed_from_the_repository_root_even_when_started_by_absolute_path(monkeypatch):
+    study = _study()
+    monkeypatch.setattr(sys, "argv", [str(BENCH / "oracle_flows.py"), "run", "--noise", "8", "--seeds", "0"])
+    assert study._command() == "python benchmarks/oracle_flows.py run --noise 8 --seeds 0"
