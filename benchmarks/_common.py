@@ -8,7 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-RESULTS = Path(__file__).resolve().parent / "results"
+REPO = Path(__file__).resolve().parent.parent
+RESULTS = REPO / "benchmarks" / "results"
 
 
 def machine() -> dict:
@@ -25,10 +26,19 @@ def git_rev() -> str:
         return "unknown"
 
 
+def command() -> str:
+    """The command line as a reader would type it from the repository root, however the script was started
+    (oracle_flows.py --jobs starts its cells by this checkout's absolute path)."""
+    script = Path(sys.argv[0]).resolve()
+    if script.is_relative_to(REPO):
+        script = script.relative_to(REPO)
+    return " ".join(["python", script.as_posix()] + sys.argv[1:])
+
+
 def write(name: str, payload: dict) -> Path:
     RESULTS.mkdir(parents=True, exist_ok=True)
     payload = {"benchmark": name, "date": time.strftime("%Y-%m-%d %H:%M:%S"), "git": git_rev(), "machine": machine(),
-               "command": " ".join([Path(sys.executable).name] + sys.argv), **payload}
+               "command": command(), **payload}
     path = RESULTS / f"{name}.json"
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(payload, indent=2) + "\n")

@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 
 import numpy as np
 
-from _common import RESULTS, git_rev, write
+from _common import RESULTS, command, git_rev, write
 
 
 def bench(task: str, episodes: int, diverse: bool) -> dict:
@@ -55,7 +54,7 @@ def main() -> None:
         for task, entry in prev.items():
             if isinstance(entry, dict) and "success_rate" in entry and task not in args.tasks:
                 kept[task] = {"git": prev.get("git"), "date": prev.get("date"), "command": prev.get("command"), **entry}
-    stamp = {"git": git_rev(), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "command": " ".join(["python"] + sys.argv)}
+    stamp = {"git": git_rev(), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "command": command()}
     write(name, {**kept, **{t: {**stamp, **bench(t, args.episodes, args.diverse)} for t in args.tasks}})
 
 

@@ -32,14 +32,13 @@ from pathlib import Path
 
 import numpy as np
 
-from _common import RESULTS, git_rev, machine, write
+from _common import REPO, RESULTS, command, git_rev, machine, write
 
 TASK = "maniskill/place-sphere"
 CELLS = RESULTS / "oracle_flows"
 PLANNER_EVAL = RESULTS / "place-sphere_cpu_default_seed0" / "planner_eval.json"  # the learned planner, same task
 # the same recipe (5 demos, seed 0, CPU default) on the learned planner's flows, its own pretrained policy
 LEARNED_RUN = (RESULTS / "online_gain.json", "maniskill/place-sphere (PlaceSphere-v2) CPU default, hinflow run seed 0")
-REPO = Path(__file__).resolve().parent.parent
 FIGURE = REPO / "docs" / "images" / "oracle_flows.png"
 EVAL_EPISODES = 50
 DEMOS = 5  # the study's demo count; cells on another count are named and rooted apart
@@ -48,18 +47,11 @@ DEMOS = 5  # the study's demo count; cells on another count are named and rooted
 GIT_AT_START = git_rev()  # a cell records the code it ran, not the checkout's state when it ended
 
 
-def _command() -> str:
-    """The command line as a reader would type it from the repository root, whichever way it was started
-    (`--jobs` starts cells with this file's absolute path)."""
-    script = Path(__file__).resolve().relative_to(REPO).as_posix()
-    return " ".join(["python", script] + sys.argv[1:])
-
-
 def _save_cell(name: str, payload: dict) -> Path:
     CELLS.mkdir(parents=True, exist_ok=True)
     path = CELLS / f"{name}.json"
     payload = {"date": time.strftime("%Y-%m-%d %H:%M:%S"), "git": GIT_AT_START, "machine": machine(),
-               "command": _command(), **payload}
+               "command": command(), **payload}
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(payload, indent=2) + "\n")
     tmp.replace(path)
@@ -351,12 +343,12 @@ def main() -> None:
     elif args.cmd == "run" and args.jobs > 1:
         cells = [(n, s) for s in args.seeds for n in args.noise
                  if not (CELLS / f"{_cell_name(n, s, args.demos)}.json").exists()]
-        command = lambda cell: [sys.executable, __file__, "run", "--noise", f"{cell[0]:g}", "--seeds",  # noqa: E731
-                                str(cell[1]), "--demos", str(args.demos), "--root", str(args.root)]
+        cell_command = lambda cell: [sys.executable, __file__, "run", "--noise", f"{cell[0]:g}", "--seeds",  # noqa: E731
+                                     str(cell[1]), "--demos", str(args.demos), "--root", str(args.root)]
         if not cells:
             print("[oracle_flows] every cell asked for is done")
             return
-        failed = run_side_by_side(cells, args.jobs, command,
+        failed = run_side_by_side(cells, args.jobs, cell_command,
                                   lambda s: bool(_finished_pretraining(s, args.root, args.demos)),
                                   _root(args.root, args.demos) / "logs")
         if failed:

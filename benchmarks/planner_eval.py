@@ -14,13 +14,12 @@ from __future__ import annotations
 import argparse
 import fcntl
 import json
-import sys
 import time
 from pathlib import Path
 
 import torch
 
-from _common import RESULTS, git_rev, machine, write
+from _common import RESULTS, command, git_rev, machine, write
 
 HORIZONS = (4, 8, 16)
 REFERENCES = ("zero_motion", "constant_velocity")
@@ -57,7 +56,7 @@ def main() -> None:
         name, _, folder = spec.partition("=")
         res = json.loads((Path(folder) / "planner_eval.json").read_text())
         cfg = json.loads((Path(folder) / "config.json").read_text())
-        entry = {"command": " ".join(["python"] + sys.argv), "git": git_rev(), "folder": folder, "data": cfg["data"],
+        entry = {"command": command(), "git": git_rev(), "folder": folder, "data": cfg["data"],
                  "model": cfg["model"], "batch_size": cfg["batch_size"],
                  **{k: res.get(k) for k in ("steps", "train_s", "s_per_update", "data_wait_s", "device", "precision",
                                             "threads", "train_episodes", "val_episodes", "sized")},

@@ -48,6 +48,10 @@ def test_a_seeds_later_cells_wait_for_its_pretraining_and_no_more_than_jobs_run_
 
 
 def test_a_cell_records_its_command_as_typed_from_the_repository_root_even_when_started_by_absolute_path(monkeypatch):
-    study = _study()
+    _study()  # puts benchmarks/ on the path, as running a script there does
+    import _common
+
     monkeypatch.setattr(sys, "argv", [str(BENCH / "oracle_flows.py"), "run", "--noise", "8", "--seeds", "0"])
-    assert study._command() == "python benchmarks/oracle_flows.py run --noise 8 --seeds 0"
+    assert _common.command() == "python benchmarks/oracle_flows.py run --noise 8 --seeds 0"
+    monkeypatch.setattr(sys, "argv", ["benchmarks/oracle_flows.py", "summary"])  # started from the root
+    assert _common.command() == "python benchmarks/oracle_flows.py summary"
