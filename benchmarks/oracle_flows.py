@@ -47,9 +47,13 @@ DEMOS = 5  # the study's demo count; cells on another count are named and rooted
 GIT_AT_START = git_rev()  # a cell records the code it ran, not the checkout's state when it ended
 
 
+def _cell_file(name: str) -> Path:
+    return CELLS / f"{name}.json"
+
+
 def _save_cell(name: str, payload: dict) -> Path:
     CELLS.mkdir(parents=True, exist_ok=True)
-    path = CELLS / f"{name}.json"
+    path = _cell_file(name)
     payload = {"date": time.strftime("%Y-%m-%d %H:%M:%S"), "git": GIT_AT_START, "machine": machine(),
                "command": command(), **payload}
     tmp = path.with_suffix(".json.tmp")
@@ -118,7 +122,7 @@ def pretrained_cell(noise: float, seed: int, root: Path, demos: int) -> None:
     from hinflow.pipeline.run import run_dir
 
     name = "pretrained_" + _cell_name(noise, seed, demos)
-    if (CELLS / f"{name}.json").exists():
+    if _cell_file(name).exists():
         print(f"[oracle_flows] {name}: done before, skipped")
         return
     policy = run_dir(_config(0.0, seed, root, demos)) / "pretrain" / "policy.pt"
@@ -185,7 +189,7 @@ def run_cell(noise: float, seed: int, root: Path, demos: int = 5) -> None:
     from hinflow.pipeline.run import run, run_dir
 
     name = _cell_name(noise, seed, demos)
-    if (CELLS / f"{name}.json").exists():
+    if _cell_file(name).exists():
         print(f"[oracle_flows] {name}: done before, skipped")
         return
     cfg = _config(noise, seed, root, demos)
@@ -342,7 +346,7 @@ def main() -> None:
         cost(args.seeds)
     elif args.cmd == "run" and args.jobs > 1:
         cells = [(n, s) for s in args.seeds for n in args.noise
-                 if not (CELLS / f"{_cell_name(n, s, args.demos)}.json").exists()]
+                 if not _cell_file(_cell_name(n, s, args.demos)).exists()]
         cell_command = lambda cell: [sys.executable, __file__, "run", "--noise", f"{cell[0]:g}", "--seeds",  # noqa: E731
                                      str(cell[1]), "--demos", str(args.demos), "--root", str(args.root)]
         if not cells:
