@@ -35,13 +35,23 @@ def command() -> str:
     return " ".join(["python", script.as_posix()] + sys.argv[1:])
 
 
-def write(name: str, payload: dict) -> Path:
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    payload = {"benchmark": name, "date": time.strftime("%Y-%m-%d %H:%M:%S"), "git": git_rev(), "machine": machine(),
-               "command": command(), **payload}
-    path = RESULTS / f"{name}.json"
+def stamp(git: str | None = None) -> dict:
+    """What every result records of its making: when, which code (`git`, default HEAD now), where, and how."""
+    return {"date": time.strftime("%Y-%m-%d %H:%M:%S"), "git": git or git_rev(), "machine": machine(),
+            "command": command()}
+
+
+def save_json(path: Path, payload: dict) -> Path:
+    """Write through a temporary file, so a reader never sees half a result."""
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(payload, indent=2) + "\n")
     tmp.replace(path)
+    return path
+
+
+def write(name: str, payload: dict) -> Path:
+    payload = {"benchmark": name, **stamp(), **payload}
+    path = save_json(RESULTS / f"{name}.json", payload)
     print(json.dumps(payload, indent=2))
     return path

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _common import REPO, RESULTS, command, git_rev, machine, write
+from _common import REPO, RESULTS, git_rev, save_json, stamp, write
 
 TASK = "maniskill/place-sphere"
 CELLS = RESULTS / "oracle_flows"
@@ -52,14 +52,7 @@ def _cell_file(name: str) -> Path:
 
 
 def _save_cell(name: str, payload: dict) -> Path:
-    CELLS.mkdir(parents=True, exist_ok=True)
-    path = _cell_file(name)
-    payload = {"date": time.strftime("%Y-%m-%d %H:%M:%S"), "git": GIT_AT_START, "machine": machine(),
-               "command": command(), **payload}
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(payload, indent=2) + "\n")
-    tmp.replace(path)
-    return path
+    return save_json(_cell_file(name), {**stamp(GIT_AT_START), **payload})
 
 
 def cost(seeds: list[int]) -> None:
