@@ -29,11 +29,12 @@ $(LIBERO_STAMP): $(STAMP) requirements-libero.lock requirements-libero-nodeps.lo
 	$(PY) -m hinflow.envs.libero_setup
 	touch $@
 
+DEMO_SUMMARY := runs/demo/runs/place-sphere/hinflow_seed0/summary.json
 demo: setup
 	$(VENV)/bin/hinflow run --preset demo --task maniskill/place-sphere --method hinflow --root runs/demo
 	$(VENV)/bin/hinflow show-flows --task maniskill/place-sphere --out runs/demo/place-sphere-flows.mp4
-	@echo "What you just saw: every HinFlow stage on PlaceSphere (videos, planner, pretraining, online phase, evaluation) at a budget far too small to learn it, so its success rate is no result; everything is in runs/demo/."
-	@echo "What to run next: 'hinflow run --task maniskill/place-sphere' (the CPU default: about 45 min on 2 cores, 68 % after pretraining), or read docs/index.md."
+	@$(PY) scripts/demo_summary.py $(DEMO_SUMMARY)
+	@echo "What to run next: 'hinflow run --task maniskill/place-sphere' (the CPU default, on the shipped planner: 3,000 pretraining updates, 20,000 online steps, 50 evaluation episodes), or read docs/index.md."
 
 # The tests run in TEST_WORKERS processes (pytest-xdist; one per core here), an idle one taking queued tests
 # from a busy one (worksteal: the end-to-end tests take minutes, most others seconds).

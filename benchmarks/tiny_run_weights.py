@@ -14,9 +14,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-import torch
-
 from _common import write
+from hinflow.runlog import load_data
 
 FILES = {"planner": ("planner/place-sphere/planner.pt", "state_dict"),
          "pretrained_policy": ("runs/place-sphere/hinflow_seed0/pretrain/policy.pt", "state_dict"),
@@ -40,8 +39,7 @@ def main() -> None:
            "--preset", "tiny", "--root", str(root), "--threads", "1", "--precision", "fp32", "--collect-workers", "1",
            "--eval-workers", "0"]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-    hashes = {name: tensor_hash(torch.load(root / rel, map_location="cpu", weights_only=False)[key])
-              for name, (rel, key) in FILES.items()}
+    hashes = {name: tensor_hash(load_data(root / rel)[key]) for name, (rel, key) in FILES.items()}
     write("tiny_run_weights", {"run": " ".join(["hinflow", *cmd[3:]]), "sha256": hashes})
 
 

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -128,7 +129,38 @@ CASES = [
     ("diagnose", "release-probe: no step to ask at", "diagnose release-probe --policies {ws}/policy/policy.pt --seeds 0"),
     ("diagnose", "rollout-stats: a folder without a buffer", "diagnose rollout-stats --runs {ws}/empty"),
     ("diagnose", "flow-following: --k 0", "diagnose flow-following --runs {ws}/videos --planner {ws}/planner/planner.pt --k 0"),
+    # Files are data: a crafted pickle (it would create {ws}/PWNED) in each place a checkpoint is read, and
+    # checkpoints missing what their readers need
+    ("eval", "a crafted pickle as the policy", "eval --policy {ws}/crafted/policy.pt --out {ws}/new/a"),
+    ("eval", "a crafted pickle as the planner", "eval --policy {ws}/policy/policy.pt --planner {ws}/crafted/planner.pt --out {ws}/new/a"),
+    ("online", "a crafted pickle as the policy", "online --policy {ws}/crafted/policy.pt --planner {ws}/planner/planner.pt --demos {ws}/demos --out {ws}/new/a"),
+    ("online", "a crafted pickle as the planner", "online --policy {ws}/policy/policy.pt --planner {ws}/crafted/planner.pt --demos {ws}/demos --out {ws}/new/a"),
+    ("online", "--resume of a run whose checkpoint is a crafted pickle", "online --policy {ws}/policy/policy.pt --planner {ws}/planner/planner.pt --demos {ws}/demos --out {ws}/crafted_online --resume"),
+    ("pretrain", "a crafted pickle as the planner", "pretrain --demos {ws}/demos --out {ws}/new/a --method atm-grid --planner {ws}/crafted/planner.pt"),
+    ("pretrain", "--resume from a crafted training state", "pretrain --demos {ws}/demos --out {ws}/crafted_pretrain --method bc --resume"),
+    ("train-planner", "--resume from a crafted training state", "train-planner --data {ws}/videos --out {ws}/crafted_planner --resume"),
+    ("export-agent", "a crafted pickle as the policy", "export-agent --policy {ws}/crafted/policy.pt --out {ws}/new/a"),
+    ("diagnose", "flow-gap: a crafted pickle as the policy", "diagnose flow-gap --policy {ws}/crafted/policy.pt --demos {ws}/demos"),
+    ("run", "a crafted pickle as --planner", "run --root {ws}/new/r --preset tiny --planner {ws}/crafted/planner.pt"),
+    ("eval", "a policy checkpoint without its config", "eval --policy {ws}/no_config_policy.pt --out {ws}/new/a"),
+    ("online", "a planner checkpoint without its weights", "online --policy {ws}/policy/policy.pt --planner {ws}/no_weights_planner.pt --demos {ws}/demos --out {ws}/new/a"),
+    # shipped and given planners
+    ("run", "--planner: a planner folder of another task", "run --root {ws}/new/r --preset tiny --planner {ws}/poke_planner"),
+    ("run", "--planner: a path that does not exist", "run --root {ws}/new/r --planner {ws}/new/p"),
+    ("run", "--planner-steps with the shipped planner", "run --root {ws}/new/r --planner-steps 100"),
+    ("ship-planner", "a folder that is no finished training", "ship-planner --train-dir {ws}/empty"),
+    ("ship-planner", "a planner trained without event metrics", "ship-planner --train-dir {ws}/planner --commands x"),
 ]
+
+
+class _Crafted:
+    """A pickle that runs a command when loaded: what a malicious checkpoint would hold."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self):
+        return os.system, (f"touch {self.marker}",)
 
 
 def episode(kind: str, seed: int, T: int = 12, N: int = 5, H: int = 32):
@@ -155,7 +187,9 @@ def make_workspace(ws: Path) -> None:
     from hinflow.planner.track_transformer import PlannerConfig
     from hinflow.train.planner import TrainPlannerConfig, train_planner
     from hinflow.policy.configuration import PolicyConfig
-    from hinflow.runlog import save_checkpoint, write_config
+    from hinflow.planner.folder import save_planner_folder
+    from hinflow.planner.track_transformer import TrackTransformer
+    from hinflow.runlog import load_data, save_checkpoint, write_config
 
     for kind, folder in (("demos", "demos"), ("videos", "videos"), ("demos", "nan_actions"), ("videos", "nan_tracks")):
         (ws / folder).mkdir()
@@ -178,10 +212,24 @@ def make_workspace(ws: Path) -> None:
     policy = PolicyConfig(image_size=32, dim=32, spatial_depth=1, temporal_depth=1, heads=2, head_hidden=64, conv_channels=8)
     pretrain(PretrainConfig(demos=ws / "demos", out=ws / "policy", planner=ws / "planner" / "planner.pt", steps=2,
                             batch_size=4, policy=policy, progress=False, threads=1, precision="fp32"))
-    ck = torch.load(ws / "policy" / "policy.pt", weights_only=False)
+    ck = load_data(ws / "policy" / "policy.pt")
     name = next(iter(ck["state_dict"]))
     ck["state_dict"][name] = torch.full_like(ck["state_dict"][name], float("nan"))
     torch.save(ck, ws / "nan_policy.pt")  # as an older hinflow would have written it
+    (ws / "crafted").mkdir()
+    for name, kind in (("policy.pt", "policy"), ("planner.pt", "planner")):
+        torch.save({"kind": kind, "config": _Crafted(ws / "PWNED")}, ws / "crafted" / name)
+    for folder, state, cfg in (("crafted_pretrain", "pretrain-state", PretrainConfig(demos=ws / "demos", method="bc")),
+                               ("crafted_planner", "planner-state", TrainPlannerConfig(data=(ws / "videos",))),
+                               ("crafted_online", "online", None)):
+        (ws / folder).mkdir()
+        if cfg is not None:
+            write_config(ws / folder, replace(cfg, out=ws / folder))
+        torch.save({"kind": state, "step": _Crafted(ws / "PWNED")}, ws / folder / "checkpoint.pt")
+    torch.save({k: v for k, v in ck.items() if k != "config"}, ws / "no_config_policy.pt")
+    planner_ck = load_data(ws / "planner" / "planner.pt")
+    torch.save({k: v for k, v in planner_ck.items() if k != "state_dict"}, ws / "no_weights_planner.pt")
+    save_planner_folder(TrackTransformer(PlannerConfig.small()), ["maniskill/poke-cube"], ws / "poke_planner", steps=1)
     blob = (ws / "policy" / "policy.pt").read_bytes()
     (ws / "truncated.pt").write_bytes(blob[: len(blob) // 3])
     write_config(ws / "pretrain_cut", PretrainConfig(demos=ws / "demos", out=ws / "pretrain_cut", method="bc"))  # stopped early

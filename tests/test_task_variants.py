@@ -124,3 +124,56 @@ def test_data_of_another_variant_is_refused_in_one_line(tmp_path, legacy):
     assert len(lines) == 1 and "Traceback" not in r.stderr
     assert "PlaceSphere-v1" in lines[0] and "not of maniskill/place-sphere (PlaceSphere-v2)" in lines[0]
     assert path.read_bytes() == before and len(list(demos.glob("*.h5"))) == 1
+
+
+STOCK_MAKE = r"""
+import json, sys
+import gymnasium as gym
+import numpy as np
+import hinflow.envs.maniskill_variants  # the one import another program needs
+from hinflow.envs import make_env
+from hinflow.experts import expert_episode
+from hinflow.tasks import get_task
+
+spec = get_task(sys.argv[1])
+env = gym.make(spec.env_id, obs_mode="state", sim_backend="physx_cpu", render_backend="cpu", num_envs=1,
+               control_mode=spec.control_mode, robot_uids="panda_wristcam", reconfiguration_freq=1)
+u = env.unwrapped
+ours = make_env(spec.name)
+names = [b for b, _ in spec.layout]
+xy = {b: [] for b in names}
+for seed in range(8):
+    env.reset(seed=seed)
+    obs, _ = ours.reset(seed=seed)
+    for b in names:
+        p = getattr(u, {"sphere": "obj"}.get(b, b)).pose.p[0, :2].numpy()
+        np.testing.assert_allclose(p, obs["body_poses"][ours.body_names.index(b)][:2, 3], atol=1e-4)
+        xy[b].append(p.tolist())
+# The success rule: the scripted expert's episode in our env, replayed from the same state in the stock-made one
+# (hinflow's wrapper turns the gripper at reset, so the arm's joints are copied over)
+ours.reset(seed=0)
+q0 = ours.u.agent.robot.get_qpos().clone()
+ep = expert_episode(ours, 0)
+env.reset(seed=0)
+u.agent.reset(q0)
+u.agent.controller.reset()
+stock = [bool(env.step(a)[4]["success"][0]) for a in ep.actions]
+print(json.dumps({"xy": xy, "ours_success": ep.success, "stock_success": stock,
+                  "max_steps": env.spec.max_episode_steps}))
+"""
+@pytest.mark.parametrize("task", ["maniskill/place-sphere", "maniskill/pull-cube-tool", "maniskill/poke-cube"])
+def test_stock_gym_make_builds_the_paper_variant(task):
+    """After one import, another program's plain gym.make(env id) builds the registry's layout, with no kwargs;
+    its objects start where ours do and its success is ours under the same actions."""
+    spec = get_task(task)
+    r = subprocess.run([sys.executable, "-c", STOCK_MAKE, task], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["max_steps"] == spec.horizon
+    assert out["ours_success"][-1] and out["stock_success"][-1]  # the expert's episode succeeds in both
+    assert not out["stock_success"][0]
+    for body, ((x0, x1), (y0, y1)) in spec.layout:
+        pts = np.asarray(out["xy"][body])
+        if not (task.endswith("poke-cube") and body == "cube"):  # PokeCube's cube x follows the peg's
+            assert (x0 - 1e-3 <= pts[:, 0]).all() and (pts[:, 0] <= x1 + 1e-3).all(), (body, pts)
+        assert (y0 - 1e-3 <= pts[:, 1]).all() and (pts[:, 1] <= y1 + 1e-3).all(), (body, pts)

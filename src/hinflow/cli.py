@@ -13,6 +13,7 @@ from hinflow.commands.diagnose import Diagnose
 from hinflow.commands.export_agent import ExportAgent
 from hinflow.commands.import_videos import ImportVideos
 from hinflow.commands.interop import Export, Import
+from hinflow.commands.planners import Planners, ShipPlanner
 from hinflow.commands.show_flows import ShowFlows
 from hinflow.commands.sweep import Report, Sweep
 from hinflow.commands.train import Eval, Online, OnlineVPT, Pretrain, Run, TrainPlanner
@@ -22,6 +23,7 @@ COMMANDS = {
     "collect": Collect, "import-videos": ImportVideos, "dataset-info": DatasetInfo, "show-flows": ShowFlows,
     "train-planner": TrainPlanner, "pretrain": Pretrain, "online": Online, "online-vpt": OnlineVPT, "eval": Eval, "run": Run,
     "export-agent": ExportAgent, "export": Export, "import": Import, "sweep": Sweep, "report": Report, "diagnose": Diagnose,
+    "planners": Planners, "ship-planner": ShipPlanner,
 }
 
 

@@ -21,6 +21,7 @@ def _hint(default: str) -> str:
 MaybeInt = Annotated[int | None, tyro.conf.arg(metavar="INT", help_behavior_hint=_hint)]
 MaybeFloat = Annotated[float | None, tyro.conf.arg(metavar="FLOAT", help_behavior_hint=_hint)]
 MaybePath = Annotated[Path | None, tyro.conf.arg(metavar="PATH", help_behavior_hint=_hint)]
+MaybeStr = Annotated[str | None, tyro.conf.arg(metavar="STR", help_behavior_hint=_hint)]
 
 
 def task_names() -> str:

@@ -5,6 +5,9 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shlex
+import subprocess
+import sys
 from dataclasses import asdict
 from pathlib import Path
 
@@ -30,6 +33,20 @@ def check_new_out(out: str | Path, what: str) -> Path:
     if not os.access(probe, os.W_OK | os.X_OK):
         raise HinflowError(f"cannot write {out}: {probe} is not writable")
     return out
+
+
+def provenance() -> dict:
+    """How this process was started and from which code: the command line (as typed: `hinflow ...` for the
+    console script) and the git SHA of the checkout hinflow runs from ("unknown" outside one)."""
+    argv = list(sys.argv)
+    if argv and Path(argv[0]).name == "hinflow":
+        argv[0] = "hinflow"
+    try:
+        git = subprocess.check_output(["git", "rev-parse", "--short", "HEAD"], text=True, stderr=subprocess.DEVNULL,
+                                      cwd=Path(__file__).resolve().parent).strip()
+    except (OSError, subprocess.CalledProcessError):
+        git = "unknown"
+    return {"command": shlex.join(argv), "git": git}
 
 
 def jsonable(x):
@@ -123,6 +140,21 @@ class RunLogger:
             self.tb.close()
 
 
+def plain(x):
+    """`x` with paths as strings and numpy scalars as Python numbers: what load_data reads back as data."""
+    import numpy as np
+
+    if isinstance(x, dict):
+        return {k: plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(plain(v) for v in x) if not hasattr(x, "_fields") else tuple(plain(v) for v in x)
+    if isinstance(x, Path):
+        return str(x)
+    if isinstance(x, np.generic):
+        return x.item()
+    return x
+
+
 def save_checkpoint(path: str | Path, payload: dict) -> Path:
     """Write atomically: a crash mid-save never leaves a truncated checkpoint under the final name. A checkpoint
     naming a registered task also records that task's env id (its variant), which load_checkpoint checks."""
@@ -134,22 +166,63 @@ def save_checkpoint(path: str | Path, payload: dict) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
+    torch.save(plain(payload), tmp)
     os.replace(tmp, path)
     return path
+
+
+def _numpy_data_globals() -> list:
+    """The numpy reconstructors a checkpoint of plain data may name: arrays and scalars rebuilt from their bytes
+    and dtype, nothing that calls other code (their items still pass the same restricted unpickler)."""
+    import numpy as np
+
+    return [np.core.multiarray._reconstruct, np.core.multiarray.scalar, np.ndarray, np.dtype,
+            *{type(np.dtype(c)) for c in "?bBhHiIlLqQefdgFDGSUVO"}]
+
+
+def load_data(path: str | Path):
+    """A torch file read as data: tensors, numbers, strings, containers and numpy arrays, never code. Anything else
+    (a pickle naming other classes or functions) is refused in one line, before any of it runs."""
+    import pickle
+
+    try:
+        with torch.serialization.safe_globals(_numpy_data_globals()):
+            return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        if "GLOBAL " not in str(e):  # not a pickle that names anything: a damaged or foreign file
+            why = " ".join(str(e).split("WeightsUnpickler error:", 1)[-1].split("Check the documentation")[0].split())
+            raise HinflowError(f"{path}: not a readable checkpoint ({why or 'not a pickle'})") from None
+        named = str(e).split("GLOBAL ", 1)[1].split(" ", 1)[0]
+        raise HinflowError(f"{path}: refused: it is not plain data (it names {named}); hinflow loads checkpoints as "
+                           f"tensors and plain values only, so loading it could run code (nothing of it ran)") from None
+    except Exception as e:  # noqa: BLE001 - any other failure to read means the same thing to the user
+        raise HinflowError(f"{path}: not a readable checkpoint ({type(e).__name__}: {str(e).splitlines()[0]})") from None
+
+
+# What each kind of checkpoint must hold for the code that reads it (others' keys are optional, with defaults).
+_TRAINING_STATE = ("step", "state_dict", "optimizer", "scheduler", "rng", "precision")
+REQUIRED_KEYS = {
+    "planner": ("config", "state_dict"),
+    "policy": ("method", "config", "state_dict", "task", "task_id"),
+    "online": ("policy", "optimizer", "state", "rng", "buffer_rng", "policy_config", "method", "task", "task_id",
+               "env_image_size", "planner"),
+    "planner-state": _TRAINING_STATE,
+    "pretrain-state": _TRAINING_STATE,
+}
 
 
 def load_checkpoint(path: str | Path, kind: str) -> dict:
     path = Path(path)
     if not path.exists():
         raise HinflowError(f"{path}: no such checkpoint")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # noqa: BLE001 - any unpickling failure means the same thing to the user
-        raise HinflowError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from None
+    ckpt = load_data(path)
     if not isinstance(ckpt, dict) or ckpt.get("kind") != kind:
         found = ckpt.get("kind") if isinstance(ckpt, dict) else type(ckpt).__name__
         raise HinflowError(f"{path}: expected a {kind} checkpoint, found {found!r}")
+    missing = [k for k in REQUIRED_KEYS.get(kind, ()) if k not in ckpt]
+    if missing:
+        raise HinflowError(f"{path}: a {kind} checkpoint without {', '.join(map(repr, missing))}: damaged, or not "
+                           f"written by hinflow")
 
     bad = first_non_finite(ckpt)
     if bad:  # written before checkpoints were checked: it would act with NaN

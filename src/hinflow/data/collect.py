@@ -16,6 +16,7 @@ from hinflow.data.hdf5 import TMP_SUFFIX, EpisodeData, ViewData, episode_files, 
 from hinflow.envs import make_env
 from hinflow.envs.rollout import run_episode
 from hinflow.errors import HinflowError
+from hinflow.runlog import provenance
 from hinflow.experts import make_expert
 from hinflow.tasks import check_same_task, get_task, recorded_task, task_embedding, task_index
 from hinflow.tracking import GroundTruthTracker
@@ -196,6 +197,7 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
     base = manifest.get("base_seed", DEFAULT_BASE_SEED[kind] if seed is None else seed)
     # A kill between an episode's rename and the manifest update leaves the manifest one attempt behind.
     attempts = max([manifest.get("attempts", 0)] + [s - base + 1 for s in seeds])
+    made_by = manifest.get("made_by", [])  # each command that added episodes, with its git SHA
     manifest = {"task": spec.name, "env_id": spec.env_id, "kind": kind, "base_seed": base,
                 "attempts": attempts, "successes": max(manifest.get("successes", 0), len(existing)),
                 "written": len(existing),
@@ -206,6 +208,7 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
     written = len(existing)
     if written >= episodes:
         return manifest
+    manifest["made_by"] = made_by + [provenance()]
     attempts_runner = _Attempts(spec, kind, image_size, action_noise, keep_failures, point_sets, fixed_timing, workers)
     bar = tqdm(total=episodes, initial=written, desc=f"collect {kind} {spec.name}", unit="ep", disable=not progress)
     try:

@@ -19,11 +19,11 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-import torch
 
 from hinflow.envs.base import check_image_size
 from hinflow.envs.libero_setup import prepare
 from hinflow.envs.mujoco_decimate import decimate_visual_meshes
+from hinflow.runlog import load_data
 from hinflow.tasks import TaskSpec
 
 _ROT_AXES = {"roll": 3, "pitch": 4, "yaw": 5}  # indices into OSC_POSE's 6-D delta (world-frame axis-angle)
@@ -181,4 +181,4 @@ class LiberoEnv(gym.Env):
 def _load_init_states(path: Path) -> np.ndarray:
     if not path.exists():
         return np.zeros((0,))
-    return np.asarray(torch.load(path, weights_only=False))
+    return np.asarray(load_data(path))  # LIBERO's pickled init states, read as data

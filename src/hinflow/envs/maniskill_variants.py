@@ -5,6 +5,10 @@ The paper's authors ran their own `-v2` versions of three stock tasks. Each vari
 in), for PullCubeTool a goal disc drawn around the robot base and for PokeCube a larger cube; neither variant
 turns its cube about z (the stock envs do). Success rules are the stock ones. Cameras, the wrist-camera mount
 and the proprio are task-registry data applied by hinflow.envs.maniskill, so they are not here.
+
+Importing this module registers the variants with ManiSkill and gymnasium, so any program can build the paper's
+tasks with stock calls: `import hinflow.envs.maniskill_variants` then `gym.make("PlaceSphere-v2", obs_mode=...)`
+(no extra kwargs: the ranges default to the task registry's).
 """
 from __future__ import annotations
 
@@ -18,6 +22,8 @@ from mani_skill.utils.building import actors
 from mani_skill.utils.registration import REGISTERED_ENVS, register_env
 from mani_skill.utils.structs import Pose
 from transforms3d.euler import euler2quat
+
+from hinflow.tasks import TASKS
 
 _FLAT = euler2quat(0, np.pi / 2, 0)  # ManiSkill's target discs are built along x: this lays them on the table
 
@@ -43,9 +49,7 @@ class _Layout:
     SUPPORTED_ROBOTS = ["panda", "panda_wristcam"]
 
     def __init__(self, *args, layout=(), **kwargs):
-        if not layout:
-            raise ValueError(f"{type(self).__name__} needs a layout (the task registry passes it)")
-        self.layout = {body: (tuple(x), tuple(y)) for body, (x, y) in dict(layout).items()}
+        self.layout = {body: (tuple(x), tuple(y)) for body, (x, y) in dict(layout or registry_layout(type(self))).items()}
         super().__init__(*args, **kwargs)
 
     def _xy(self, body: str, b: int) -> torch.Tensor:
@@ -107,6 +111,12 @@ VARIANTS = {"PlaceSphere-v2": (PlaceSphereV2Env, 150), "PullCubeTool-v2": (PullC
             "PokeCube-v2": (PokeCubeV2Env, 200)}
 
 
+def registry_layout(cls) -> tuple:
+    """The task registry's object ranges for the variant `cls`: what a plain `gym.make("PlaceSphere-v2")` builds."""
+    env_id = next(i for i, (c, _) in VARIANTS.items() if c is cls)
+    return next(spec.layout for spec in TASKS.values() if spec.env_id == env_id)
+
+
 def register_variants() -> None:
     """Register the variants with ManiSkill (idempotent). Refuses to shadow an env of the same id from elsewhere."""
     for env_id, (cls, horizon) in VARIANTS.items():
@@ -116,3 +126,7 @@ def register_variants() -> None:
                 raise RuntimeError(f"an env {env_id!r} is already registered ({current.cls}); hinflow's would shadow it")
             continue
         register_env(env_id, max_episode_steps=horizon)(cls)
+
+
+# `import hinflow.envs.maniskill_variants` is all another program needs before gym.make("PlaceSphere-v2").
+register_variants()

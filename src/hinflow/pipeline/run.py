@@ -26,7 +26,10 @@ from hinflow.eval.rollouts import evaluate
 from hinflow.experts import check_state_expert
 from hinflow.methods import MethodName, get_method
 from hinflow.options import MaybeFloat, MaybeInt, MaybePath, TaskName
+from hinflow.planner.checkpoint import planner_tasks
+from hinflow.planner.folder import WEIGHTS_FILE, fit_problems, is_planner_folder, read_planner_config, sha256
 from hinflow.planner.oracle import ORACLE
+from hinflow.planner.shipped import shipped_for
 from hinflow.planner.track_transformer import PlannerConfig
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.resume import STATE_FILE, check_resume_config
@@ -70,10 +73,12 @@ class RunConfig:
     # run are redone with it)
     retrain: Annotated[tuple[Literal["planner", "pretrain", "online"], ...],
                        tyro.conf.arg(help_behavior_hint=lambda d: "(default: none)")] = ()
-    # the flows the policy acts on: "learned", the task's planner (trained once from its videos); "oracle", the
-    # scripted expert run ahead from each state in a copy of the simulator (hinflow.planner.oracle: no videos, no
-    # planner; its runs go to <method>_oracle_seed<k>)
-    planner: Literal["learned", "oracle"] = "learned"
+    # the flows the policy acts on: "shipped", the task's shipped planner (models/planners/<task>/, listed by
+    # `hinflow planners`) where it fits this run's planner settings, else one trained as with "train"; "train"
+    # (or "learned"), one trained on the task's videos in <root>/planner/<task>/ (videos collected first); "oracle",
+    # the scripted expert run ahead from each state in a copy of the simulator (hinflow.planner.oracle: no videos,
+    # no planner; its runs go to <method>_oracle_seed<k>); or a planner folder or planner.pt of this task
+    planner: str = "shipped"
     tracker: TrackerName = "gt"  # relabels online rollouts (the planner's videos are labelled in simulation)
     tracker_checkpoint: MaybePath = None  # CoTracker3 checkpoint file for --tracker cotracker
     # The paper's flow-perturbation study: the planner's flows bent by Gaussian noise of this many pixels (at 128 px)
@@ -108,12 +113,16 @@ class RunConfig:
         check_positive(self, "utd")
         check_within(self, "ema_decay", 0, 1, high_open=True)
         check_within(self, "demo_fraction", 0, 1)
-        if self.planner not in ("learned", "oracle"):  # a sweep's --grid sets fields from text
-            raise HinflowError(f"planner {self.planner!r}: expected learned or oracle")
+        if self.planner == "shipped" and self.planner_steps is not None:
+            raise HinflowError("--planner-steps sizes a planner training: add --planner train (the shipped planner "
+                               "is trained already)")
+
+
+PLANNER_CHOICES = ("shipped", "train", "learned", "oracle")
 
 
 _CPU_MODELS = dict(models="cpu", planner_batch=32, planner_lr=5e-4, policy_batch=32, seed_steps=0)
-_SMALL_MODELS = dict(_CPU_MODELS, models="small")  # the 64 px planner: minutes-long demos and seconds-long tests
+_SMALL_MODELS = dict(_CPU_MODELS, models="small")  # the 64 px planner: seconds-long tests
 
 PRESETS = {
     # CPU default, sized by measurement for a 2-core machine (docs/performance.md, "Budgets").
@@ -135,9 +144,12 @@ PRESETS = {
                   ema_decay=0.0, demo_fraction=0.0, env_workers=4, eval_episodes=50, online_eval_every=2500, online_eval_episodes=10,
                   point_sets=16, checkpoint_every=1000, models="paper", planner_batch=64, planner_lr=1e-4, policy_batch=64,
                   seed_steps=4000, episode_steps=None),
-    "demo": dict(videos=20, demos=5, planner_steps=300, pretrain_steps=600, online_steps=1500, utd=0.5,
-                 ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=10, online_eval_every=750, online_eval_episodes=10,
-                 point_sets=1, checkpoint_every=100, episode_steps=None, **_SMALL_MODELS),
+    # make demo: the task's shipped planner (the CPU planner: no videos, no planner training), so its minutes go to
+    # pretraining and the online phase (docs/experiments/2026-12-23-make-demo-shipped-planner.md); a task without
+    # one trains a planner for 300 updates on 20 videos instead
+    "demo": dict(videos=20, demos=5, planner_steps=300, pretrain_steps=1500, online_steps=1000, utd=0.5,
+                 ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=10, online_eval_every=1000, online_eval_episodes=5,
+                 point_sets=1, checkpoint_every=250, episode_steps=None, **_CPU_MODELS),
     "tiny": dict(videos=2, demos=2, planner_steps=5, pretrain_steps=5, online_steps=40, utd=0.5,
                  ema_decay=0.0, demo_fraction=0.0, env_workers=0, eval_episodes=1, online_eval_every=20, online_eval_episodes=1,
                  point_sets=1, checkpoint_every=5, episode_steps=30, **_SMALL_MODELS),
@@ -180,10 +192,69 @@ def check_oracle(cfg: RunConfig) -> None:
 def check_planner_task(planner: Path, task: str) -> None:
     """A planner found in a run root must have been trained on the task's own videos (planners from before
     tasks were recorded are taken as they are: their root's data folders were checked first)."""
-    tasks = load_checkpoint(planner, "planner").get("tasks")
+    tasks = planner_tasks(planner)
     if tasks is not None and task not in tasks:
         raise HinflowError(f"{planner} was trained on videos of {', '.join(tasks)}, not of {task}: "
                            f"remove it or choose another --root")
+
+
+def given_planner(path: Path, task: str, model: PlannerConfig) -> Path:
+    """`--planner PATH`: a planner folder or planner.pt, refused in one line where it plans for another task or
+    variant, or sees images of another size than this run's planner settings."""
+    if is_planner_folder(path):
+        cfg = read_planner_config(path)
+    else:
+        ckpt = load_checkpoint(path, "planner")
+        cfg = {"model": ckpt["config"], "tasks": ckpt.get("tasks") or [task],
+               "env_ids": {t: ckpt["env_id"] for t in ckpt.get("tasks", []) if "env_id" in ckpt}}
+    problems = fit_problems(cfg, task, model, fields_checked=("image_size",))
+    if problems:
+        raise HinflowError(f"--planner {path} {'; '.join(problems)}")
+    return path
+
+
+def choose_planner(cfg: RunConfig, b: dict) -> tuple[str, Path]:
+    """(where the run's planner comes from: shipped | train | oracle | given, its path). The shipped planner is
+    taken where it fits the preset's planner; where it does not, the run trains one and says why."""
+    spec = get_task(cfg.task)
+    model = model_configs(cfg, b)[0]
+    if cfg.planner == "oracle":
+        return "oracle", Path(ORACLE)
+    if cfg.planner not in PLANNER_CHOICES:
+        if not Path(cfg.planner).exists():
+            raise HinflowError(f"--planner {cfg.planner}: expected {', '.join(PLANNER_CHOICES)}, or a planner folder "
+                               f"or planner.pt (no such path)")
+        return "given", given_planner(Path(cfg.planner), spec.name, model)
+    if cfg.planner == "shipped" and get_method(cfg.method).use_flows:
+        folder, why = shipped_for(spec.name, model)
+        if folder is not None:
+            return "shipped", folder
+        print(f"[hinflow run] {why}: training one on the task's videos (--planner train)", flush=True)
+    return "train", cfg.root / "planner" / spec.name.split("/")[-1] / "planner.pt"
+
+
+def planner_record(source: str, path: Path) -> dict:
+    """What summary.json and a run folder's planner.json say of the planner: its source, name, path and sha256."""
+    if source == "oracle":
+        return {"source": source, "name": ORACLE, "path": None, "sha256": None}
+    weights = path / WEIGHTS_FILE if is_planner_folder(path) else path
+    return {"source": source, "name": path.name if path.is_dir() else path.parent.name, "path": str(path),
+            "sha256": sha256(weights) if weights.exists() else None}
+
+
+def check_same_planner(out: Path, record: dict, retrain: tuple[str, ...]) -> None:
+    """A run folder's stages act on one planner: a folder made with another (by sha256) is redone only on
+    --retrain. The record is (re)written once the check passes."""
+    path = out / "planner.json"
+    if path.exists() and not {"pretrain", "online"} & set(retrain):
+        old = json.loads(path.read_text())
+        if old.get("sha256") != record["sha256"] or old.get("source") != record["source"]:
+            raise HinflowError(f"{out} was run on the {old.get('source')} planner {old.get('path')} (sha256 "
+                               f"{str(old.get('sha256'))[:12]}), this run's is the {record['source']} planner "
+                               f"{record['path']} ({str(record['sha256'])[:12]}): give another --root or --tag, "
+                               f"or --retrain pretrain")
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(record, indent=2) + "\n")
 
 
 def clear_stage(folder: Path, why: str = "an interrupted stage's remains") -> None:
@@ -227,6 +298,8 @@ def used_budget(data: Path, planner: Path | None, out: Path) -> dict:
                               ("pretrain_steps", out / "pretrain", "steps"), ("online_steps", out / "online", "env_steps")):
         recorded = read_config(folder) if folder is not None else None
         used[name] = recorded.get(key) if recorded else None  # None: no such stage, or made before configs were kept
+    if planner is not None and is_planner_folder(planner):  # a shipped or given planner folder records its own
+        used["planner_steps"] = read_planner_config(planner).get("steps")
     return used
 
 
@@ -239,11 +312,14 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     short = spec.name.split("/")[-1]
     data = cfg.root / "data" / short
     planner_dir = cfg.root / "planner" / short
-    oracle = cfg.planner == "oracle"
-    if oracle:
+    method = get_method(cfg.method)
+    source, chosen = choose_planner(cfg, b)
+    if source == "oracle":
         check_oracle(cfg)
-    kinds = (("videos", b["videos"], 1),) * (not oracle) + (("demos", b["demos"], b["point_sets"]),)
-    for kind, n, sets in kinds:  # videos only train the planner
+    # videos train the planner (and are Online VPT's pseudo-labelled data): a shipped or given planner needs none
+    need_videos = method.pipeline == "online-vpt" or (source == "train" and method.use_flows)
+    kinds = (("videos", b["videos"], 1),) * need_videos + (("demos", b["demos"], b["point_sets"]),)
+    for kind, n, sets in kinds:
         have = len(episode_files(data / kind)) if (data / kind).is_dir() else 0
         check_point_sets(data / kind, kind, sets)  # also when nothing is collected: no silent reuse
         check_task_variant(data / kind, spec.name)
@@ -254,8 +330,8 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
             stage(f"collect {kind}", lambda kind=kind, n=n, have=have, sets=sets: collect(
                 spec.name, n, kind, data / kind, resume=have > 0, workers=cfg.collect_workers, point_sets=sets,
                 progress=cfg.progress))
-    if oracle:
-        return data, Path(ORACLE)
+    if source != "train":
+        return data, chosen
     planner = planner_dir / "planner.pt"
     pcfg = TrainPlannerConfig(data=(data / "videos",), out=planner_dir, steps=b["planner_steps"], threads=cfg.threads,
                               batch_size=b["planner_batch"], lr=b["planner_lr"], model=model_configs(cfg, b)[0],
@@ -266,7 +342,7 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     if planner.exists():
         check_planner_task(planner, spec.name)
         check_reuse(planner_dir, "planner", pcfg, ("steps", "batch_size", "lr", "model"))
-    if get_method(cfg.method).use_flows and not planner.exists():
+    if method.use_flows and not planner.exists():
         pcfg = resume_or_clear(planner_dir, pcfg, PLANNER_MAY_DIFFER)
         stage("train planner", lambda: train_planner(pcfg))
     return data, planner
@@ -294,9 +370,12 @@ def run(cfg: RunConfig) -> dict:
     cfg = replace(cfg, retrain=order[first:])
     data, planner = prepare_task(cfg, stage)
     out = run_dir(cfg)
+    used_planner = planner_record(choose_planner(cfg, b)[0], planner) if method.use_flows else None
+    if used_planner is not None:
+        check_same_planner(out, used_planner, cfg.retrain)
     out.mkdir(parents=True, exist_ok=True)
     summary: dict = {"task": spec.name, "method": method.name, "seed": cfg.seed, "tag": cfg.tag, "planner": cfg.planner,
-                     "budget": b}
+                     "planner_used": used_planner, "budget": b}
     if "online" in cfg.retrain:
         clear_stage(out / "online", "--retrain")
     if method.pipeline == "online-vpt":  # its own pretraining: IDM on demos, BC on pseudo-labelled videos
@@ -364,10 +443,10 @@ def run(cfg: RunConfig) -> dict:
     summary["eval"] = ev
     clear_stage(out / "agent", "the agent is saved again from the final policy")
     summary["agent"] = None  # an agent on oracle flows needs the simulator: there is nothing to deploy
-    if cfg.planner == "learned":
+    if cfg.planner != "oracle":
         summary["agent"] = str(HinFlowAgent.from_checkpoint(final_policy, planner if method.use_flows else None)
                                .save_pretrained(out / "agent"))
-    summary["used"] = used_budget(data, planner if method.use_flows and cfg.planner == "learned" else None, out)
+    summary["used"] = used_budget(data, planner if method.use_flows and cfg.planner != "oracle" else None, out)
     summary["stage_s"] = times
     summary["wall_s"] = sum(times.values())
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

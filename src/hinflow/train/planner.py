@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -18,7 +19,9 @@ from hinflow.compute import (
     Precision,
     autocast,
     choose_precision,
+    cpu_name,
     cpu_state_dict,
+    free_cores,
     resolve_device,
     seconds_per_update,
     threads_for,
@@ -43,7 +46,7 @@ from hinflow.resume import (
     save_training_state,
     stop_if_interrupted,
 )
-from hinflow.runlog import RunLogger, read_config, save_checkpoint, write_config
+from hinflow.runlog import RunLogger, provenance, read_config, save_checkpoint, write_config
 from hinflow.tasks import TASKS
 
 
@@ -131,6 +134,7 @@ def sized_steps(cfg: TrainPlannerConfig, model: TrackTransformer, batch: dict, d
 
 
 def train_planner(cfg: TrainPlannerConfig) -> dict:
+    wall0 = time.perf_counter()  # the stage's wall time: loading the videos included
     # a stage sized by --minutes records the steps it was sized to; resumed, it keeps them
     may_differ = RESUME_MAY_DIFFER | ({"steps"} if cfg.minutes is not None else set())
     resumed = open_stage(cfg.out, cfg, "planner", "planner.pt", "planner-state", may_differ, ("data",))
@@ -139,8 +143,13 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
         cfg, sizing = replace(cfg, steps=int(old["steps"])), {"minutes": cfg.minutes, "steps": int(old["steps"]),
                                                                "kept_from": "config.json"}
     torch.manual_seed(cfg.seed)
-    torch.set_num_threads(threads_for(1, cfg.threads))
     device = resolve_device(cfg.device)
+    if device.type == "cpu" and (free := free_cores()) < (os.cpu_count() or 1):
+        # compute-bound: beside other jobs each update takes several times as long (docs/performance.md)
+        print(f"[hinflow] train-planner: {(os.cpu_count() or 1) - free} of {os.cpu_count()} cores are busy (1-min "
+              f"load {os.getloadavg()[0]:.1f}); a CPU planner trains several times slower beside other jobs: train it "
+              f"alone (docs/performance.md#training-a-planner)", file=sys.stderr, flush=True)
+    torch.set_num_threads(threads_for(1, cfg.threads))
     files = [p for folder in cfg.data for p in episode_files(folder)][: cfg.max_episodes]
     if not files:
         raise HinflowError(f"no episode files in {', '.join(map(str, cfg.data))}")
@@ -222,11 +231,12 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
                                                     "state_dict": cpu_state_dict(model), "step": cfg.steps,
                                                     "tasks": sorted({ep.task for ep in train_eps + val_eps})})
     (cfg.out / STATE_FILE).unlink(missing_ok=True)  # the finished planner supersedes the training state
-    result = {"train_s": train_s, "s_per_update": train_s / max(cfg.steps - step0, 1), "steps": cfg.steps,
+    result = {"wall_s_to_checkpoint": time.perf_counter() - wall0, "train_s": train_s, "s_per_update": train_s / max(cfg.steps - step0, 1), "steps": cfg.steps,
               "data_wait_s": batches.seconds,  # of train_s, waiting for batches
               "resumed_at": step0 if cfg.resume else None, "sized": sizing,
               "device": device.type, "precision": precision, "threads": torch.get_num_threads(),
-              "train_episodes": len(train_files), "val_episodes": len(val_files), "checkpoint": str(ckpt)}
+              "train_episodes": len(train_files), "val_episodes": len(val_files), "checkpoint": str(ckpt),
+              "cpu": cpu_name(), **provenance()}
     if val_eps:
         result["eval"] = evaluate_planner(model, PlannerDataset(val_eps, frames=cfg.model.frames))
         for name, m in result["eval"].items():
@@ -240,5 +250,6 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
             if ev.get("discrimination") is not None:
                 log.scalars({"discrimination": ev["discrimination"]}, cfg.steps, f"eval/events/{task}/")
     log.close()
+    result["wall_s"] = time.perf_counter() - wall0  # loading, training and the evaluations
     (cfg.out / "planner_eval.json").write_text(json.dumps(result, indent=2) + "\n")
     return result

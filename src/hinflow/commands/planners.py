@@ -1,0 +1,58 @@
+"""planners and ship-planner: the shipped flow planners (models/planners/<task>/), listed and made."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from hinflow.options import MaybeStr, TaskName
+
+
+def _pct(x) -> str:
+    return "—" if x is None else f"{x:.0%}"
+
+
+def _px(x) -> str:
+    return "—" if x is None else f"{x:.2f}"
+
+
+@dataclass
+class Planners:
+    """List the shipped planners: task, updates, held-out error @16 beside zero motion and constant velocity,
+    grasp and release discrimination, training time and CPU, and the weights' sha256."""
+
+    def run(self) -> None:
+        from hinflow.planner.shipped import list_shipped, models_root
+
+        rows = list_shipped()
+        if not rows:
+            print(f"no shipped planners in {models_root() / 'planners'}")
+            return
+        print(f"{'name':<16} {'task (env)':<42} {'updates':>8} {'err@16 px (zero / const)':>26} {'grasp':>6} "
+              f"{'release':>8}  {'trained':<8} sha256")
+        for r in rows:
+            err = r["px_err_at_16"]
+            ref = f"{_px(err['planner'])} ({_px(err['zero_motion'])} / {_px(err['constant_velocity'])})"
+            disc = r["event_discrimination"]
+            print(f"{r['name']:<16} {(r['task'] + ' (' + str(r['env_id']) + ')'):<42} {r['steps']:>8,} {ref:>26} "
+                  f"{_pct(disc['grasp']):>6} {_pct(disc['release']):>8}  {r['wall_s'] / 60:>5.1f} min "
+                  f"{r['sha256'][:12]}  [{r['cpu']}]")
+
+
+@dataclass
+class ShipPlanner:
+    """Make a finished train-planner folder the shipped planner of its task: models/planners/<task>/ with
+    config.json, model.safetensors, card.json and README.md. An existing one is replaced only by a better one."""
+
+    train_dir: Path  # a finished `hinflow train-planner --event-episodes N` output folder
+    task: TaskName = "maniskill/place-sphere"
+    # the commands that made the videos and the planner, for the card (default: the ones the folders record)
+    commands: tuple[str, ...] = ()
+    git: MaybeStr = None  # the git SHA it was trained at (default: the one planner_eval.json records)
+    replace: bool = False  # replace the shipped planner, if this one measures better on the cards
+
+    def run(self) -> None:
+        from hinflow.planner.shipped import read_card, ship_planner
+
+        dest = ship_planner(self.train_dir, self.task, list(self.commands) or None, self.git, self.replace)
+        card = read_card(dest)
+        print(f"{dest}: shipped planner of {card['task']} ({card['steps']:,} updates, sha256 {card['sha256'][:12]})")
