@@ -226,7 +226,8 @@ def make_workspace(ws: Path) -> None:
         if cfg is not None:
             write_config(ws / folder, replace(cfg, out=ws / folder))
         torch.save({"kind": state, "step": _Crafted(ws / "PWNED")}, ws / folder / "checkpoint.pt")
-    torch.save({k: v for k, v in ck.items() if k != "config"}, ws / "no_config_policy.pt")
+    good = load_data(ws / "policy" / "policy.pt")  # ck's weights were made NaN above
+    torch.save({k: v for k, v in good.items() if k != "config"}, ws / "no_config_policy.pt")
     planner_ck = load_data(ws / "planner" / "planner.pt")
     torch.save({k: v for k, v in planner_ck.items() if k != "state_dict"}, ws / "no_weights_planner.pt")
     save_planner_folder(TrackTransformer(PlannerConfig.small()), ["maniskill/poke-cube"], ws / "poke_planner", steps=1)

@@ -104,7 +104,7 @@ def _help_pages(capsys):
 
 
 # Commands that draw no progress bar (they print a few lines, or JSON).
-NO_BARS = {"dataset-info", "report", "diagnose", "export-agent"}
+NO_BARS = {"dataset-info", "report", "diagnose", "export-agent", "planners", "ship-planner"}
 
 
 def test_help_names_types_tasks_units_and_a_progress_switch(capsys):

@@ -93,6 +93,7 @@ def test_encoder_layer_is_the_torch_layer_outside_cpu_autocast():
 def test_checkpoints_do_not_depend_on_what_trained_them(tmp_path):
     """A policy trained in bf16 saves fp32 CPU weights; loaded in a fresh model it acts the same in fp32 as the
     trained model does."""
+    from hinflow.policy.configuration import PolicyConfig
     from hinflow.policy.modeling import FlowPolicy
     from hinflow.runlog import load_checkpoint, save_checkpoint
 
@@ -101,7 +102,7 @@ def test_checkpoints_do_not_depend_on_what_trained_them(tmp_path):
     save_checkpoint(tmp_path / "p.pt", {"kind": "policy", "config": model.cfg, "state_dict": compute.cpu_state_dict(model)})
     ck = load_checkpoint(tmp_path / "p.pt", "policy")
     assert all(v.device.type == "cpu" and v.dtype == torch.float32 for v in ck["state_dict"].values())
-    back = FlowPolicy(ck["config"])
+    back = FlowPolicy(PolicyConfig(**ck["config"]))  # the config is stored as data
     back.load_state_dict(ck["state_dict"])
     obs = {k: batch[k][0] for k in ("images", "proprio", "flows")}
     model.eval(), back.eval()

@@ -186,5 +186,5 @@ def test_readme_quickstart_runs_at_tiny_size(tmp_path, tiny_run_root):
                            timeout=900, env=env)
         assert r.returncode == 0, f"{cmd}\n{r.stderr[-3000:]}"
         ran += 1
-    assert ran == 4
+    assert ran == 5
     assert (tmp_path / "runs" / "runs" / "place-sphere" / "atm-seg_seed0" / "summary.json").exists()

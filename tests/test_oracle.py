@@ -183,5 +183,5 @@ def test_a_sweep_grid_over_oracle_flows_and_noise(tmp_path):
     assert [(r.planner, r.flow_noise) for r in runs] == [("oracle", 0), ("oracle", 8)]
     assert [run_dir(r).name for r in runs] == ["hinflow_oracle_seed0__planner=oracle_flow_noise=0",
                                                "hinflow_oracle_seed0__planner=oracle_flow_noise=8"]
-    with pytest.raises(HinflowError, match="expected learned or oracle"):
+    with pytest.raises(HinflowError, match="orcale: expected shipped, train, learned, oracle, or a planner folder"):
         sweep_configs(SweepConfig(methods=("hinflow",), root=tmp_path, grid=("planner=orcale",)), threads=1)

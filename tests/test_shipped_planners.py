@@ -74,9 +74,8 @@ def test_a_given_planner_of_another_task_or_image_size_is_refused_in_one_line(tm
         choose_planner(cfg, budget(cfg))
     cfg = RunConfig(preset="tiny", root=tmp_path / "root", planner=str(fits))
     assert choose_planner(cfg, budget(cfg)) == ("given", fits)
-    cfg = RunConfig(preset="tiny", root=tmp_path / "root", planner=str(tmp_path / "missing"))
     with pytest.raises(HinflowError, match="no such path"):
-        choose_planner(cfg, budget(cfg))
+        RunConfig(planner=str(tmp_path / "missing"))
     with pytest.raises(HinflowError, match="add --planner train"):
         RunConfig(planner_steps=100)
 

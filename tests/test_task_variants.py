@@ -158,8 +158,9 @@ env.reset(seed=0)
 u.agent.reset(q0)
 u.agent.controller.reset()
 stock = [bool(env.step(a)[4]["success"][0]) for a in ep.actions]
+from mani_skill.utils.registration import REGISTERED_ENVS
 print(json.dumps({"xy": xy, "ours_success": ep.success, "stock_success": stock,
-                  "max_steps": env.spec.max_episode_steps}))
+                  "max_steps": REGISTERED_ENVS[spec.env_id].max_episode_steps}))
 """
 @pytest.mark.parametrize("task", ["maniskill/place-sphere", "maniskill/pull-cube-tool", "maniskill/poke-cube"])
 def test_stock_gym_make_builds_the_paper_variant(task):

@@ -141,9 +141,14 @@ class RunLogger:
 
 
 def plain(x):
-    """`x` with paths as strings and numpy scalars as Python numbers: what load_data reads back as data."""
+    """`x` with paths as strings, numpy scalars as Python numbers and config dataclasses as dicts: what
+    load_data reads back as data."""
+    import dataclasses
+
     import numpy as np
 
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return plain(asdict(x))
     if isinstance(x, dict):
         return {k: plain(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
@@ -203,7 +208,7 @@ def load_data(path: str | Path):
 _TRAINING_STATE = ("step", "state_dict", "optimizer", "scheduler", "rng", "precision")
 REQUIRED_KEYS = {
     "planner": ("config", "state_dict"),
-    "policy": ("method", "config", "state_dict", "task", "task_id"),
+    "policy": ("config", "state_dict"),
     "online": ("policy", "optimizer", "state", "rng", "buffer_rng", "policy_config", "method", "task", "task_id",
                "env_image_size", "planner"),
     "planner-state": _TRAINING_STATE,
@@ -219,14 +224,13 @@ def load_checkpoint(path: str | Path, kind: str) -> dict:
     if not isinstance(ckpt, dict) or ckpt.get("kind") != kind:
         found = ckpt.get("kind") if isinstance(ckpt, dict) else type(ckpt).__name__
         raise HinflowError(f"{path}: expected a {kind} checkpoint, found {found!r}")
+    bad = first_non_finite(ckpt)
+    if bad:  # written before checkpoints were checked: it would act with NaN
+        raise HinflowError(f"{path}: '{bad}' holds non-finite values; this checkpoint cannot act or resume")
     missing = [k for k in REQUIRED_KEYS.get(kind, ()) if k not in ckpt]
     if missing:
         raise HinflowError(f"{path}: a {kind} checkpoint without {', '.join(map(repr, missing))}: damaged, or not "
                            f"written by hinflow")
-
-    bad = first_non_finite(ckpt)
-    if bad:  # written before checkpoints were checked: it would act with NaN
-        raise HinflowError(f"{path}: '{bad}' holds non-finite values; this checkpoint cannot act or resume")
     if "task" in ckpt:  # checkpoints from before env ids were recorded belong to the stock `-v1` tasks
 
         ckpt["task"] = recorded_task(ckpt["task"], ckpt.get("env_id"), str(path))

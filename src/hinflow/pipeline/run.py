@@ -29,7 +29,7 @@ from hinflow.options import MaybeFloat, MaybeInt, MaybePath, TaskName
 from hinflow.planner.checkpoint import planner_tasks
 from hinflow.planner.folder import WEIGHTS_FILE, fit_problems, is_planner_folder, read_planner_config, sha256
 from hinflow.planner.oracle import ORACLE
-from hinflow.planner.shipped import shipped_for
+from hinflow.planner.shipped import shipped_folder, shipped_for
 from hinflow.planner.track_transformer import PlannerConfig
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.resume import STATE_FILE, check_resume_config
@@ -113,6 +113,9 @@ class RunConfig:
         check_positive(self, "utd")
         check_within(self, "ema_decay", 0, 1, high_open=True)
         check_within(self, "demo_fraction", 0, 1)
+        if self.planner not in PLANNER_CHOICES and not Path(self.planner).exists():  # a sweep's --grid gives text
+            raise HinflowError(f"--planner {self.planner}: expected {', '.join(PLANNER_CHOICES)}, or a planner folder "
+                               f"or planner.pt (no such path)")
         if self.planner == "shipped" and self.planner_steps is not None:
             raise HinflowError("--planner-steps sizes a planner training: add --planner train (the shipped planner "
                                "is trained already)")
@@ -145,7 +148,7 @@ PRESETS = {
                   point_sets=16, checkpoint_every=1000, models="paper", planner_batch=64, planner_lr=1e-4, policy_batch=64,
                   seed_steps=4000, episode_steps=None),
     # make demo: the task's shipped planner (the CPU planner: no videos, no planner training), so its minutes go to
-    # pretraining and the online phase (docs/experiments/2026-12-23-make-demo-shipped-planner.md); a task without
+    # pretraining and the online phase (docs/experiments/2026-12-23-place-sphere-shipped-planner.md); a task without
     # one trains a planner for 300 updates on 20 videos instead
     "demo": dict(videos=20, demos=5, planner_steps=300, pretrain_steps=1500, online_steps=1000, utd=0.5,
                  ema_decay=0.999, demo_fraction=0.0, env_workers=1, eval_episodes=10, online_eval_every=1000, online_eval_episodes=5,
@@ -221,9 +224,6 @@ def choose_planner(cfg: RunConfig, b: dict) -> tuple[str, Path]:
     if cfg.planner == "oracle":
         return "oracle", Path(ORACLE)
     if cfg.planner not in PLANNER_CHOICES:
-        if not Path(cfg.planner).exists():
-            raise HinflowError(f"--planner {cfg.planner}: expected {', '.join(PLANNER_CHOICES)}, or a planner folder "
-                               f"or planner.pt (no such path)")
         return "given", given_planner(Path(cfg.planner), spec.name, model)
     if cfg.planner == "shipped" and get_method(cfg.method).use_flows:
         folder, why = shipped_for(spec.name, model)
@@ -231,6 +231,15 @@ def choose_planner(cfg: RunConfig, b: dict) -> tuple[str, Path]:
             return "shipped", folder
         print(f"[hinflow run] {why}: training one on the task's videos (--planner train)", flush=True)
     return "train", cfg.root / "planner" / spec.name.split("/")[-1] / "planner.pt"
+
+
+def planner_source(cfg: RunConfig, planner: Path) -> str:
+    """Which of choose_planner's sources prepare_task's planner path is (without choosing again)."""
+    if str(planner) == ORACLE:
+        return "oracle"
+    if cfg.planner not in PLANNER_CHOICES:
+        return "given"
+    return "shipped" if is_planner_folder(planner) and planner == shipped_folder(cfg.task) else "train"
 
 
 def planner_record(source: str, path: Path) -> dict:
@@ -370,7 +379,7 @@ def run(cfg: RunConfig) -> dict:
     cfg = replace(cfg, retrain=order[first:])
     data, planner = prepare_task(cfg, stage)
     out = run_dir(cfg)
-    used_planner = planner_record(choose_planner(cfg, b)[0], planner) if method.use_flows else None
+    used_planner = planner_record(planner_source(cfg, planner), planner) if method.use_flows else None
     if used_planner is not None:
         check_same_planner(out, used_planner, cfg.retrain)
     out.mkdir(parents=True, exist_ok=True)

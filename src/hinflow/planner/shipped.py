@@ -197,14 +197,17 @@ def ship_planner(train_dir, task: str, commands: list[str] | None = None, git: s
     from hinflow.planner.folder import save_planner_folder
     from hinflow.runlog import load_checkpoint
 
+    if not (Path(train_dir) / "planner.pt").exists():
+        raise HinflowError(f"{train_dir}: not a finished train-planner folder (no planner.pt)")
+    name = get_task(task).name
+    tasks = load_checkpoint(Path(train_dir) / "planner.pt", "planner").get("tasks") or [name]
+    if name not in tasks:
+        raise HinflowError(f"{train_dir} was trained on videos of {', '.join(tasks)}, not of {name}")
     card = make_card(train_dir, task, commands)
     if git:
         card["git"] = git
     if card["git"] in (None, "unknown"):
         raise HinflowError(f"{train_dir}: its records name no git SHA: give the one it was trained at")
-    tasks = load_checkpoint(Path(train_dir) / "planner.pt", "planner").get("tasks") or [card["task"]]
-    if card["task"] not in tasks:
-        raise HinflowError(f"{train_dir} was trained on videos of {', '.join(tasks)}, not of {card['task']}")
     dest = shipped_folder(task)
     if (dest / CARD_FILE).exists():
         old = read_card(dest)

@@ -40,6 +40,7 @@ def check_online_out(out: Path, cfg) -> bool:
         check_new_out(out, "online run")
     elif ckpt_path.exists():
         check_resume_config(out, cfg, RESUME_MAY_DIFFER, ("policy", "planner", "demos", "tracker_checkpoint"))
+        load_checkpoint(ckpt_path, "online")  # readable and plain data, before the run's folder is touched
     return cfg.resume and ckpt_path.exists()
 
 

@@ -144,11 +144,7 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
                                                                "kept_from": "config.json"}
     torch.manual_seed(cfg.seed)
     device = resolve_device(cfg.device)
-    if device.type == "cpu" and (free := free_cores()) < (os.cpu_count() or 1):
-        # compute-bound: beside other jobs each update takes several times as long (docs/performance.md)
-        print(f"[hinflow] train-planner: {(os.cpu_count() or 1) - free} of {os.cpu_count()} cores are busy (1-min "
-              f"load {os.getloadavg()[0]:.1f}); a CPU planner trains several times slower beside other jobs: train it "
-              f"alone (docs/performance.md#training-a-planner)", file=sys.stderr, flush=True)
+    busy = (os.cpu_count() or 1) - free_cores()  # read before this process loads the machine itself
     torch.set_num_threads(threads_for(1, cfg.threads))
     files = [p for folder in cfg.data for p in episode_files(folder)][: cfg.max_episodes]
     if not files:
@@ -194,6 +190,11 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
         precision = restore_training_state(resumed, model, opt, sched, gen, cfg.precision)
     write_config(cfg.out, cfg)
     log = RunLogger(cfg.out, resume_step=step0 if cfg.resume else None, config=cfg)  # the folder was checked first
+    if device.type == "cpu" and busy and cfg.progress:
+        # compute-bound: beside other jobs each update takes several times as long (docs/performance.md)
+        print(f"[hinflow] train-planner: {busy} of {os.cpu_count()} cores were busy at the start; a CPU planner "
+              f"trains several times slower beside other jobs: train it alone (docs/performance.md#training-a-planner)",
+              file=sys.stderr, flush=True)
     model.train()
     t0 = time.perf_counter()
     bar = tqdm(itertools.chain([first], batches), total=cfg.steps, initial=step0,
@@ -236,7 +237,7 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
               "resumed_at": step0 if cfg.resume else None, "sized": sizing,
               "device": device.type, "precision": precision, "threads": torch.get_num_threads(),
               "train_episodes": len(train_files), "val_episodes": len(val_files), "checkpoint": str(ckpt),
-              "cpu": cpu_name(), **provenance()}
+              "cpu": cpu_name(), "cores_busy_at_start": busy, **provenance()}
     if val_eps:
         result["eval"] = evaluate_planner(model, PlannerDataset(val_eps, frames=cfg.model.frames))
         for name, m in result["eval"].items():
