@@ -49,6 +49,45 @@ def provenance() -> dict:
     return {"command": shlex.join(argv), "git": git}
 
 
+def write_folder(folder: str | Path, fill) -> Path:
+    """Make `folder` (absent or empty) all at once: `fill(tmp)` writes the files into a temporary sibling, which
+    is then renamed into place, so a crash leaves no half-written folder under the final name."""
+    import shutil
+    import tempfile
+
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
+    os.chmod(tmp, 0o755)  # a folder to share, not mkdtemp's private 0700
+    try:
+        fill(tmp)
+        if folder.exists():
+            folder.rmdir()
+        os.replace(tmp, folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return folder
+
+
+def save_model_folder(folder: str | Path, config: dict, tensors: dict, what: str) -> Path:
+    """config.json + model.safetensors (the Hugging Face layout: data, no pickle) in a new folder, all at once;
+    refused before anything is written if a weight is not finite. The safetensors metadata names the format."""
+    from safetensors.torch import save_file
+
+    tensors = {k: v.detach().cpu().contiguous().clone() for k, v in tensors.items()}
+    bad = first_non_finite(tensors)
+    if bad:
+        raise HinflowError(f"not saving the {what}: '{bad}' holds non-finite values")
+
+    def fill(tmp: Path) -> None:
+        (tmp / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+        save_file(tensors, str(tmp / "model.safetensors"),
+                  metadata={"format": str(config["format"]), "version": str(config["version"])})
+
+    return write_folder(folder, fill)
+
+
 def jsonable(x):
     if isinstance(x, dict):
         return {str(k): jsonable(v) for k, v in x.items()}

@@ -13,9 +13,6 @@ flips, sticky gripper) is a wrapper used by the online phase only (hinflow.agent
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 from collections import deque
 from dataclasses import asdict
 from pathlib import Path
@@ -24,20 +21,19 @@ import cv2
 import numpy as np
 import torch
 from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
 
 from hinflow.compute import autocast
 from hinflow.envs import make_env
 from hinflow.envs.base import VIEWS
 from hinflow.errors import HinflowError
-from hinflow.guards import first_non_finite
 from hinflow.methods import get_method
 from hinflow.planner.checkpoint import load_planner
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
 from hinflow.policy.checkpoint import load_policy
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.policy.modeling import FlowPolicy
-from hinflow.runlog import check_new_out
+from hinflow.runlog import check_new_out, save_model_folder
 from hinflow.tasks import get_task
 from hinflow.tracking.label import default_samplers
 from hinflow.tracking.samplers import GridSampler
@@ -222,22 +218,7 @@ class HinFlowAgent:
         tensors = {f"policy.{k}": v for k, v in self.policy.state_dict().items()}
         if self.planner is not None:
             tensors.update({f"planner.{k}": v for k, v in self.planner.state_dict().items()})
-        tensors = {k: v.detach().cpu().contiguous().clone() for k, v in tensors.items()}
-        bad = first_non_finite(tensors)
-        if bad:
-            raise HinflowError(f"not saving the agent: '{bad}' holds non-finite values")
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
-        try:
-            (tmp / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
-            save_file(tensors, str(tmp / WEIGHTS_FILE), metadata={"format": FORMAT, "version": str(FORMAT_VERSION)})
-            if folder.exists():  # check_new_out let an empty folder through
-                folder.rmdir()
-            os.replace(tmp, folder)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-        return folder
+        return save_model_folder(folder, config, tensors, "agent")  # replaces an empty folder check_new_out let by
 
     @classmethod
     def from_pretrained(cls, folder: str | Path, device: str | torch.device = "cpu",

@@ -6,19 +6,16 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import shutil
-import tempfile
 from dataclasses import asdict, fields
 from pathlib import Path
 
-import torch
 from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
 
 from hinflow.errors import HinflowError
 from hinflow.guards import first_non_finite
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
+from hinflow.runlog import save_model_folder
 from hinflow.tasks import TASKS
 
 FORMAT, FORMAT_VERSION = "hinflow-planner", 1
@@ -47,23 +44,7 @@ def save_planner_folder(model: TrackTransformer, tasks, folder, steps: int | Non
     tasks = sorted(tasks)
     config = {"format": FORMAT, "version": FORMAT_VERSION, "model": asdict(model.cfg), "tasks": tasks,
               "env_ids": {t: TASKS[t].env_id for t in tasks if t in TASKS}, "steps": steps}
-    tensors = {k: v.detach().cpu().contiguous().clone() for k, v in model.state_dict().items()}
-    bad = first_non_finite(tensors)
-    if bad:
-        raise HinflowError(f"not saving the planner: '{bad}' holds non-finite values")
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
-    os.chmod(tmp, 0o755)  # a folder to share, not mkdtemp's private 0700
-    try:
-        (tmp / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
-        save_file(tensors, str(tmp / WEIGHTS_FILE), metadata={"format": FORMAT, "version": str(FORMAT_VERSION)})
-        if folder.exists():
-            folder.rmdir()
-        os.replace(tmp, folder)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return folder
+    return save_model_folder(folder, config, model.state_dict(), "planner")
 
 
 def read_planner_config(folder) -> dict:
