@@ -271,7 +271,6 @@ def load_checkpoint(path: str | Path, kind: str) -> dict:
         raise HinflowError(f"{path}: a {kind} checkpoint without {', '.join(map(repr, missing))}: damaged, or not "
                            f"written by hinflow")
     if "task" in ckpt:  # checkpoints from before env ids were recorded belong to the stock `-v1` tasks
-
         ckpt["task"] = recorded_task(ckpt["task"], ckpt.get("env_id"), str(path))
         if ckpt["task"] in TASKS:
             ckpt["env_id"] = TASKS[ckpt["task"]].env_id

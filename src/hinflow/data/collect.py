@@ -16,8 +16,8 @@ from hinflow.data.hdf5 import TMP_SUFFIX, EpisodeData, ViewData, episode_files, 
 from hinflow.envs import make_env
 from hinflow.envs.rollout import run_episode
 from hinflow.errors import HinflowError
-from hinflow.runlog import provenance
 from hinflow.experts import make_expert
+from hinflow.runlog import provenance
 from hinflow.tasks import check_same_task, get_task, recorded_task, task_embedding, task_index
 from hinflow.tracking import GroundTruthTracker
 from hinflow.tracking.label import FLOW_HORIZON, default_samplers, label_episode
