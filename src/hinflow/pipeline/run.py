@@ -26,14 +26,14 @@ from hinflow.eval.rollouts import evaluate
 from hinflow.experts import check_state_expert
 from hinflow.methods import MethodName, get_method
 from hinflow.options import MaybeFloat, MaybeInt, MaybePath, TaskName
-from hinflow.planner.checkpoint import planner_tasks
+from hinflow.planner.checkpoint import planner_config
 from hinflow.planner.folder import WEIGHTS_FILE, fit_problems, is_planner_folder, read_planner_config, sha256
 from hinflow.planner.oracle import ORACLE
 from hinflow.planner.shipped import shipped_folder, shipped_for
 from hinflow.planner.track_transformer import PlannerConfig
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.resume import STATE_FILE, check_resume_config
-from hinflow.runlog import config_differences, load_checkpoint, read_config
+from hinflow.runlog import config_differences, read_config
 from hinflow.tasks import get_task
 from hinflow.tracking.factory import TrackerName
 from hinflow.train.online import OnlineConfig, online
@@ -195,7 +195,7 @@ def check_oracle(cfg: RunConfig) -> None:
 def check_planner_task(planner: Path, task: str) -> None:
     """A planner found in a run root must have been trained on the task's own videos (planners from before
     tasks were recorded are taken as they are: their root's data folders were checked first)."""
-    tasks = planner_tasks(planner)
+    tasks = planner_config(planner)["tasks"]
     if tasks is not None and task not in tasks:
         raise HinflowError(f"{planner} was trained on videos of {', '.join(tasks)}, not of {task}: "
                            f"remove it or choose another --root")
@@ -204,12 +204,8 @@ def check_planner_task(planner: Path, task: str) -> None:
 def given_planner(path: Path, task: str, model: PlannerConfig) -> Path:
     """`--planner PATH`: a planner folder or planner.pt, refused in one line where it plans for another task or
     variant, or sees images of another size than this run's planner settings."""
-    if is_planner_folder(path):
-        cfg = read_planner_config(path)
-    else:
-        ckpt = load_checkpoint(path, "planner")
-        cfg = {"model": ckpt["config"], "tasks": ckpt.get("tasks") or [task],
-               "env_ids": {t: ckpt["env_id"] for t in ckpt.get("tasks", []) if "env_id" in ckpt}}
+    cfg = planner_config(path)
+    cfg["tasks"] = cfg["tasks"] or [task]  # a planner.pt from before tasks were recorded is taken at its word
     problems = fit_problems(cfg, task, model, fields_checked=("image_size",))
     if problems:
         raise HinflowError(f"--planner {path} {'; '.join(problems)}")
@@ -320,7 +316,6 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     b = budget(cfg)
     short = spec.name.split("/")[-1]
     data = cfg.root / "data" / short
-    planner_dir = cfg.root / "planner" / short
     method = get_method(cfg.method)
     source, chosen = choose_planner(cfg, b)
     if source == "oracle":
@@ -341,7 +336,7 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
                 progress=cfg.progress))
     if source != "train":
         return data, chosen
-    planner = planner_dir / "planner.pt"
+    planner, planner_dir = chosen, chosen.parent  # <root>/planner/<task>/planner.pt
     pcfg = TrainPlannerConfig(data=(data / "videos",), out=planner_dir, steps=b["planner_steps"], threads=cfg.threads,
                               batch_size=b["planner_batch"], lr=b["planner_lr"], model=model_configs(cfg, b)[0],
                               device=cfg.device, precision=cfg.precision, progress=cfg.progress,

@@ -4,7 +4,7 @@ will plan in)."""
 from __future__ import annotations
 
 from hinflow.errors import HinflowError
-from hinflow.planner.folder import is_planner_folder, load_planner_folder
+from hinflow.planner.folder import is_planner_folder, load_planner_folder, read_planner_config
 from hinflow.planner.oracle import OraclePlanner, is_oracle
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
 from hinflow.runlog import load_checkpoint
@@ -25,10 +25,13 @@ def load_planner(path, env=None):
     return model.eval()
 
 
-def planner_tasks(path) -> list[str] | None:
-    """The tasks whose videos a planner (folder or planner.pt) was trained on; None where it predates the record."""
+def planner_config(path) -> dict:
+    """A planner's record without building it, for a folder or a planner.pt alike: {"model": its config,
+    "tasks": the tasks whose videos it was trained on (None where a planner.pt predates the record),
+    "env_ids": their env ids where recorded}."""
     if is_planner_folder(path):
-        from hinflow.planner.folder import read_planner_config
-
-        return read_planner_config(path)["tasks"]
-    return load_checkpoint(path, "planner").get("tasks")
+        return read_planner_config(path)
+    ckpt = load_checkpoint(path, "planner")
+    tasks = ckpt.get("tasks")
+    return {"model": ckpt["config"], "tasks": tasks,
+            "env_ids": {t: ckpt["env_id"] for t in tasks or [] if "env_id" in ckpt}}
