@@ -7,7 +7,7 @@ export HINFLOW_CACHE ?= $(CURDIR)/.cache/hinflow
 # TMPDIR, which may be a small tmpfs: keep it on the project's disk, and keep no second copy of them in pip's cache.
 PIP    := mkdir -p .cache/tmp && TMPDIR=$(CURDIR)/.cache/tmp $(PY) -m pip
 
-.PHONY: setup libero demo test test-fast bench clean
+.PHONY: setup libero interop demo test test-fast bench clean
 
 setup: $(STAMP)
 
@@ -29,6 +29,17 @@ $(LIBERO_STAMP): $(STAMP) requirements-libero.lock requirements-libero-nodeps.lo
 	$(PY) -m hinflow.envs.libero_setup
 	touch $@
 
+# The real readers the export tests load our files with (LeRobot's LeRobotDataset and what it imports), kept out of
+# hinflow's environment in their own folder, put on PYTHONPATH by the tests only (requirements-interop.txt says why).
+INTEROP_DIR   := $(VENV)/interop
+INTEROP_STAMP := $(INTEROP_DIR)/.installed
+interop: $(INTEROP_STAMP)
+
+$(INTEROP_STAMP): $(STAMP) requirements-interop.txt
+	rm -rf $(INTEROP_DIR)
+	$(PIP) install -q --no-cache-dir --no-deps --target $(INTEROP_DIR) -r requirements-interop.txt
+	touch $@
+
 DEMO_SUMMARY := runs/demo/runs/place-sphere/hinflow_seed0/summary.json
 demo: setup
 	$(VENV)/bin/hinflow run --preset demo --task maniskill/place-sphere --method hinflow --root runs/demo
@@ -39,7 +50,7 @@ demo: setup
 # The tests run in TEST_WORKERS processes (pytest-xdist; one per core here), an idle one taking queued tests
 # from a busy one (worksteal: the end-to-end tests take minutes, most others seconds).
 TEST_WORKERS ?= 2
-test: setup libero
+test: setup libero interop
 	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal tests
 
 # The unit tier: no simulator, under 2 minutes.

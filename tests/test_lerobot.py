@@ -1,69 +1,52 @@
-"""Episode folders to and from LeRobot's dataset layout v3.0 (hinflow.data.lerobot), checked with a reader that
-follows LeRobot's documented layout and reader code (lerobot/datasets/utils.py, io_utils.py, dataset_metadata.py)."""
+"""Episode folders to and from LeRobot's dataset layout v3.0 (hinflow.data.lerobot), checked with LeRobot's own
+reader and writer (lerobot 0.4.4 from the package index, installed beside the tests by `make interop`)."""
 import json
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
-import imageio.v3 as iio
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 import pytest
 
 from hinflow.data.hdf5 import episode_files, read_episode
 from hinflow.data.lerobot import export_lerobot, import_lerobot
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts" / "interop"))
+from real import run_real  # noqa: E402
+
 pytestmark = pytest.mark.sim
 
 # |frame difference| in 0..255 levels after one H.264 pass at crf 0 in 4:4:4 (measured at 64 px: mean 0.36, max 2)
 CODEC_MEAN_ABS, CODEC_MAX_ABS = 1.0, 3
+# after LeRobot's own writer (AV1, crf 30, 4:2:0: a lossy recording, as a LeRobot user's dataset arrives)
+RECORDED_MEAN_ABS = 8.0
+HINFLOW = [sys.executable, "-m", "hinflow.cli"]
+TINY_POLICY = ["--image-size", "32", "--dim", "32", "--spatial-depth", "1", "--temporal-depth", "1", "--heads", "2",
+               "--head-hidden", "64", "--conv-channels", "8"]
 
 
-def lerobot_like_read(root):
-    """What LeRobot's metadata and dataset classes read: info.json's templates and features, the tasks (index
-    "task"), the episode rows, the frame table, and each episode's frames cut from its camera file by timestamp."""
-    info = json.loads((root / "meta" / "info.json").read_text())
-    assert info["codebase_version"] == "v3.0" and info["fps"] > 0
-    tasks = pq.read_table(root / "meta" / "tasks.parquet")
-    assert json.loads(tasks.schema.metadata[b"pandas"])["index_columns"] == ["task"]  # pandas reads tasks as its index
-    rows = pq.read_table(root / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
-    frames = pq.read_table(root / info["data_path"].format(chunk_index=0, file_index=0))
-    for key in ("timestamp", "frame_index", "episode_index", "index", "task_index"):
-        assert key in frames.column_names and key in info["features"]
-    assert len(frames) == info["total_frames"] == rows[-1]["dataset_to_index"]
-    videos = {}
-    for key, ft in info["features"].items():
-        if ft["dtype"] != "video":
-            assert key in frames.column_names, key
-            continue
-        path = root / info["video_path"].format(video_key=key, chunk_index=0, file_index=0)
-        video = iio.imread(path)
-        assert len(video) == info["total_frames"] and list(video.shape[1:]) == ft["shape"]
-        videos[key] = [video[int(round(r[f"videos/{key}/from_timestamp"] * info["fps"])):
-                             int(round(r[f"videos/{key}/to_timestamp"] * info["fps"]))] for r in rows]
-    for e, r in enumerate(rows):
-        assert r["episode_index"] == e and r["dataset_to_index"] - r["dataset_from_index"] == r["length"]
-        ep = frames.slice(r["dataset_from_index"], r["length"])
-        assert ep.column("episode_index").to_pylist() == [e] * r["length"]
-        assert ep.column("frame_index").to_pylist() == list(range(r["length"]))
-    return info, rows, frames, videos
+def assert_lerobot_loads(dataset, episodes):
+    """LeRobot's LeRobotDataset opens `dataset` and holds exactly what `episodes` hold, frames within the codec."""
+    r = run_real("lerobot_load.py", "--dataset", dataset, "--episodes", episodes)
+    assert (r["frames"], r["episodes"]) == (r["expected_frames"], r["expected_episodes"]), r
+    assert r["mismatched_rows"] and not any(r["mismatched_rows"].values()), r["mismatched_rows"]
+    assert r["item_mismatches"] == 0
+    assert r["video_abs_err_mean"] < CODEC_MEAN_ABS and r["video_abs_err_max"] <= CODEC_MAX_ABS, r
+    return r
 
 
-def test_place_sphere_demos_round_trip_through_lerobot(tiny_pipeline, tmp_path):
+def test_place_sphere_demos_load_in_lerobots_reader_and_round_trip(tiny_pipeline, tmp_path):
     demos = tiny_pipeline["demos"]
-    r = export_lerobot(demos, tmp_path / "lr", progress=False)
-    info, rows, frames, videos = lerobot_like_read(tmp_path / "lr")
-    ours = [read_episode(p) for p in episode_files(demos)]
-    assert r["episodes"] == len(rows) == 2 and set(videos) == {"observation.images.third", "observation.images.wrist"}
-    state = frames.column("observation.state").combine_chunks().flatten().to_numpy().reshape(len(frames), -1)
-    np.testing.assert_array_equal(state[: ours[0].num_steps], ours[0].proprio)
-    for e, ep in enumerate(ours):
-        err = np.abs(videos["observation.images.third"][e].astype(int) - ep.views["third"].video.astype(int))
-        assert err.mean() < CODEC_MEAN_ABS and err.max() <= CODEC_MAX_ABS, (err.mean(), err.max())
+    export_lerobot(demos, tmp_path / "lr", progress=False)
+    r = assert_lerobot_loads(tmp_path / "lr", demos)
+    assert {f"hinflow.{v}.{k}" for v in ("third", "wrist") for k in ("points", "tracks", "vis", "past", "past_vis")} \
+        | {"hinflow.third.seg", "action", "observation.state"} <= set(r["features_compared"])
 
     back = import_lerobot(tmp_path / "lr", tmp_path / "back", progress=False)
     assert back["flows"] == "kept" and back["kind"] == "demos"
+    ours = [read_episode(p) for p in episode_files(demos)]
     for a, b in zip(ours, [read_episode(p) for p in episode_files(tmp_path / "back")]):
         assert (a.task, a.kind, a.seed, a.env_id, a.task_id, a.point_groups, a.body_names, a.point_groups) == \
                (b.task, b.kind, b.seed, b.env_id, b.task_id, b.point_groups, b.body_names, b.point_groups)
@@ -79,35 +62,42 @@ def test_place_sphere_demos_round_trip_through_lerobot(tiny_pipeline, tmp_path):
             assert diff.mean() < CODEC_MEAN_ABS and diff.max() <= CODEC_MAX_ABS, (view, diff.mean(), diff.max())
 
 
-def test_a_lerobot_dataset_from_elsewhere_is_labelled_by_a_tracker_and_trains_a_planner(tiny_pipeline, tmp_path):
-    export_lerobot(tiny_pipeline["demos"], tmp_path / "lr", progress=False)
-    # strip what only hinflow writes: what is left is any two-camera LeRobot dataset
-    (tmp_path / "lr" / "meta" / "hinflow.json").unlink()
-    data = tmp_path / "lr" / "data" / "chunk-000" / "file-000.parquet"
-    table = pq.read_table(data)
-    pq.write_table(table.select([c for c in table.column_names if not c.startswith("hinflow.")]), data)
-    info = json.loads((tmp_path / "lr" / "meta" / "info.json").read_text())
-    info["features"] = {k: v for k, v in info["features"].items() if not k.startswith("hinflow.")}
-    (tmp_path / "lr" / "meta" / "info.json").write_text(json.dumps(info))
+def _ok(*args, timeout=600):
+    r = subprocess.run([*HINFLOW, *map(str, args)], capture_output=True, text=True, timeout=timeout)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return r
 
-    hinflow = [sys.executable, "-m", "hinflow.cli"]
-    r = subprocess.run([*hinflow, "import", str(tmp_path / "lr"), "--format", "lerobot", "--out", str(tmp_path / "x")],
+
+def test_a_dataset_recorded_by_lerobots_writer_imports_and_every_command_works_on_it(tiny_pipeline, tmp_path):
+    demos = tiny_pipeline["demos"]
+    rec = run_real("lerobot_write.py", "--episodes", demos, "--out", tmp_path / "rec")
+    assert rec["video"]["observation.images.front"]["video.codec"] == "av1"
+    r = subprocess.run([*HINFLOW, "import", str(tmp_path / "rec"), "--format", "lerobot", "--out", str(tmp_path / "x")],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "pass --task" in r.stderr and r.stderr.count("\n") == 1, r.stderr
-    r = subprocess.run([*hinflow, "import", str(tmp_path / "lr"), "--format", "lerobot", "--out", str(tmp_path / "videos"),
-                        "--task", "real/lerobot-sphere", "--kind", "videos", "--image-size", "64", "--no-progress"],
-                       capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-2000:]
-    eps = [read_episode(p) for p in episode_files(tmp_path / "videos")]
-    assert len(eps) == 2 and all(e.kind == "videos" and e.actions is None for e in eps)
-    v = eps[0].views["wrist"]
-    assert v.tracks.shape[1:] == (17, 32, 2) and v.vis.any()  # the wrist grid, followed by LK
-    r = subprocess.run([*hinflow, "train-planner", "--data", str(tmp_path / "videos"), "--out", str(tmp_path / "planner"),
-                        "--steps", "2", "--batch-size", "4", "--image-size", "32", "--patch-size", "16", "--dim", "32",
-                        "--depth", "1", "--heads", "2", "--threads", "1", "--no-progress"],
-                       capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-2000:]
-    assert (tmp_path / "planner" / "planner.pt").exists()
+    data = tmp_path / "imported"
+    _ok("import", tmp_path / "rec", "--format", "lerobot", "--out", data, "--task", "real/lerobot-sphere",
+        "--image-size", "64", "--no-progress")
+    ours, eps = [read_episode(p) for p in episode_files(demos)], [read_episode(p) for p in episode_files(data)]
+    assert len(eps) == len(ours) and all(e.kind == "demos" for e in eps)
+    for a, b in zip(ours, eps):
+        np.testing.assert_array_equal(a.actions, b.actions)
+        np.testing.assert_array_equal(a.proprio, b.proprio)
+        assert np.abs(a.views["third"].video.astype(int) - b.views["third"].video.astype(int)).mean() < RECORDED_MEAN_ABS
+        v = b.views["wrist"]
+        assert v.tracks.shape[1:] == (17, 32, 2) and v.vis.any()  # the wrist grid, followed by LK
+
+    info = _ok("dataset-info", data, "--out", tmp_path / "info.png").stdout
+    assert "2 episodes" in info and (tmp_path / "info.png").exists()
+    _ok("train-planner", "--data", data, "--out", tmp_path / "planner", "--steps", "2", "--batch-size", "4",
+        "--image-size", "32", "--patch-size", "16", "--dim", "32", "--depth", "1", "--heads", "2", "--threads", "1",
+        "--no-progress")
+    _ok("pretrain", "--demos", data, "--out", tmp_path / "policy", "--steps", "2", "--batch-size", "4",
+        "--threads", "1", "--precision", "fp32", "--no-progress", *TINY_POLICY)
+    assert (tmp_path / "planner" / "planner.pt").exists() and (tmp_path / "policy" / "policy.pt").exists()
+    _ok("export", data, "--format", "atm", "--out", tmp_path / "atm", "--no-progress")
+    _ok("export", data, "--format", "lerobot", "--out", tmp_path / "lr", "--no-progress")
+    assert_lerobot_loads(tmp_path / "lr", data)
 
 
 def test_other_versions_and_missing_cameras_are_one_line(tmp_path, tiny_pipeline):

@@ -14,9 +14,11 @@ PALETTE = np.array(
 )
 
 
-def group_colours(counts: Sequence[int]) -> np.ndarray:
-    """(N, 3) colour per point, one colour per consecutive group of points."""
-    return np.concatenate([np.repeat(PALETTE[i % len(PALETTE)][None], n, 0) for i, n in enumerate(counts)])
+def group_colours(counts: Sequence[int], n_points: int) -> np.ndarray:
+    """(n_points, 3): one colour per consecutive group of points; points no group names (an imported video's
+    tracker-chosen points carry no groups) share the next colour."""
+    counts = [*counts, max(n_points - sum(counts), 0)]
+    return np.concatenate([np.repeat(PALETTE[i % len(PALETTE)][None], n, 0) for i, n in enumerate(counts)])[:n_points]
 
 
 def draw_flows(image: np.ndarray, tracks: np.ndarray, visible: np.ndarray, colours: np.ndarray, scale: int = 4) -> np.ndarray:
@@ -72,7 +74,7 @@ def side_by_side_overlays(views: dict, every: int) -> list[np.ndarray]:
     """
     per_view = []
     for name, (rgb, tracks, visible, counts) in views.items():
-        frames = chunked_overlay_frames(rgb, tracks, visible, group_colours(counts), every)
+        frames = chunked_overlay_frames(rgb, tracks, visible, group_colours(counts, tracks.shape[2]), every)
         per_view.append([label(f, f"{name}  t={t}") for t, f in enumerate(frames)])
     return [np.concatenate(fs, axis=1) for fs in zip(*per_view)]
 

@@ -1,8 +1,8 @@
-"""Datasets in LeRobot's layout (LeRobotDataset v3.0), out and in, written and read here.
+"""Datasets in LeRobot's layout (LeRobotDataset v3.0), out and in.
 
-LeRobot's own package cannot install beside this one (lerobot 0.4.4 needs torch < 2.11; ours is pinned to 2.13),
-so the layout is written from its documentation and its reader's code (lerobot/datasets/utils.py, io_utils.py,
-dataset_metadata.py):
+LeRobot's package does not install beside this one (lerobot 0.4.4 asks for torch < 2.11; ours is pinned to 2.13),
+so hinflow writes and reads the layout itself, with pyarrow; the tests load every export with LeRobot's own
+`LeRobotDataset` and import datasets made by its own writer (`make interop`, scripts/interop/):
 
     meta/info.json                               codebase_version "v3.0", fps, features, totals, path templates
     meta/tasks.parquet                           task strings (the pandas index "task") -> task_index
@@ -58,11 +58,15 @@ def _feature(dtype: str, shape) -> dict:
 
 
 def _column(arr: np.ndarray) -> pa.Array:
-    """(T, ...) -> one fixed-size list per row (flattened), the way LeRobot stores multi-dimensional features."""
+    """(T, ...) -> one list per row, nested as LeRobot's reader casts each feature: a 1-D feature is a `Sequence`
+    of fixed length (a fixed-size list), an N-D one a `datasets.ArrayND`, whose storage is N nested lists."""
     arr = np.ascontiguousarray(arr)
-    flat = arr.reshape(len(arr), -1)
-    values = pa.array(flat.reshape(-1))
-    return pa.FixedSizeListArray.from_arrays(values, flat.shape[1])
+    if arr.ndim == 2:
+        return pa.FixedSizeListArray.from_arrays(pa.array(arr.reshape(-1)), arr.shape[1])
+    col = pa.array(arr.reshape(-1))
+    for n in reversed(arr.shape[1:]):
+        col = pa.ListArray.from_arrays(pa.array(np.arange(0, len(col) + 1, n, dtype=np.int32)), col)
+    return col
 
 
 def _stats(arr: np.ndarray) -> dict:
@@ -206,9 +210,11 @@ def _frames(root: Path, info: dict, row: dict, key: str, cache: dict) -> np.ndar
 
 def _array(table: pa.Table, key: str, lo: int, hi: int, shape) -> np.ndarray:
     col = table.column(key).slice(lo, hi - lo).combine_chunks()
-    if isinstance(col.type, pa.FixedSizeListType):
-        return col.flatten().to_numpy(zero_copy_only=False).reshape(hi - lo, *shape)
-    return col.to_numpy(zero_copy_only=False)
+    if not pa.types.is_list(col.type) and not pa.types.is_fixed_size_list(col.type):
+        return col.to_numpy(zero_copy_only=False)
+    while pa.types.is_list(col.type) or pa.types.is_fixed_size_list(col.type):
+        col = col.flatten()  # the values of every row, one level less nested
+    return col.to_numpy(zero_copy_only=False).reshape(hi - lo, *shape)
 
 
 def import_lerobot(src: Path, out: Path, task: str | None = None, cameras: tuple[str, str] | None = None,
