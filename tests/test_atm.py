@@ -11,7 +11,7 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from hinflow.data.atm import TASK_EMB_SIZE, export_atm, import_atm
+from hinflow.data.atm import SEED_EVERY, TASK_EMB_SIZE, export_atm, import_atm
 from hinflow.data.hdf5 import episode_files, read_episode
 
 
@@ -44,12 +44,57 @@ def atm_like_read(folder: Path, extra_state_keys=()) -> list[dict]:
     return out
 
 
+def atm_walk(folder: Path, num_track_ts=16, num_track_ids=32, bc_frame_stack=10, extra_state_keys=()) -> dict:
+    """Every index of ATM's two datasets over `folder`, by their reading rules: ATMPretrainDataset
+    (atm/dataloader/track_dataloader.py: two indices per step, one per view; tracks and vis padded with the last
+    step by frame_stack + num_track_ts, the window at each step, then sample_tracks_visible_first, which draws
+    among the points visible at the window's first step: torch.randint(0, n) raises for n = 0) and BCDataset
+    (bc_dataloader.py: one index per step, windows for frame_stack steps, extra_states[k][t:t + frame_stack]).
+    Returns how many indices each walked and the messages of any that raised."""
+    import torch
+
+    def natural(p):
+        return [int(s) if s.isdigit() else s for s in re.split(r"(\d+)", os.path.basename(p))]
+
+    walked = {"pretrain": 0, "bc": 0, "raised": []}
+    for fn in sorted((str(p) for p in Path(folder).glob("*.hdf5")), key=natural):
+        with h5py.File(fn, "r") as f:
+            root = f["root"]
+            views = sorted(k for k in root if k not in ("actions", "task_emb_bert", "extra_states"))
+            T = root[views[0]]["video"][0].shape[0]
+            extra = {k: torch.Tensor(np.array(root["extra_states"][k])) for k in extra_state_keys}
+            pad = 1 + num_track_ts  # the track transformer's frame_stack is 1
+            data = {}
+            for v in views:
+                tr, vi = np.array(root[v]["tracks"][0]), np.array(root[v]["vis"][0])
+                data[v] = (torch.Tensor(np.concatenate([tr, np.repeat(tr[-1:], max(pad, bc_frame_stack + num_track_ts), 0)])),
+                           torch.Tensor(np.concatenate([vi, np.repeat(vi[-1:], max(pad, bc_frame_stack + num_track_ts), 0)])))
+        for index in range(2 * T):
+            view, t = views[index % 2], index // 2
+            tracks, vis = data[view][0][t:t + num_track_ts], data[view][1][t:t + num_track_ts]
+            try:
+                vis_idx = torch.where(vis[0] > 0)[0]
+                idx = torch.randint(0, len(vis_idx), (num_track_ids,))
+                assert tracks[:, vis_idx[idx]].shape == (num_track_ts, num_track_ids, 2)
+            except RuntimeError as e:
+                walked["raised"].append(f"{os.path.basename(fn)} {view} step {t}: {e}")
+            walked["pretrain"] += 1
+        for t in range(T):
+            for v in views:
+                windows = torch.stack([data[v][0][s:s + num_track_ts] for s in range(t, t + bc_frame_stack)])
+                assert windows.shape[1:] == (num_track_ts, data[v][0].shape[1], 2)
+            for k, x in extra.items():
+                assert x[t:t + bc_frame_stack].shape[0] == min(bc_frame_stack, T - t), k
+            walked["bc"] += 1
+    return walked
+
+
 @pytest.mark.sim
 def test_place_sphere_demos_round_trip_through_atm_and_atm_reads_the_export(tiny_pipeline, tmp_path):
     demos = tiny_pipeline["demos"]
     r = export_atm(demos, tmp_path / "atm", progress=False, val_fraction=0.5)
     assert r["episodes"] == 2 and r["train"] == 1 and r["val"] == 1
-    train = atm_like_read(tmp_path / "atm" / "train", extra_state_keys=("ee_pos", "ee_ori"))
+    train = atm_like_read(tmp_path / "atm" / "train", extra_state_keys=("ee_pos", "ee_ori", "joint_states", "gripper_states"))
     val = atm_like_read(tmp_path / "atm" / "val")
     assert len(train) == len(val) == 1
     ours = [read_episode(p) for p in episode_files(demos)]
@@ -60,11 +105,21 @@ def test_place_sphere_demos_round_trip_through_atm_and_atm_reads_the_export(tiny
             v = ep.views[view]
             np.testing.assert_array_equal(got[atm_view]["video"].transpose(0, 2, 3, 1), v.video)
             np.testing.assert_array_equal(got[atm_view]["last_png"], v.video[-1])
-            # one fixed point set: step 0's first query set, followed from there (exactly at step 0)
-            np.testing.assert_allclose(got[atm_view]["tracks"][0], v.points[0, v.point_set(0)], atol=1e-6)
-            assert got[atm_view]["tracks"].shape[1] == v.points.shape[1] // v.point_sets
+            # one fixed point set: the query points of steps 0, 8, 16, ... (and any step none of them is seen at),
+            # each followed both ways: exact at its own step
+            n, tracks = v.points.shape[1] // v.point_sets, got[atm_view]["tracks"]
+            assert tracks.shape[1] % n == 0 and tracks.shape[1] >= n * -(-ep.num_steps // SEED_EVERY)
+            for k, s in enumerate(range(0, ep.num_steps, SEED_EVERY)):
+                np.testing.assert_allclose(tracks[s, k * n:(k + 1) * n], v.points[s, v.point_set(0)], atol=1e-6)
+            assert got[atm_view]["vis"].any(1).all()  # at every step some point is visible
     np.testing.assert_array_equal(train[0]["extra"]["ee_pos"], ours[0].proprio[:, :3])  # TCP position, then quaternion
     np.testing.assert_array_equal(train[0]["extra"]["ee_ori"], ours[0].proprio[:, 3:7])
+    assert ours[0].robot_qpos is not None  # the simulator's joints: what ATM's BC configs read
+    np.testing.assert_array_equal(train[0]["extra"]["joint_states"], ours[0].robot_qpos[:, :7])
+    np.testing.assert_array_equal(train[0]["extra"]["gripper_states"], ours[0].robot_qpos[:, 7:9])
+    for split in ("train", "val"):
+        walk = atm_walk(tmp_path / "atm" / split, extra_state_keys=("joint_states", "gripper_states"))
+        assert walk["pretrain"] == 2 * walk["bc"] > 0 and walk["raised"] == [], walk["raised"][:3]
 
     back = import_atm(tmp_path / "atm", tmp_path / "back", progress=False)
     assert back["episodes"] == 2 and back["kind"] == "demos"

@@ -19,8 +19,11 @@ the episode's task, kind and seed) goes into `root/<view>/hinflow/` and `root` a
 (our `third`) and `eye_in_hand` (our `wrist`).
 
 Our files track different query points at every step (16 steps ahead); ATM needs one point set through the whole
-video. An export therefore follows the first step's query points through the episode with a video tracker (LK by
-default, CoTracker with a checkpoint), unless the episode came from ATM's layout, whose fixed tracks it kept.
+video. An export therefore follows the query points of every 8th step forward and back through the episode with a
+video tracker (LK by default, CoTracker with a checkpoint), adding those of any step where none is visible (ATM
+samples its points among those visible at a window's first step), unless the episode came from ATM's layout,
+whose fixed tracks it kept. `extra_states` holds `joint_states` and `gripper_states` (what ATM's BC configs read)
+where the episode recorded the simulator's joint positions, `ee_pos`/`ee_ori` where its proprio has the TCP pose.
 An import turns ATM's fixed tracks into our per-step labels exactly: step t's query points are the fixed points'
 positions at t, their track is the next 16 positions (the last frame repeated past the end), `past` the one
 before; the fixed tracks are kept too.
@@ -50,6 +53,7 @@ from hinflow.tracking.label import FLOW_HORIZON
 ATM_VIEWS = {"third": "agentview", "wrist": "eye_in_hand"}
 ATM_ROOT_KEYS = ("actions", "task_emb_bert", "extra_states")  # what ATM removes from root's keys to find the views
 TASK_EMB_SIZE = 768  # ATM's language encoder input (bert-base-cased pooler output)
+SEED_EVERY = 8  # an export's fixed tracks start from the query points of every this many steps (and go both ways)
 # Our proprio fields (TaskSpec.proprio) -> ATM's extra_states keys, as slices of the field
 EXTRA_STATES = {"tcp_pose": (("ee_pos", 0, 3), ("ee_ori", 3, 7)), "gripper_opening": (("gripper_states", 0, 1),),
                 "joints": (("joint_states", 0, 7),), "gripper": (("gripper_states", 0, 2),)}
@@ -64,27 +68,57 @@ def task_embedding_stand_in(task: str) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-def extra_states(task: str, proprio: np.ndarray) -> dict[str, np.ndarray]:
-    """ATM's extra_states keys from our proprio (where the task's fields map to them), plus all of it as `proprio`."""
-    out = {"proprio": proprio.astype(np.float32)}
-    if task not in TASKS:
-        return out
-    lo = 0
-    for name in get_task(task).proprio:
-        for key, a, b in EXTRA_STATES.get(name, ()):
-            out[key] = proprio[:, lo + a: lo + b].astype(np.float32)
-        lo += FIELD_SIZES.get(name, 0)
+def extra_states(ep: EpisodeData) -> dict[str, np.ndarray]:
+    """ATM's extra_states keys, plus our proprio whole as `proprio`: joint_states (7) and gripper_states (2, the
+    finger joints, as in ATM's LIBERO files and its BC configs' extra_state_keys) from the simulator's joint
+    positions where the episode recorded them, else from the proprio fields that map to ATM's keys."""
+    out = {"proprio": ep.proprio.astype(np.float32)}
+    if ep.task in TASKS:
+        lo = 0
+        for name in get_task(ep.task).proprio:
+            for key, a, b in EXTRA_STATES.get(name, ()):
+                out[key] = ep.proprio[:, lo + a: lo + b].astype(np.float32)
+            lo += FIELD_SIZES.get(name, 0)
+    if ep.robot_qpos is not None:
+        out["joint_states"] = ep.robot_qpos[:, :7].astype(np.float32)
+        out["gripper_states"] = ep.robot_qpos[:, 7:9].astype(np.float32)
     return out
 
 
+def _track_seeds(v: ViewData, tracker, clip: Clip, seeds: list[int], size: int) -> tuple[np.ndarray, np.ndarray]:
+    """The first query set of each step in `seeds`, followed forward and back through the whole video:
+    (T, len(seeds) * N, 2) in [0, 1] and (T, len(seeds) * N). A point hidden at its own step (the recorded
+    visibility says so) stays invisible throughout: it was never seen."""
+    T = len(v.video)
+    sets = np.stack([v.points[s, v.point_set(0)] for s in seeds]) * size  # (S, N, 2)
+    seen = np.stack([v.vis[s, 0, v.point_set(0)] for s in seeds])  # (S, N)
+    seen[~seen.any(1)] = True  # a step whose every query point is hidden: take them as they are
+    offsets = np.arange(-(T - 1), T)
+    out, vis = tracker.track(clip, np.asarray(seeds), sets, T - 1, offsets=offsets)  # (S, 2T-1, N, ...)
+    frame = np.arange(T)[None] - np.asarray(seeds)[:, None] + T - 1  # (S, T): frame t of the seed at s
+    tracks = np.take_along_axis(out, frame[:, :, None, None], 1)
+    vis = np.take_along_axis(vis, frame[:, :, None], 1) & seen[:, None]
+    return (tracks.transpose(1, 0, 2, 3).reshape(T, -1, 2) / size).astype(np.float32), vis.transpose(1, 0, 2).reshape(T, -1)
+
+
 def _fixed_tracks(v: ViewData, tracker, size: int) -> tuple[np.ndarray, np.ndarray]:
-    """One point set through the whole video: kept from an ATM import, else step 0's first query set tracked."""
+    """One point set through the whole video: kept from an ATM import, else the query points of every
+    SEED_EVERY-th step, each followed forward and back (ATM too follows ~1,000 points seeded at random frames),
+    plus those of any step where none of them is visible: ATM samples the points visible at a window's first
+    step, so a step without one stops its dataloader."""
     if v.fixed_tracks is not None:
         return v.fixed_tracks, v.fixed_vis
     T = len(v.video)
-    queries = v.points[0, v.point_set(0)] * size
-    tracks, vis = tracker.track(Clip(rgb=v.video), np.zeros(1, int), queries[None], T - 1)
-    return (tracks[0] / size).astype(np.float32), vis[0]
+    clip = Clip(rgb=v.video)
+    seeds = list(range(0, T, SEED_EVERY))
+    tracks, vis = _track_seeds(v, tracker, clip, seeds, size)
+    while True:  # seeding a step makes its points (those inside the image) visible there
+        empty = [t for t in np.nonzero(~vis.any(1))[0] if t not in seeds]
+        if not empty:
+            return tracks, vis
+        seeds.append(int(empty[0]))
+        more, more_vis = _track_seeds(v, tracker, clip, seeds[-1:], size)
+        tracks, vis = np.concatenate([tracks, more], 1), np.concatenate([vis, more_vis], 1)
 
 
 def export_atm(src: Path, out: Path, tracker_name: str = "lk", tracker_checkpoint: Path | None = None,
@@ -139,7 +173,7 @@ def _write_atm_episode(path: Path, image_dir: Path, ep: EpisodeData, tracker) ->
         root.create_dataset("actions", data=np.asarray(actions, np.float32))
         root.create_dataset("task_emb_bert", data=task_embedding_stand_in(ep.task))
         es = root.create_group("extra_states")
-        for key, arr in extra_states(ep.task, ep.proprio).items():
+        for key, arr in extra_states(ep).items():
             es.create_dataset(key, data=arr)
         for view, v in ep.views.items():
             g = root.create_group(ATM_VIEWS[view])
@@ -157,6 +191,8 @@ def _write_atm_episode(path: Path, image_dir: Path, ep: EpisodeData, tracker) ->
             if view == "third":  # episode-level extras: a new root key would be taken for a view by ATM
                 h.create_dataset("proprio", data=np.asarray(ep.proprio, np.float32))
                 h.create_dataset("success", data=np.asarray(ep.success, bool))
+                if ep.robot_qpos is not None:
+                    h.create_dataset("robot_qpos", data=np.asarray(ep.robot_qpos, np.float32))
                 if ep.task_emb is not None:
                     h.create_dataset("task_emb", data=np.asarray(ep.task_emb, np.float32))
             image_dir.mkdir(parents=True, exist_ok=True)
@@ -245,7 +281,8 @@ def read_atm_episode(path: Path, task: str | None = None, max_points: int | None
                 task_id=int(a["task_id"]), task_emb=h["task_emb"][()] if "task_emb" in h else None,
                 point_groups=json.loads(a["point_groups"]), body_names=json.loads(a["body_names"]),
                 flow_horizon=int(a["flow_horizon"]), recorded_image_size=int(a["image_size"]),
-                success_recorded=bool(a["success_recorded"]))
+                success_recorded=bool(a["success_recorded"]),
+                robot_qpos=h["robot_qpos"][()] if "robot_qpos" in h else None)
         es = root["extra_states"] if "extra_states" in root else {}
         keys = ["proprio"] if "proprio" in es else sorted(es.keys())
         proprio = (np.concatenate([np.asarray(es[k][()], np.float32).reshape(T, -1) for k in keys], 1) if keys

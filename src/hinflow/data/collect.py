@@ -51,6 +51,7 @@ def episode_data(ep, spec, body_names, flows, kind: str, image_size: int) -> Epi
         actions=np.stack(ep.actions) if kind != "videos" else None,
         task_id=task_index(spec.name), task_emb=task_embedding(spec.name),
         point_groups=[[b.name, b.count] for b in spec.bodies], body_names=list(body_names), flow_horizon=FLOW_HORIZON,
+        robot_qpos=np.stack([o["qpos"] for o in obs]) if "qpos" in obs[0] else None,
     )
 
 

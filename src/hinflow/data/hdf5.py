@@ -61,6 +61,7 @@ class EpisodeData:
     recorded_image_size: int | None = None  # the camera resolution at collection (videos may be resized since)
     success_recorded: bool = True  # False: `success` is all False because nobody knows (imports, relabelled rollouts)
     env_id: str = ""  # the simulator env (task variant) it was recorded on; "" for imports of unregistered tasks
+    robot_qpos: np.ndarray | None = None  # (T, 9): 7 arm joints, 2 fingers, from the simulator (None: not recorded)
 
     def __post_init__(self):
         if not self.env_id and self.task in TASKS:  # made in memory: the registry's current meaning of the name
@@ -87,7 +88,7 @@ def non_finite(arr) -> tuple[int, int] | None:
 
 def check_finite(ep: EpisodeData, where: str | Path) -> None:
     """Refuse NaN or infinite numbers, naming the file and key: one would silently train a NaN model."""
-    arrays = {"actions": ep.actions, "proprio": ep.proprio, "task_emb": ep.task_emb}
+    arrays = {"actions": ep.actions, "proprio": ep.proprio, "task_emb": ep.task_emb, "robot_qpos": ep.robot_qpos}
     for view, v in ep.views.items():
         arrays.update({f"{view}/points": v.points, f"{view}/tracks": v.tracks, f"{view}/past": v.past})
     for key, arr in arrays.items():
@@ -119,6 +120,8 @@ def write_episode(path: str | Path, ep: EpisodeData) -> Path:
         root.create_dataset("success", data=np.asarray(ep.success, bool))
         if ep.task_emb is not None:
             root.create_dataset("task_emb", data=np.asarray(ep.task_emb, np.float32))
+        if ep.robot_qpos is not None:
+            root.create_dataset("robot_qpos", data=np.asarray(ep.robot_qpos, np.float32))
         for view, v in ep.views.items():
             g = root.create_group(view)
             g.attrs["point_sets"] = int(v.point_sets)
@@ -207,7 +210,7 @@ def read_episode(path: str | Path) -> EpisodeData:
             task_id=int(a.get("task_id", 0)), task_emb=root["task_emb"][()] if "task_emb" in root else None,
             point_groups=json.loads(a.get("point_groups", "[]")), body_names=json.loads(a.get("body_names", "[]")),
             flow_horizon=int(a["flow_horizon"]), recorded_image_size=int(a["image_size"]),
-            success_recorded=bool(a.get("success_recorded", True)),
+            success_recorded=bool(a.get("success_recorded", True)), robot_qpos=_opt(root, "robot_qpos"),
         )
     check_finite(ep, path)
     return ep

@@ -13,10 +13,10 @@ so hinflow writes and reads the layout itself, with pyarrow; the tests load ever
     videos/observation.images.<view>/chunk-000/file-000.mp4   every episode's frames, one after another (H.264)
 
 Our per-step flow labels ride along as extra frame features (`hinflow.<view>.points`, `.tracks`, `.vis`,
-`.past`, `.past_vis`, `hinflow.third.seg`) and the episode metadata LeRobot has no place for (seeds, kind,
-env id, point groups) in meta/hinflow.json, so ours -> LeRobot -> ours keeps every array but the frames exactly;
-the frames pass through the video codec once (H.264, crf 0, 4:4:4: at most a few levels of 255, the bound
-tests/test_lerobot.py checks). A LeRobot dataset from
+`.past`, `.past_vis`, `hinflow.third.seg`; the simulator's joint positions as `hinflow.robot_qpos`) and the
+episode metadata LeRobot has no place for (seeds, kind, env id, point groups) in meta/hinflow.json, so ours ->
+LeRobot -> ours keeps every array but the frames exactly; the frames pass through the video codec once (H.264,
+crf 0, 4:4:4: at most a few levels of 255, the bound tests/test_lerobot.py checks). A LeRobot dataset from
 elsewhere (two cameras) is imported through `import_videos`: its frames, actions and state become an episode
 folder whose flows a video tracker (LK, CoTracker) labels.
 """
@@ -96,6 +96,7 @@ def export_lerobot(src: Path, out: Path, robot_type: str = "panda", progress: bo
     first = episodes[0]
     views = [v for v in VIEWS if v in first.views]
     has_actions = first.actions is not None
+    has_qpos = all(ep.robot_qpos is not None for ep in episodes)
     tasks = sorted({ep.task for ep in episodes})
     tmp = out.with_name(out.name + ".partial")
     shutil.rmtree(tmp, ignore_errors=True)
@@ -108,6 +109,8 @@ def export_lerobot(src: Path, out: Path, robot_type: str = "panda", progress: bo
             cols = {"observation.state": ep.proprio.astype(np.float32)}
             if has_actions:
                 cols["action"] = ep.actions.astype(np.float32)
+            if has_qpos:
+                cols["hinflow.robot_qpos"] = ep.robot_qpos.astype(np.float32)
             for view in views:
                 v = ep.views[view]
                 for key in FLOW_KEYS:
@@ -281,7 +284,8 @@ def _import_ours(src, out, info, rows, table, ours, cameras, kind, cache, progre
                 views=views, actions=actions, task_id=meta["task_id"],
                 task_emb=None if meta["task_emb"] is None else np.asarray(meta["task_emb"], np.float32),
                 point_groups=meta["point_groups"], body_names=meta["body_names"], flow_horizon=meta["flow_horizon"],
-                recorded_image_size=meta["image_size"], success_recorded=meta["success_recorded"]))
+                recorded_image_size=meta["image_size"], success_recorded=meta["success_recorded"],
+                robot_qpos=get("hinflow.robot_qpos")))
             steps += T
         tmp.rename(out)
     except BaseException:

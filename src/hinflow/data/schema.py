@@ -11,6 +11,8 @@ hinflow.data.atm converts to and from ATM's layout).
     /root/actions              (T, A) float32            demos and rollouts: videos carry no actions
     /root/proprio              (T, P) float32            the task's TaskSpec.proprio fields, in order
     /root/success              (T,) bool                 per step, for evaluation only
+    /root/robot_qpos           (T, 9) float32            the arm's 7 joint positions, then its 2 finger joints
+                                                         (optional: simulator episodes; ATM's joint/gripper_states)
     /root/task_emb             (E,) float32              one-hot task id over the task registry
     /root/<view>/video         (T, 3, H, W) uint8        view in {"third", "wrist"}
     /root/<view>               attrs: point_sets (absent = 1): N is point_sets independent draws side by side

@@ -122,6 +122,7 @@ class LiberoEnv(gym.Env):
         joints = np.array(data.qpos[robot._ref_joint_pos_indexes], np.float32)
         fingers = np.array(data.qpos[robot._ref_gripper_joint_pos_indexes], np.float32)
         obs["proprio"] = np.concatenate([joints, fingers])  # joint state (7) + gripper state (2), as the paper
+        obs["qpos"] = obs["proprio"]
         if self.record_poses:
             poses = np.zeros((len(self.body_names), 4, 4), np.float32)
             poses[:, :3, :3] = np.asarray(data.xmat).reshape(-1, 3, 3)

@@ -166,6 +166,7 @@ class ManiSkillEnv(gym.Env):
         fields = {"tcp_pose": lambda: _np(raw["extra"]["tcp_pose"]).astype(np.float32),
                   "gripper_opening": lambda: _np(raw["agent"]["qpos"]).astype(np.float32)[-2:].sum(keepdims=True)}
         obs["proprio"] = np.concatenate([fields[f]() for f in self.spec_.proprio])
+        obs["qpos"] = _np(raw["agent"]["qpos"]).astype(np.float32)  # recorded for exports (ATM's extra_states)
         obs["tcp_pos"] = fields["tcp_pose"]()[:3]  # for diagnosis only, whatever the proprio holds
         obs["gripper_opening"] = float(fields["gripper_opening"]()[0])
         if self.record_poses:
