@@ -14,6 +14,9 @@ import pytest
 from hinflow.data.atm import SEED_EVERY, TASK_EMB_SIZE, export_atm, import_atm
 from hinflow.data.hdf5 import episode_files, read_episode
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts" / "interop"))
+from atm_rules import atm_walk  # noqa: E402
+
 
 def atm_like_read(folder: Path, extra_state_keys=()) -> list[dict]:
     """What ATM's datasets do with a folder: glob *.hdf5 (natural order), load every key, find the views as the
@@ -42,51 +45,6 @@ def atm_like_read(folder: Path, extra_state_keys=()) -> list[dict]:
             item[v] = {"video": vid, "tracks": tracks, "vis": vis, "last_png": png}
         out.append(item)
     return out
-
-
-def atm_walk(folder: Path, num_track_ts=16, num_track_ids=32, bc_frame_stack=10, extra_state_keys=()) -> dict:
-    """Every index of ATM's two datasets over `folder`, by their reading rules: ATMPretrainDataset
-    (atm/dataloader/track_dataloader.py: two indices per step, one per view; tracks and vis padded with the last
-    step by frame_stack + num_track_ts, the window at each step, then sample_tracks_visible_first, which draws
-    among the points visible at the window's first step: torch.randint(0, n) raises for n = 0) and BCDataset
-    (bc_dataloader.py: one index per step, windows for frame_stack steps, extra_states[k][t:t + frame_stack]).
-    Returns how many indices each walked and the messages of any that raised."""
-    import torch
-
-    def natural(p):
-        return [int(s) if s.isdigit() else s for s in re.split(r"(\d+)", os.path.basename(p))]
-
-    walked = {"pretrain": 0, "bc": 0, "raised": []}
-    for fn in sorted((str(p) for p in Path(folder).glob("*.hdf5")), key=natural):
-        with h5py.File(fn, "r") as f:
-            root = f["root"]
-            views = sorted(k for k in root if k not in ("actions", "task_emb_bert", "extra_states"))
-            T = root[views[0]]["video"][0].shape[0]
-            extra = {k: torch.Tensor(np.array(root["extra_states"][k])) for k in extra_state_keys}
-            pad = 1 + num_track_ts  # the track transformer's frame_stack is 1
-            data = {}
-            for v in views:
-                tr, vi = np.array(root[v]["tracks"][0]), np.array(root[v]["vis"][0])
-                data[v] = (torch.Tensor(np.concatenate([tr, np.repeat(tr[-1:], max(pad, bc_frame_stack + num_track_ts), 0)])),
-                           torch.Tensor(np.concatenate([vi, np.repeat(vi[-1:], max(pad, bc_frame_stack + num_track_ts), 0)])))
-        for index in range(2 * T):
-            view, t = views[index % 2], index // 2
-            tracks, vis = data[view][0][t:t + num_track_ts], data[view][1][t:t + num_track_ts]
-            try:
-                vis_idx = torch.where(vis[0] > 0)[0]
-                idx = torch.randint(0, len(vis_idx), (num_track_ids,))
-                assert tracks[:, vis_idx[idx]].shape == (num_track_ts, num_track_ids, 2)
-            except RuntimeError as e:
-                walked["raised"].append(f"{os.path.basename(fn)} {view} step {t}: {e}")
-            walked["pretrain"] += 1
-        for t in range(T):
-            for v in views:
-                windows = torch.stack([data[v][0][s:s + num_track_ts] for s in range(t, t + bc_frame_stack)])
-                assert windows.shape[1:] == (num_track_ts, data[v][0].shape[1], 2)
-            for k, x in extra.items():
-                assert x[t:t + bc_frame_stack].shape[0] == min(bc_frame_stack, T - t), k
-            walked["bc"] += 1
-    return walked
 
 
 @pytest.mark.sim

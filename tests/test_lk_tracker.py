@@ -44,8 +44,9 @@ def test_points_that_leave_the_frame_are_flagged_and_held():
     tracks, vis = LucasKanadeTracker().track(clip, np.array([0]), queries, horizon=5)
     assert vis[0, :, 1].all()
     assert vis[0, 0, 0] and not vis[0, 2:, 0].any()
-    lost = np.argmin(vis[0, :, 0])
-    assert np.allclose(tracks[0, lost:, 0], tracks[0, lost - 1, 0])  # a lost point holds its last position
+    assert (tracks[0, 2:, 0] == tracks[0, 2, 0]).all() and tracks[0, 2, 0, 0] < 128  # held inside the image
+    _, vis = LucasKanadeTracker(keep_lost=False).track(clip, np.array([0]), queries, horizon=5)
+    assert not vis[0, 2:, 0].any()
 
 
 def test_forward_backward_check_flags_a_point_whose_content_vanishes():

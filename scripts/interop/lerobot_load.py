@@ -25,6 +25,8 @@ def expected(episodes) -> dict[str, np.ndarray]:
         cols.setdefault("observation.state", []).append(ep.proprio)
         if ep.actions is not None:
             cols.setdefault("action", []).append(ep.actions)
+        if ep.robot_qpos is not None:
+            cols.setdefault("hinflow.robot_qpos", []).append(ep.robot_qpos)
         for view in VIEWS:
             for key in FLOW_KEYS:
                 value = getattr(ep.views[view], key)

@@ -1,10 +1,13 @@
 """Pyramidal Lucas-Kanade point tracking (OpenCV) for videos without simulator state.
 
-Each query set is tracked frame to frame from its query frame. A step is kept only if tracking the new position
-back to the previous frame lands within `fb_threshold` pixels of where it started (forward-backward consistency)
-and it stays inside the image; once a point fails it is lost for good: it holds its last position and is marked
-invisible. All chains that sit on the same frame are tracked in one OpenCV call, so an episode labelled at
-every step costs two calls per frame and direction, not two per frame, step and query.
+Each query set is tracked frame to frame from its query frame. A point is visible while tracking its new
+position back to the previous frame lands within `fb_threshold` pixels of where it started (forward-backward
+consistency) and it stays inside the image. A point that fails is not dropped: it goes on from where the flow
+puts it (held once it leaves the image), invisible, and is seen again where the check passes with the stricter
+`relock_threshold` and a grey patch around it still looks as it did at its query (mean difference below
+`relock_patch_diff` levels), so it is near its place, not stale, when it comes back. All chains that sit on the
+same frame are tracked in one OpenCV call, so an episode labelled at every step costs two calls per frame and
+direction, not two per frame, step and query.
 """
 from __future__ import annotations
 
@@ -15,18 +18,22 @@ from hinflow.tracking.base import Clip, TrackerInputError
 from hinflow.tracking.geometry import pixel_index
 
 
+PATCH = 9  # pixels on a side of the grey patch a lost point is compared by before it counts as seen again
+
+
 class LucasKanadeTracker:
     name = "lk"
 
-    def __init__(self, win_size: int = 15, levels: int = 3, fb_threshold: float = 2.0, max_iter: int = 30,
-                 eps: float = 0.01):
-        # Chosen on recorded PlaceSphere episodes against ground truth (benchmarks/trackers.py): 15 px windows
-        # over 3 levels follow the fast wrist camera best; a 2 px forward-backward tolerance keeps more true
-        # points than 0.5-1 px and still drops those that slide off their object.
+    def __init__(self, win_size: int = 21, levels: int = 3, fb_threshold: float = 2.0, relock_threshold: float = 0.5,
+                 relock_patch_diff: float = 10.0, max_iter: int = 30, eps: float = 0.01, keep_lost: bool = True):
+        # Chosen on recorded PlaceSphere episodes against ground truth (benchmarks/trackers.py, "lk_choice").
         self.win_size = win_size
         self.levels = levels
-        self.fb_threshold = fb_threshold
+        self.fb_threshold = fb_threshold  # a visible point stays visible while its forward-backward error is below
+        self.relock_threshold = relock_threshold  # a lost point is seen again only below this stricter one,
+        self.relock_patch_diff = relock_patch_diff  # and where it looks as it did at its query (mean |grey| diff)
         self.criteria = (3, max_iter, eps)  # cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS
+        self.keep_lost = keep_lost
 
     def _flow(self, a: np.ndarray, b: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         p = np.ascontiguousarray(pts, np.float32).reshape(-1, 1, 2)
@@ -34,8 +41,13 @@ class LucasKanadeTracker:
                                                   maxLevel=self.levels, criteria=self.criteria)
         return new.reshape(-1, 2), status.reshape(-1).astype(bool)
 
+    @staticmethod
+    def _patches(img: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """(len(pts), P, P) float32 grey patches centred on OpenCV-convention points (sub-pixel)."""
+        return np.stack([cv2.getRectSubPix(img, (PATCH, PATCH), (float(x), float(y))) for x, y in pts.reshape(-1, 2)])
+
     def _chains(self, gray: np.ndarray, t0: np.ndarray, queries: np.ndarray, steps: int):
-        """Track forward `steps` frames from each t0: positions (Q, steps+1, N, 2), alive (Q, steps+1, N)."""
+        """Track forward `steps` frames from each t0: positions (Q, steps+1, N, 2), visible (Q, steps+1, N)."""
         T, H, W = gray.shape
         Q, N, _ = queries.shape
         pos = np.zeros((Q, steps + 1, N, 2), np.float64)
@@ -52,11 +64,20 @@ class LucasKanadeTracker:
             start = pos[q, s].reshape(-1, 2) - 0.5
             fwd, ok_f = self._flow(gray[f], gray[f + 1], start)
             back, ok_b = self._flow(gray[f + 1], gray[f], fwd)
-            fwd = fwd.astype(np.float64) + 0.5
-            ok = ok_f & ok_b & (np.linalg.norm(back - start, axis=-1) < self.fb_threshold)
-            ok = ok.reshape(len(q), N) & pixel_index(fwd.reshape(len(q), N, 2), H, W)[2] & alive[q, s]
-            prev = pos[q, s]
-            pos[q, s + 1] = np.where(ok[..., None], fwd.reshape(len(q), N, 2), prev)
+            fb = np.where(ok_f & ok_b, np.linalg.norm(back - start, axis=-1), np.inf).reshape(len(q), N)
+            fwd = fwd.astype(np.float64).reshape(len(q), N, 2) + 0.5
+            inside = pixel_index(fwd, H, W)[2]
+            was = alive[q, s]
+            ok = inside & np.where(was, fb < self.fb_threshold, self.keep_lost & (fb < self.relock_threshold))
+            for j, n in zip(*np.nonzero(ok & ~was)):  # a point seen again must look as it did when queried
+                c = q[j]
+                then = self._patches(gray[t0[c]], queries[c, n] - 0.5)
+                now = self._patches(gray[f + 1], fwd[j, n] - 0.5)
+                ok[j, n] = np.abs(now - then).mean() < self.relock_patch_diff
+            # a lost point goes on from where the flow puts it (held once it leaves the image or the flow fails),
+            # so it is near its place when it is seen again, not where it was lost
+            moved = (ok | (self.keep_lost & np.isfinite(fb))) & inside
+            pos[q, s + 1] = np.where(moved[..., None], fwd, pos[q, s])
             alive[q, s + 1] = ok
         for s in range(steps):  # past the clip's end the scene holds still
             held = t0 + s >= T - 1
