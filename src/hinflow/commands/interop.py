@@ -17,8 +17,9 @@ Format = Literal["atm", "lerobot"]
 @dataclass
 class Export:
     """Write an episode folder in another tool's layout. atm: a task folder ATM's dataloaders read as they are
-    (demo_<i>.hdf5, images/, train/ and val/ links); each view's first query points are followed through the
-    whole video by --tracker, since ATM keeps one point set per episode. lerobot: a LeRobotDataset v3.0 folder
+    (demo_<i>.hdf5, images/, train/ and val/ links); the query points of every 8th step are followed forward and
+    back through the whole video by --tracker, since ATM keeps one point set per episode and samples among the
+    points visible at each step. lerobot: a LeRobotDataset v3.0 folder
     (parquet frames, one MP4 per camera, meta/), our flows as extra features."""
 
     src: tyro.conf.Positional[Path]  # an episode folder (hinflow collect, import-videos, import)
