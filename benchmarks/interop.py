@@ -3,9 +3,12 @@
      frames at a spread of indices);
   2. a dataset written by LeRobot's own writer (AV1, 4:2:0) imported, then `dataset-info`, `train-planner`,
      `pretrain` and both exports run on it;
-  3. `hinflow export --format atm` walked index by index by ATM's reading rules (scripts/interop/atm_rules.py).
-Needs the real readers: `make interop`.
-Usage: python benchmarks/interop.py [--episodes 3] -> benchmarks/results/interop.json
+  3. `hinflow export --format atm` walked index by index by ATM's reading rules (scripts/interop/atm_rules.py)
+     and, given a checkout of ATM (`--atm PATH`; ATM is not on the package index), by ATM's own
+     ATMPretrainDataset and BCDataset with its configs' settings (scripts/interop/atm_load.py).
+Needs the real readers: `make interop`; with --atm also what ATM's dataloaders import, beside them:
+`.venv/bin/pip install --no-deps --target .venv/interop robomimic==0.3.0 natsort==8.4.0`.
+Usage: python benchmarks/interop.py [--episodes 3] [--atm PATH] -> benchmarks/results/interop.json
 """
 from __future__ import annotations
 
@@ -48,6 +51,7 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--episodes", type=int, default=3)
     p.add_argument("--task", default="maniskill/place-sphere")
+    p.add_argument("--atm", type=Path, default=None, help="a checkout of Large-Trajectory-Model/ATM")
     args = p.parse_args()
     with tempfile.TemporaryDirectory(prefix="interop-") as tmp:
         tmp = Path(tmp)
@@ -75,6 +79,8 @@ def main() -> None:
         export_atm(demos, tmp / "atm", val_fraction=0.0, progress=False)
         export_s = time.perf_counter() - t
         walk = atm_walk(tmp / "atm" / "train", extra_state_keys=("joint_states", "gripper_states"))
+        atm_own = (run_real("atm_load.py", "--folder", tmp / "atm" / "train", path=(args.atm.resolve(),))
+                   if args.atm else {"skipped": "no --atm checkout given"})
         tracks = {}
         import h5py
         for f in sorted((tmp / "atm").glob("demo_*.hdf5")):
@@ -89,7 +95,8 @@ def main() -> None:
         "atm_walk": {"rules": "scripts/interop/atm_rules.py (ATM b1f2117: ATMPretrainDataset with "
                               "sample_tracks_visible_first, BCDataset with extra_states joint_states, gripper_states)",
                      "export_s": round(export_s, 1), **walk, "raised": walk["raised"][:10], "raised_count": len(walk["raised"]),
-                     "per_file": tracks}})
+                     "per_file": tracks},
+        "atm_own_datasets": atm_own})
 
 
 if __name__ == "__main__":

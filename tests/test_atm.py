@@ -84,7 +84,7 @@ def test_place_sphere_demos_round_trip_through_atm_and_atm_reads_the_export(tiny
     for a, b in zip(ours, [read_episode(p) for p in episode_files(tmp_path / "back")]):
         assert (a.task, a.kind, a.seed, a.env_id, a.task_id, a.point_groups, a.body_names) == \
                (b.task, b.kind, b.seed, b.env_id, b.task_id, b.point_groups, b.body_names)
-        for key in ("actions", "proprio", "success", "task_emb"):
+        for key in ("actions", "proprio", "success", "task_emb", "robot_qpos"):
             np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
         for view in ("third", "wrist"):
             for key in ("video", "points", "tracks", "vis", "seg", "past", "past_vis"):

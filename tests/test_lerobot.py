@@ -50,7 +50,7 @@ def test_place_sphere_demos_load_in_lerobots_reader_and_round_trip(tiny_pipeline
     for a, b in zip(ours, [read_episode(p) for p in episode_files(tmp_path / "back")]):
         assert (a.task, a.kind, a.seed, a.env_id, a.task_id, a.point_groups, a.body_names, a.point_groups) == \
                (b.task, b.kind, b.seed, b.env_id, b.task_id, b.point_groups, b.body_names, b.point_groups)
-        for key in ("actions", "proprio", "success", "task_emb"):
+        for key in ("actions", "proprio", "success", "task_emb", "robot_qpos"):
             np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
         for view in ("third", "wrist"):
             for key in ("points", "tracks", "vis", "seg", "past", "past_vis"):

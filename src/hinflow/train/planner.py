@@ -145,6 +145,7 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
     torch.manual_seed(cfg.seed)
     device = resolve_device(cfg.device)
     busy = (os.cpu_count() or 1) - free_cores()  # read before this process loads the machine itself
+    made = provenance()  # the code that runs, read now: the checkout may move on during a long training
     torch.set_num_threads(threads_for(1, cfg.threads))
     files = [p for folder in cfg.data for p in episode_files(folder)][: cfg.max_episodes]
     if not files:
@@ -237,7 +238,7 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
               "resumed_at": step0 if cfg.resume else None, "sized": sizing,
               "device": device.type, "precision": precision, "threads": torch.get_num_threads(),
               "train_episodes": len(train_files), "val_episodes": len(val_files), "checkpoint": str(ckpt),
-              "cpu": cpu_name(), "cores_busy_at_start": busy, **provenance()}
+              "cpu": cpu_name(), "cores_busy_at_start": busy, **made}
     if val_eps:
         result["eval"] = evaluate_planner(model, PlannerDataset(val_eps, frames=cfg.model.frames))
         for name, m in result["eval"].items():
