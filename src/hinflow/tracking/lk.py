@@ -26,7 +26,8 @@ class LucasKanadeTracker:
 
     def __init__(self, win_size: int = 21, levels: int = 3, fb_threshold: float = 2.0, relock_threshold: float = 0.5,
                  relock_patch_diff: float = 10.0, max_iter: int = 30, eps: float = 0.01, keep_lost: bool = True):
-        # Chosen on recorded PlaceSphere episodes against ground truth (benchmarks/trackers.py, "lk_choice").
+        # Chosen on recorded PlaceSphere episodes against ground truth (benchmarks/trackers.py measures these
+        # beside dropping lost points for good and relocking them unchecked; docs/trackers.md has the table)
         self.win_size = win_size
         self.levels = levels
         self.fb_threshold = fb_threshold  # a visible point stays visible while its forward-backward error is below
