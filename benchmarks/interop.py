@@ -43,9 +43,11 @@ def cli(*args) -> dict:
 
 
 def main() -> None:
+    import h5py
+
+    from hinflow.data.atm import export_atm
     from hinflow.data.collect import collect
     from hinflow.data.hdf5 import episode_files, read_episode
-    from hinflow.data.atm import export_atm
     from hinflow.data.lerobot import export_lerobot
 
     p = argparse.ArgumentParser()
@@ -82,7 +84,6 @@ def main() -> None:
         atm_own = (run_real("atm_load.py", "--folder", tmp / "atm" / "train", path=(args.atm.resolve(),))
                    if args.atm else {"skipped": "no --atm checkout given"})
         tracks = {}
-        import h5py
         for f in sorted((tmp / "atm").glob("demo_*.hdf5")):
             with h5py.File(f) as h:
                 for view in ("agentview", "eye_in_hand"):

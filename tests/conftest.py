@@ -6,6 +6,11 @@ import pytest
 
 os.environ.setdefault("HINFLOW_CACHE", os.path.join(os.path.dirname(__file__), "..", ".cache", "hinflow"))
 
+# CLI flags of the tiny models tiny_pipeline builds (seconds to train), for tests that run the commands themselves
+TINY_PLANNER = ["--image-size", "32", "--patch-size", "16", "--dim", "32", "--depth", "1", "--heads", "2"]
+TINY_POLICY = ["--image-size", "32", "--dim", "32", "--spatial-depth", "1", "--temporal-depth", "1", "--heads", "2",
+               "--head-hidden", "64", "--conv-channels", "8"]
+
 # Tiers, applied from the fixtures a test uses (and its own marks): `unit` needs no simulator, `sim` builds
 # ManiSkill or LIBERO envs, `e2e` runs whole commands end to end (also `sim`), `libero` needs `make libero`.
 # `make test` runs every tier; `make test-fast` runs `unit`.

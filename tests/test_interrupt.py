@@ -10,11 +10,9 @@ from dataclasses import replace
 import pytest
 import torch
 
+from conftest import TINY_PLANNER, TINY_POLICY
 from hinflow.errors import HinflowError
 
-TINY_PLANNER = ["--image-size", "32", "--patch-size", "16", "--dim", "32", "--depth", "1", "--heads", "2"]
-TINY_POLICY = ["--image-size", "32", "--dim", "32", "--spatial-depth", "1", "--temporal-depth", "1", "--heads", "2",
-               "--head-hidden", "64", "--conv-channels", "8"]
 
 
 def _interrupt(argv: list[str], ready, timeout: float = 300) -> str:

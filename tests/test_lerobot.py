@@ -10,6 +10,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
+from conftest import TINY_PLANNER, TINY_POLICY
 from hinflow.data.hdf5 import episode_files, read_episode
 from hinflow.data.lerobot import export_lerobot, import_lerobot
 
@@ -23,8 +24,6 @@ CODEC_MEAN_ABS, CODEC_MAX_ABS = 1.0, 3
 # after LeRobot's own writer (AV1, crf 30, 4:2:0: a lossy recording, as a LeRobot user's dataset arrives)
 RECORDED_MEAN_ABS = 8.0
 HINFLOW = [sys.executable, "-m", "hinflow.cli"]
-TINY_POLICY = ["--image-size", "32", "--dim", "32", "--spatial-depth", "1", "--temporal-depth", "1", "--heads", "2",
-               "--head-hidden", "64", "--conv-channels", "8"]
 
 
 def assert_lerobot_loads(dataset, episodes):
@@ -90,8 +89,7 @@ def test_a_dataset_recorded_by_lerobots_writer_imports_and_every_command_works_o
     info = _ok("dataset-info", data, "--out", tmp_path / "info.png").stdout
     assert "2 episodes" in info and (tmp_path / "info.png").exists()
     _ok("train-planner", "--data", data, "--out", tmp_path / "planner", "--steps", "2", "--batch-size", "4",
-        "--image-size", "32", "--patch-size", "16", "--dim", "32", "--depth", "1", "--heads", "2", "--threads", "1",
-        "--no-progress")
+        "--threads", "1", "--no-progress", *TINY_PLANNER)
     _ok("pretrain", "--demos", data, "--out", tmp_path / "policy", "--steps", "2", "--batch-size", "4",
         "--threads", "1", "--precision", "fp32", "--no-progress", *TINY_POLICY)
     assert (tmp_path / "planner" / "planner.pt").exists() and (tmp_path / "policy" / "policy.pt").exists()

@@ -55,6 +55,7 @@ class LucasKanadeTracker:
         alive = np.zeros((Q, steps + 1, N), bool)
         pos[:, 0] = queries
         alive[:, 0] = pixel_index(queries, H, W)[2]
+        looks: dict[tuple[int, int], np.ndarray] = {}
         for f in range(T - 1):
             s = f - t0
             q = np.nonzero((s >= 0) & (s < steps))[0]
@@ -72,9 +73,10 @@ class LucasKanadeTracker:
             ok = inside & np.where(was, fb < self.fb_threshold, self.keep_lost & (fb < self.relock_threshold))
             for j, n in zip(*np.nonzero(ok & ~was)):  # a point seen again must look as it did when queried
                 c = q[j]
-                then = self._patches(gray[t0[c]], queries[c, n] - 0.5)
+                if (c, n) not in looks:  # its look at the query, cut once however often it is a candidate
+                    looks[c, n] = self._patches(gray[t0[c]], queries[c, n] - 0.5)
                 now = self._patches(gray[f + 1], fwd[j, n] - 0.5)
-                ok[j, n] = np.abs(now - then).mean() < self.relock_patch_diff
+                ok[j, n] = np.abs(now - looks[c, n]).mean() < self.relock_patch_diff
             # a lost point goes on from where the flow puts it (held once it leaves the image or the flow fails),
             # so it is near its place when it is seen again, not where it was lost
             moved = (ok | (self.keep_lost & np.isfinite(fb))) & inside
