@@ -1,23 +1,17 @@
 """How good must the flows be for the online phase to lift the policy? HinFlow on oracle flows (the scripted expert
 run ahead from each state, hinflow.planner.oracle) bent by the paper's flow noise, on Place Sphere (the paper's
-variant), 5 demos, the CPU default budget otherwise.
+variant), 1 and 5 demos, the CPU default budget otherwise.
 
-Each (noise, seed) cell is one `hinflow run --planner oracle --flow-noise N` plus an evaluation of its pretrained
-policy on the same 50 evaluation seeds with the same flows, so the online phase's effect is a paired comparison.
-Cells are written to benchmarks/results/oracle_flows/ as they finish and skipped when present, so a study spread
-over several sittings picks up where it stopped. Pretraining uses neither the planner nor the noise: a seed's
-pretrained policy is made once and copied into its other cells.
+The cells are the experiment file experiments/oracle-flows.toml, run by `hinflow sweep --experiment` (each cell a
+`hinflow run --planner oracle --flow-noise N` whose pretrained policy is also evaluated on the final evaluation's 50
+env seeds with the same flows, so the online phase's effect is a paired comparison; cells that differ only in the
+noise pretrain once). This script adds what is not a cell, and the summary:
 
-`pretrained` evaluates a seed's pretrained policy alone at each noise level (minutes, not an online phase), to
-see where the start leaves the online phase room. `--demos 1` runs cells on one demo (their own root and names).
-`run --jobs N` runs N cells at once, each in its own process: a seed's later cells wait for its first cell's
-pretraining and copy it. On a 2-core CPU three cells side by side gave about twice the env steps of one.
-
-Usage:
-  python benchmarks/oracle_flows.py cost [--seeds 0 1 2]                 # oracle cost per planning step vs an env step
-  python benchmarks/oracle_flows.py run --noise 0 8 16 24 --seeds 0 1 2 [--root runs/oracle] [--demos 5] [--jobs 3]
-  python benchmarks/oracle_flows.py pretrained --noise 8 16 24 --seeds 0 [--root runs/oracle] [--demos 5]
-  python benchmarks/oracle_flows.py summary                              # -> oracle_flows.json, docs/images/oracle_flows.png
+  python benchmarks/oracle_flows.py cost [--seeds 0 1 2]        # oracle cost per planning step vs an env step
+  hinflow sweep --experiment experiments/oracle-flows.toml [--only 'place-sphere_hinflow_oracle_seed0__demos=1_*']
+  python benchmarks/oracle_flows.py pretrained --noise 8 16 24 --seeds 0 [--demos 5]   # a seed's pretrained policy
+                                                                 # alone at other noise levels (its noise-0 cell first)
+  python benchmarks/oracle_flows.py summary                     # -> oracle_flows.json, docs/images/oracle_flows.png
 """
 from __future__ import annotations
 
@@ -25,9 +19,7 @@ import argparse
 import json
 import math
 import shutil
-import sys
 import time
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +27,8 @@ import numpy as np
 from _common import REPO, RESULTS, git_rev, save_json, stamp, write
 
 TASK = "maniskill/place-sphere"
-CELLS = RESULTS / "oracle_flows"
+CELLS = RESULTS / "oracle_flows"  # what is not a cell of the experiment: the oracle's cost, pretrained policies alone
+EXPERIMENT = REPO / "experiments" / "oracle-flows.toml"
 PLANNER_EVAL = RESULTS / "place-sphere_cpu_default_seed0" / "planner_eval.json"  # the learned planner, same task
 # the same recipe (5 demos, seed 0, CPU default) on the learned planner's flows, its own pretrained policy
 LEARNED_RUN = (RESULTS / "online_gain.json", "maniskill/place-sphere (PlaceSphere-v2) CPU default, hinflow run seed 0")
@@ -93,35 +86,31 @@ def cost(seeds: list[int]) -> None:
     print(json.dumps(json.loads((CELLS / "cost.json").read_text()), indent=2))
 
 
-def _cell_name(noise: float, seed: int, demos: int) -> str:
-    return ("" if demos == DEMOS else f"demos{demos}_") + f"noise{noise:g}_seed{seed}"
+def _cell(noise: float, seed: int, demos: int):
+    from hinflow.pipeline.experiment import load_experiment
+
+    exp = load_experiment(EXPERIMENT)
+    for c in exp.cells:
+        if (c.config.flow_noise, c.config.seed, c.config.demos) == (noise, seed, demos):
+            return exp, c
+    raise SystemExit(f"{EXPERIMENT} has no cell with noise {noise:g}, seed {seed}, {demos} demos")
 
 
-def _root(root: Path, demos: int) -> Path:
-    return root if demos == DEMOS else root.with_name(f"{root.name}-demos{demos}")  # a root holds one demo count
-
-
-def _config(noise: float, seed: int, root: Path, demos: int):
-    from hinflow.pipeline.run import RunConfig
-
-    return RunConfig(task=TASK, method="hinflow", planner="oracle", seed=seed, root=_root(root, demos),
-                     flow_noise=noise, demos=demos, tag=f"flow_noise={noise:g}" if noise else "")
-
-
-def pretrained_cell(noise: float, seed: int, root: Path, demos: int) -> None:
+def pretrained_cell(noise: float, seed: int, demos: int) -> None:
     """The seed's pretrained policy (made by its noise-0 cell) on oracle flows with this noise, 50 seeds."""
     from hinflow.diagnose.paired import outcomes
     from hinflow.eval.rollouts import evaluate
     from hinflow.pipeline.run import run_dir
 
-    name = "pretrained_" + _cell_name(noise, seed, demos)
+    name = f"pretrained_{'' if demos == DEMOS else f'demos{demos}_'}noise{noise:g}_seed{seed}"
     if _cell_file(name).exists():
         print(f"[oracle_flows] {name}: done before, skipped")
         return
-    policy = run_dir(_config(0.0, seed, root, demos)) / "pretrain" / "policy.pt"
+    _, first = _cell(0.0, seed, demos)
+    policy = run_dir(first.config) / "pretrain" / "policy.pt"
     if not policy.exists():
-        raise SystemExit(f"{policy} not found: run the seed's noise-0 cell first")
-    out = run_dir(_config(noise, seed, root, demos)).with_name(f"pretrained_eval_seed{seed}_noise{noise:g}")
+        raise SystemExit(f"{policy} not found: run the seed's noise-0 cell ({first.name}) first")
+    out = run_dir(first.config).with_name(f"pretrained_eval_seed{seed}_noise{noise:g}")
     shutil.rmtree(out, ignore_errors=True)
     t = time.perf_counter()
     res = evaluate(policy, "oracle", EVAL_EPISODES, 0, out, videos=0, workers=2, flow_noise=noise)
@@ -129,86 +118,6 @@ def pretrained_cell(noise: float, seed: int, root: Path, demos: int) -> None:
                       "success_pretrained": res["success_rate"], "outcomes_pretrained": outcomes(out),
                       "oracle": res.get("oracle"), "wall_s": time.perf_counter() - t})
     print(f"[oracle_flows] {name}: {res['success_rate']}")
-
-
-def _finished_pretraining(seed: int, root: Path, demos: int) -> list[Path]:
-    """The seed's pretrain folders, any noise, whose policy is saved and whose training state is gone."""
-    from hinflow.pipeline.run import run_dir
-    from hinflow.resume import STATE_FILE
-
-    plain = run_dir(_config(0.0, seed, root, demos))  # a noisy cell's folder is this one's name plus its tag
-    dirs = [plain, *plain.parent.glob(f"{plain.name}__*")]
-    return sorted(d / "pretrain" for d in dirs
-                  if (d / "pretrain" / "policy.pt").exists() and not (d / "pretrain" / STATE_FILE).exists())
-
-
-def run_side_by_side(cells: list[tuple[float, int]], jobs: int, command, pretrained, log_dir: Path,
-                     poll_s: float = 10.0) -> list[tuple[float, int]]:
-    """Run (noise, seed) cells as subprocesses, `jobs` at a time, and return the ones that failed.
-
-    A seed's first cell pretrains; the seed's other cells start only once `pretrained(seed)` says that pretraining
-    is finished, and copy it (run_cell), so a seed is pretrained once however many of its cells run at once.
-    """
-    import subprocess
-
-    log_dir.mkdir(parents=True, exist_ok=True)
-    waiting, running, failed = list(cells), {}, []
-    while waiting or running:
-        for cell, (proc, log) in list(running.items()):
-            if proc.poll() is not None:
-                log.close()
-                del running[cell]
-                if proc.returncode:
-                    failed.append(cell)
-                print(f"[oracle_flows] noise {cell[0]:g} seed {cell[1]}: "
-                      f"{'failed, exit ' + str(proc.returncode) if proc.returncode else 'done'} ({log.name})")
-        for cell in list(waiting):
-            if len(running) >= jobs:
-                break
-            if any(s == cell[1] for _, s in running) and not pretrained(cell[1]):
-                continue  # its seed is being pretrained by a running cell
-            waiting.remove(cell)
-            log = open(log_dir / f"noise{cell[0]:g}_seed{cell[1]}.log", "w")
-            running[cell] = (subprocess.Popen(command(cell), stdout=log, stderr=subprocess.STDOUT), log)
-            print(f"[oracle_flows] noise {cell[0]:g} seed {cell[1]}: started ({log.name})")
-        if waiting or running:
-            time.sleep(poll_s)
-    return failed
-
-
-def run_cell(noise: float, seed: int, root: Path, demos: int = 5) -> None:
-    from hinflow.diagnose.paired import compare, outcomes
-    from hinflow.eval.rollouts import evaluate
-    from hinflow.pipeline.run import run, run_dir
-
-    name = _cell_name(noise, seed, demos)
-    if _cell_file(name).exists():
-        print(f"[oracle_flows] {name}: done before, skipped")
-        return
-    cfg = _config(noise, seed, root, demos)
-    out = run_dir(cfg)
-    if not (out / "pretrain" / "policy.pt").exists():  # a finished pretraining of this seed, from another cell
-        done = _finished_pretraining(seed, root, demos)
-        if done:
-            out.mkdir(parents=True, exist_ok=True)
-            shutil.copytree(done[0], out / "pretrain")
-    t = time.perf_counter()
-    summary = run(cfg)
-    before = out / "eval_pretrained"
-    if not (before / "episodes.csv").exists():
-        shutil.rmtree(before, ignore_errors=True)
-        evaluate(out / "pretrain" / "policy.pt", "oracle", EVAL_EPISODES, 0, before, videos=0, workers=2,
-                 flow_noise=noise)
-    pair = compare(outcomes(before), outcomes(out / "eval"))
-    _save_cell(name, {
-        "task": TASK, "demos": demos, "flow_noise_px": noise, "seed": seed, "run": str(out), "paired": pair,
-        "success_pretrained": pair["success_before"], "success_online": pair["success_after"],
-        "online_history": summary["online"]["history"], "oracle_in_final_eval": summary["eval"].get("oracle"),
-        "mean_steps_online": summary["eval"]["mean_steps"],  # noise shows in how long successes take
-        "run_stage_s": summary["stage_s"], "wall_s": time.perf_counter() - t, "budget": summary["budget"],
-        "outcomes_pretrained": outcomes(before), "outcomes_online": outcomes(out / "eval"),
-        "config": json.loads(json.dumps(asdict(cfg), default=str))})
-    print(f"[oracle_flows] {name}: {pair}")
 
 
 def _ceiling(pooled: dict) -> dict:
@@ -220,14 +129,24 @@ def _ceiling(pooled: dict) -> dict:
             "room_points": 100 * (1 - before)}  # what an online phase could add at most
 
 
+def _as_row(c: dict) -> dict:
+    """A cell summary in this study's terms (noise, demos, pretrained and online success and outcomes)."""
+    cfg = c["config"]
+    return {**c, "demos": cfg.get("demos") or DEMOS, "flow_noise_px": cfg["flow_noise"],
+            "success_pretrained": c["success_start"], "success_online": c["success_end"],
+            "outcomes_pretrained": c["outcomes_start"], "outcomes_online": c["outcomes_end"]}
+
+
 def summary() -> None:
     from hinflow.diagnose.paired import compare
 
-    load = lambda pattern: [json.loads(p.read_text()) for p in sorted(CELLS.glob(pattern))]  # noqa: E731
-    cells = [c for c in load("*noise*_seed*.json") if "success_online" in c]  # online runs (any demo count)
-    alone = load("pretrained_*noise*_seed*.json")  # pretrained policies evaluated alone
+    from hinflow.pipeline.experiment import load_experiment
+
+    exp = load_experiment(EXPERIMENT)
+    cells = [_as_row(json.loads(p.read_text())) for p in sorted(exp.results.glob("*.json"))]
+    alone = [json.loads(p.read_text()) for p in sorted(CELLS.glob("pretrained_*noise*_seed*.json"))]
     if not cells:
-        raise SystemExit(f"no cells in {CELLS}: run `python benchmarks/oracle_flows.py run` first")
+        raise SystemExit(f"no cells in {exp.results}: run `hinflow sweep --experiment {EXPERIMENT}` first")
     groups: dict[tuple, list[dict]] = {}
     for c in cells:
         groups.setdefault((c.get("demos", DEMOS), c["flow_noise_px"]), []).append(c)
@@ -267,11 +186,10 @@ def summary() -> None:
                             "px_err_at_8": planner["px_err_at_8"], "px_err_at_16": planner["px_err_at_16"],
                             "as_flow_noise_px": planner_as_noise,
                             "run": {"source": f"{LEARNED_RUN[0].name}: {LEARNED_RUN[1]}", **learned}},
+        "experiment": str(EXPERIMENT.relative_to(REPO)),
         "commands": ["python benchmarks/oracle_flows.py cost --seeds 0 1 2",
-                     "python benchmarks/oracle_flows.py run --noise 0 --seeds 0 --root runs/oracle",
-                     "python benchmarks/oracle_flows.py pretrained --noise 8 16 24 48 --seeds 0 --root runs/oracle",
-                     "python benchmarks/oracle_flows.py run --noise 0 --seeds 0 1 --demos 1 --root runs/oracle",
-                     "python benchmarks/oracle_flows.py run --noise 0 8 16 24 --seeds 2 0 1 --demos 1 --root runs/oracle",
+                     f"hinflow sweep --experiment {EXPERIMENT.relative_to(REPO)}  # each cell records its own command",
+                     "python benchmarks/oracle_flows.py pretrained --noise 8 16 24 48 --seeds 0",
                      "python benchmarks/oracle_flows.py summary"],
     }
     write("oracle_flows", payload)
@@ -321,40 +239,24 @@ def main() -> None:
     sub = p.add_subparsers(dest="cmd", required=True)
     c = sub.add_parser("cost")
     c.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    r = sub.add_parser("run")
-    r.add_argument("--noise", type=float, nargs="+", default=[0, 8, 16, 24])
-    r.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    r.add_argument("--root", type=Path, default=Path("runs/oracle"))
-    r.add_argument("--demos", type=int, default=DEMOS)
-    r.add_argument("--jobs", type=int, default=1,
-                   help="cells at once, each its own process logged under <root>/logs (a seed pretrains once)")
     e = sub.add_parser("pretrained")
     e.add_argument("--noise", type=float, nargs="+", default=[8, 16, 24])
     e.add_argument("--seeds", type=int, nargs="+", default=[0])
-    e.add_argument("--root", type=Path, default=Path("runs/oracle"))
     e.add_argument("--demos", type=int, default=DEMOS)
     sub.add_parser("summary")
-    args = p.parse_args()
+    sub.add_parser("run", add_help=False, prefix_chars="\0")  # the cells' old entry point, kept to say where they went
+    args, rest = p.parse_known_args()
+    if args.cmd == "run":
+        raise SystemExit(f"the cells run as an experiment file: hinflow sweep --experiment {EXPERIMENT.relative_to(REPO)} "
+                         f"[--only PATTERN] (a cell per noise, seed and demo count)")
+    if rest:
+        p.error(f"unrecognized arguments: {' '.join(rest)}")
     if args.cmd == "cost":
         cost(args.seeds)
-    elif args.cmd == "run" and args.jobs > 1:
-        cells = [(n, s) for s in args.seeds for n in args.noise
-                 if not _cell_file(_cell_name(n, s, args.demos)).exists()]
-        cell_command = lambda cell: [sys.executable, __file__, "run", "--noise", f"{cell[0]:g}", "--seeds",  # noqa: E731
-                                     str(cell[1]), "--demos", str(args.demos), "--root", str(args.root)]
-        if not cells:
-            print("[oracle_flows] every cell asked for is done")
-            return
-        failed = run_side_by_side(cells, args.jobs, cell_command,
-                                  lambda s: bool(_finished_pretraining(s, args.root, args.demos)),
-                                  _root(args.root, args.demos) / "logs")
-        if failed:
-            raise SystemExit(f"{len(failed)} cell(s) failed: {failed}; their logs say why")
-    elif args.cmd in ("run", "pretrained"):
-        cell = run_cell if args.cmd == "run" else pretrained_cell
-        for seed in args.seeds:  # a seed's noise levels in a row: its pretraining is made once
+    elif args.cmd == "pretrained":
+        for seed in args.seeds:
             for noise in args.noise:
-                cell(noise, seed, args.root, args.demos)
+                pretrained_cell(noise, seed, args.demos)
     else:
         summary()
 

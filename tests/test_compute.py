@@ -189,6 +189,14 @@ def test_paper_preset_is_the_papers_schedule():
     assert planner == PlannerConfig.paper() and (planner.image_size, planner.dim, planner.depth, planner.dropout) == (128, 384, 8, 0.2)
     assert policy == PolicyConfig.paper()
     assert model_configs(RunConfig(), budget(RunConfig()))[0] == PlannerConfig()
+    # the online phase gets the preset's learning rate: the authors' 5e-4 at paper size, 2e-4 at the CPU default
+    from pathlib import Path
+
+    from hinflow.pipeline.run import online_config
+
+    lr = {preset: online_config(RunConfig(preset=preset), budget(RunConfig(preset=preset)), Path("p"), Path("q"),
+                                Path("d"), Path("o")).lr for preset in ("paper", "cpu", "demo", "tiny")}
+    assert lr == {"paper": 5e-4, "cpu": 2e-4, "demo": 2e-4, "tiny": 2e-4}
 
 
 @pytest.mark.sim

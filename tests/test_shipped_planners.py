@@ -128,7 +128,7 @@ def test_run_takes_the_shipped_planner_and_records_it(tiny_pipeline, tmp_path, m
     shutil.copytree(tiny_pipeline["demos"], root / "data" / "place-sphere" / "demos")
     s = run(RunConfig(preset="tiny", root=root, threads=1, eval_workers=0, collect_workers=1, progress=False))
     assert s["planner_used"] == {"source": "shipped", "name": "place-sphere", "path": str(dest),
-                                 "sha256": card["sha256"]}
+                                 "sha256": card["sha256"], "spec": str(dest)}
     assert "train planner" not in s["stage_s"] and "collect videos" not in s["stage_s"]
     assert not (root / "data" / "place-sphere" / "videos").exists() and not (root / "planner").exists()
     assert s["used"]["planner_steps"] == 5

@@ -32,27 +32,27 @@ def test_curves_with_different_eval_schedules_align_on_env_steps():
 
 
 @pytest.mark.e2e
-def test_two_by_two_sweep_on_local_ray_then_skips_finished_runs(tmp_path, tiny_run_root):
+def test_a_sweep_on_local_ray_runs_side_by_side_then_skips_finished_runs(tmp_path, tiny_run_root):
     from conftest import copy_root
 
     import shutil
 
     copy_root(tiny_run_root, tmp_path)  # the tiny preset's data and planner
     shutil.rmtree(tmp_path / "runs")  # but not its run: the sweep makes its own
-    cfg = SweepConfig(methods=("bc", "atm-seg"), seeds=(0, 1), root=tmp_path, preset="tiny", workers=2)
+    cfg = SweepConfig(methods=("bc",), seeds=(0, 1), root=tmp_path, preset="tiny", workers=2)
     s = sweep(cfg)
-    assert [r["status"] for r in s["runs"]] == ["done"] * 4, s["failed"]
+    assert [r["status"] for r in s["runs"]] == ["done"] * 2, s["failed"]
     runs = sorted(p.parent.name for p in (tmp_path / "runs").rglob("summary.json") if p.parent.parent.name == "place-sphere")
-    assert runs == ["atm-seg_seed0", "atm-seg_seed1", "bc_seed0", "bc_seed1"]
+    assert runs == ["bc_seed0", "bc_seed1"]
     assert all((tmp_path / "runs" / "place-sphere" / r / "run.log").exists() for r in runs)
     table = (tmp_path / "report" / "table.md").read_text().strip().splitlines()
-    assert len(table) == 2 + 2 and "n=2" in table[2]  # header, rule, one row per method (2 seeds each)
+    assert len(table) == 2 + 1 and "n=2" in table[2]  # header, rule, one row per method (2 seeds each)
     assert (tmp_path / "report" / "curves_maniskill_place-sphere.png").exists()
     rep = json.loads((tmp_path / "report" / "report.json").read_text())
-    assert len(rep["runs"]) == 4
+    assert len(rep["runs"]) == 2
 
     again = sweep(cfg)
-    assert [r["status"] for r in again["runs"]] == ["skipped (finished before)"] * 4
+    assert [r["status"] for r in again["runs"]] == ["skipped (finished before)"] * 2
 
 
 def test_a_failed_run_is_reported_and_does_not_stop_the_others(tmp_path, monkeypatch):

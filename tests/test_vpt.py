@@ -65,3 +65,40 @@ def test_tiny_online_vpt_run(tiny_pipeline, tmp_path):
 
     policy, ck = load_policy(out / "policy.pt")
     assert ck["method"] == "online-vpt" and not policy.cfg.use_flows
+
+
+@pytest.mark.sim
+def test_no_success_signal_reaches_online_vpt(tiny_pipeline, tmp_path, monkeypatch):
+    """Flip every success flag the simulator reports: Online VPT's policy and IDM must come out bit-identical (the
+    online phase runs its episodes to the horizon and keeps no success), while its evaluations see the flip."""
+    import torch
+
+    from hinflow.envs.maniskill import ManiSkillEnv
+    from hinflow.methods import METHODS
+    from hinflow.runlog import load_checkpoint
+    from hinflow.train.online_vpt import START_POLICY
+
+    # every online method has its own such test: HinFlow's is tests/test_online.py's
+    assert {m.pipeline for m in METHODS.values()} - {"offline"} == {"hinflow", "online-vpt"}
+    real_step = ManiSkillEnv.step
+    weights, hist = {}, {}
+    for forced in (False, True):
+        def step(self, action, _forced=forced):
+            obs, r, term, trunc, info = real_step(self, action)
+            return obs, r, term, trunc, {**info, "success": _forced}
+
+        monkeypatch.setattr(ManiSkillEnv, "step", step)
+        out = tmp_path / f"forced_{forced}"
+        cfg = OnlineVPTConfig(demos=tiny_pipeline["demos"], videos=tiny_pipeline["demos"], out=out, env_steps=12,
+                              iteration_steps=6, idm_steps=3, idm_finetune_steps=2, policy_steps=3,
+                              policy_finetune_steps=2, batch_size=4, episode_steps=6, eval_episodes=1, threads=1,
+                              policy=TINY, progress=False)
+        s = online_vpt(cfg)
+        assert s["episodes"] == 2  # two 6-step episodes: none cut short by a success
+        weights[forced] = {name: load_checkpoint(out / name, kind)["state_dict"]
+                           for name, kind in (("policy.pt", "policy"), ("idm.pt", "idm"), (START_POLICY, "policy"))}
+        hist[forced] = [h["success_rate"] for h in s["history"]]
+    for name in weights[False]:
+        for k, v in weights[False][name].items():
+            torch.testing.assert_close(v, weights[True][name][k], rtol=0, atol=0)
+    assert set(hist[False]) == {0.0} and set(hist[True]) == {1.0}

@@ -20,16 +20,19 @@ class Method:
     frame_stack: int
     pipeline: str = "offline"  # "offline": BC on demos; "hinflow": + online hindsight; "online-vpt": IDM + videos
     paper_frame_stack: int = 2  # what the paper used (the CPU default keeps 2 for every method: cost)
+    title: str = ""  # as the paper's figures name it
 
 
 METHODS = {
     m.name: m
     for m in [
-        Method("hinflow", True, "seg", "gt", flow_len=8, frame_stack=2, pipeline="hinflow"),
-        Method("atm-seg", True, "seg", "gt", flow_len=16, frame_stack=2, paper_frame_stack=10),
-        Method("atm-grid", True, "grid", "planner", flow_len=16, frame_stack=2, paper_frame_stack=10),
-        Method("bc", False, "seg", "none", flow_len=16, frame_stack=2, paper_frame_stack=10),
-        Method("online-vpt", False, "seg", "none", flow_len=16, frame_stack=2, pipeline="online-vpt"),
+        Method("hinflow", True, "seg", "gt", flow_len=8, frame_stack=2, pipeline="hinflow", title="HinFlow"),
+        Method("atm-seg", True, "seg", "gt", flow_len=16, frame_stack=2, paper_frame_stack=10, title="ATM (seg)"),
+        Method("atm-grid", True, "grid", "planner", flow_len=16, frame_stack=2, paper_frame_stack=10,
+               title="ATM (grid)"),
+        Method("bc", False, "seg", "none", flow_len=16, frame_stack=2, paper_frame_stack=10, title="BC"),
+        Method("online-vpt", False, "seg", "none", flow_len=16, frame_stack=2, pipeline="online-vpt",
+               title="Online VPT"),
     ]
 }
 

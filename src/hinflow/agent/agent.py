@@ -140,7 +140,8 @@ class HinFlowAgent:
         if not self.cfg.use_flows or self.planner is None:
             return np.zeros((len(VIEWS), L + 1, pts.shape[1], 2), np.float32)  # plain BC sees no flows
         if getattr(self.planner, "is_oracle", False):  # hinflow.planner.oracle: reads the simulator, not pixels
-            pred = self.planner.predict_from_obs(obs, pts)
+            pred = (self.planner.predict_from_obs(obs, pts, rng=self.rng) if getattr(self.planner, "uses_rng", False)
+                    else self.planner.predict_from_obs(obs, pts))
         else:
             img = self.planner_input(obs)
             pred = self.planner.predict(img, torch.from_numpy(pts).float(), torch.full((len(VIEWS),), self.task_id),

@@ -196,6 +196,11 @@ class ManiSkillEnv(gym.Env):
         self._t = 0
         return self._convert(raw), {"success": bool(_np(info["success"])) if "success" in info else False}
 
+    @property
+    def elapsed_steps(self) -> int:
+        """Steps since the last reset."""
+        return self._t
+
     def step(self, action):
         action = np.asarray(action, np.float32).reshape(1, -1)
         raw, _reward, _terminated, _truncated, info = self._env.step(action)

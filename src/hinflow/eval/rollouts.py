@@ -18,8 +18,7 @@ from hinflow.envs import make_env
 from hinflow.envs.rollout import run_episode
 from hinflow.errors import HinflowError
 from hinflow.methods import get_method
-from hinflow.planner.checkpoint import load_planner
-from hinflow.planner.oracle import is_oracle
+from hinflow.planner.checkpoint import check_planner_spec, load_planner
 from hinflow.policy.checkpoint import load_policy
 from hinflow.runlog import check_new_out
 from hinflow.viz import PALETTE, draw_flows, label, write_video
@@ -85,7 +84,7 @@ def _eval_episode(env, actor, s: int, out: Path | None, video: bool, on_episode=
         write_video(out / f"rollout_seed{s}.mp4", flow_frames(ep.observations[: len(flows)], flows))
     row = {"seed": s, "success": int(ep.succeeded), "steps": len(ep), "first_success_step": first}
     if oracle is not None:
-        row.update({f"oracle_{k}": oracle[k] - before[k] for k in ("plans", "no_expert", "seconds")})
+        row.update({f"oracle_{k}": oracle[k] - before[k] for k in oracle})  # a hybrid's also: learned, near_event
     return row
 
 
@@ -148,8 +147,8 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
     workers = min(workers, episodes)  # a process more than there are episodes would only be started and stopped
     if workers > 1 and env is None and actor is None and on_episode is None:
         load_policy(policy_path)  # a bad checkpoint stops here with its one-line error, not inside a worker
-        if planner_path is not None and not is_oracle(planner_path):
-            load_planner(planner_path)
+        if planner_path is not None:  # a bad planner file or spec: one line, here
+            check_planner_spec(planner_path)
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
         pool = EvalWorkers(workers, policy_path, planner_path, {"flow_noise": flow_noise})
@@ -186,6 +185,8 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
         plans = sum(r["oracle_plans"] for r in rows)
         summary["oracle"] = {"plans": plans, "no_expert": sum(r["oracle_no_expert"] for r in rows),
                              "s_per_plan": sum(r["oracle_seconds"] for r in rows) / max(plans, 1)}
+        if "oracle_learned" in rows[0]:  # hinflow.planner.hybrid: the share of plans from the learned planner
+            summary["oracle"].update({k: sum(r[f"oracle_{k}"] for r in rows) for k in ("learned", "near_event")})
     if out is not None:
         with open(out / "episodes.csv", "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))

@@ -28,7 +28,9 @@ from hinflow.methods import MethodName, get_method
 from hinflow.options import MaybeFloat, MaybeInt, MaybePath, TaskName
 from hinflow.planner.checkpoint import planner_config
 from hinflow.planner.folder import WEIGHTS_FILE, fit_problems, is_planner_folder, read_planner_config, sha256
+from hinflow.planner.hybrid import hybrid_spec, is_hybrid, parse_hybrid
 from hinflow.planner.oracle import ORACLE
+from hinflow.planner.perturbed import is_perturbed, parse_perturbed, perturbed_spec
 from hinflow.planner.shipped import shipped_folder, shipped_for
 from hinflow.planner.track_transformer import PlannerConfig
 from hinflow.policy.configuration import PolicyConfig
@@ -77,7 +79,12 @@ class RunConfig:
     # `hinflow planners`) where it fits this run's planner settings, else one trained as with "train"; "train"
     # (or "learned"), one trained on the task's videos in <root>/planner/<task>/ (videos collected first); "oracle",
     # the scripted expert run ahead from each state in a copy of the simulator (hinflow.planner.oracle: no videos,
-    # no planner; its runs go to <method>_oracle_seed<k>); or a planner folder or planner.pt of this task
+    # no planner; its runs go to <method>_oracle_seed<k>); "hybrid:KIND:K[:PATH]", oracle flows except within K
+    # steps of the expert's gripper events, where the learned planner's are used (KIND learned-at-events), or the
+    # converse (oracle-at-events); the learned part is PATH or the task's shipped planner (hinflow.planner.hybrid;
+    # runs go to <method>_<KIND><K>_seed<k>); "perturbed:KIND:SIZE:PLANNER", the oracle or a hybrid bent the ways
+    # learned planners err (KIND lag, bias or walk: hinflow.planner.perturbed; runs go to
+    # <method>_<planner's>-<KIND><SIZE>_seed<k>); or a planner folder or planner.pt of this task
     planner: str = "shipped"
     tracker: TrackerName = "gt"  # relabels online rollouts (the planner's videos are labelled in simulation)
     tracker_checkpoint: MaybePath = None  # CoTracker3 checkpoint file for --tracker cotracker
@@ -103,6 +110,9 @@ class RunConfig:
     device: Device = "auto"  # where every stage trains and acts in-process (auto: CUDA when present)
     precision: Precision = "auto"  # bf16 autocast over fp32 weights; auto: bf16 only where measured faster
     progress: bool = True  # progress bars of every stage on stderr
+    # "pretrain": stop once the policy is pretrained (data, planner and pretraining only; no summary.json): an
+    # experiment evaluates its start then, before the online phase
+    until: Literal["end", "pretrain"] = "end"
     policy: PolicyConfig = field(default_factory=PolicyConfig)  # the CPU presets' policy ("paper": its own)
 
     def __post_init__(self) -> None:
@@ -113,7 +123,15 @@ class RunConfig:
         check_positive(self, "utd")
         check_within(self, "ema_decay", 0, 1, high_open=True)
         check_within(self, "demo_fraction", 0, 1)
-        if self.planner not in PLANNER_CHOICES and not Path(self.planner).exists():  # a sweep's --grid gives text
+        inner = parse_perturbed(self.planner)[2] if is_perturbed(self.planner) else self.planner
+        if is_perturbed(self.planner) and inner != "oracle" and not is_hybrid(inner):
+            raise HinflowError(f"--planner {self.planner}: perturbed flows bend oracle or hybrid flows")
+        if is_hybrid(inner):
+            learned = parse_hybrid(inner, need_path=False)[2]
+            if learned and not Path(learned).exists():
+                raise HinflowError(f"--planner {self.planner}: no such learned planner {learned}")
+        elif (not is_perturbed(self.planner) and self.planner not in PLANNER_CHOICES
+              and not Path(self.planner).exists()):  # a sweep's --grid gives text
             raise HinflowError(f"--planner {self.planner}: expected {', '.join(PLANNER_CHOICES)}, or a planner folder "
                                f"or planner.pt (no such path)")
         if self.planner == "shipped" and self.planner_steps is not None:
@@ -124,7 +142,7 @@ class RunConfig:
 PLANNER_CHOICES = ("shipped", "train", "learned", "oracle")
 
 
-_CPU_MODELS = dict(models="cpu", planner_batch=32, planner_lr=5e-4, policy_batch=32, seed_steps=0)
+_CPU_MODELS = dict(models="cpu", planner_batch=32, planner_lr=5e-4, policy_batch=32, seed_steps=0, online_lr=2e-4)
 _SMALL_MODELS = dict(_CPU_MODELS, models="small")  # the 64 px planner: seconds-long tests
 
 PRESETS = {
@@ -146,7 +164,7 @@ PRESETS = {
     "paper": dict(videos=300, demos=5, planner_steps=100_000, pretrain_steps=10_000, online_steps=80_000, utd=1.0,
                   ema_decay=0.0, demo_fraction=0.0, env_workers=4, eval_episodes=50, online_eval_every=2500, online_eval_episodes=10,
                   point_sets=16, checkpoint_every=1000, models="paper", planner_batch=64, planner_lr=1e-4, policy_batch=64,
-                  seed_steps=4000, episode_steps=None),
+                  seed_steps=4000, online_lr=5e-4, episode_steps=None),  # the authors' online AdamW rate
     # make demo: the task's shipped planner (the CPU planner: no videos, no planner training), so its minutes go to
     # pretraining and the online phase (docs/experiments/2026-12-23-place-sphere-shipped-planner.md); a task without
     # one trains a planner for 300 updates on 20 videos instead
@@ -175,19 +193,38 @@ def model_configs(cfg: RunConfig, b: dict):
     return (PlannerConfig.small() if b["models"] == "small" else PlannerConfig()), cfg.policy
 
 
+def needs_simulator(cfg: RunConfig) -> bool:
+    """Whether the run's flows are read from the simulator's state (oracle or hybrid): nothing to deploy."""
+    return cfg.planner == "oracle" or is_hybrid(cfg.planner) or is_perturbed(cfg.planner)
+
+
 def run_dir(cfg: RunConfig) -> Path:
     short = get_task(cfg.task).name.split("/")[-1]
-    oracle = "_oracle" if cfg.planner == "oracle" else ""
-    return cfg.root / "runs" / short / (f"{cfg.method}{oracle}_seed{cfg.seed}" + (f"__{cfg.tag}" if cfg.tag else ""))
+    return cfg.root / "runs" / short / (f"{cfg.method}{planner_label(cfg.planner)}_seed{cfg.seed}" +
+                                        (f"__{cfg.tag}" if cfg.tag else ""))
+
+
+def planner_label(planner: str) -> str:
+    """What a run folder's name says of flows read from the simulator ("" for a learned planner)."""
+    if planner == "oracle":
+        return "_oracle"
+    if is_hybrid(planner):
+        kind, k, _ = parse_hybrid(planner, need_path=False)
+        return f"_{kind}{k}"
+    if is_perturbed(planner):
+        kind, size, inner = parse_perturbed(planner)
+        return f"{planner_label(inner)}-{kind}{size:g}"
+    return ""
 
 
 def check_oracle(cfg: RunConfig) -> None:
-    """Oracle flows replace the planner of a method that acts on planner flows and trains on hindsight ones."""
+    """Oracle (or hybrid) flows replace the planner of a method that acts on planner flows and trains on hindsight
+    ones."""
     method = get_method(cfg.method)
     if not method.use_flows or method.pipeline == "online-vpt":
-        raise HinflowError(f"--planner oracle: method {method.name} acts on no planner flows")
+        raise HinflowError(f"--planner {cfg.planner}: method {method.name} acts on no planner flows")
     if method.train_flows == "planner":
-        raise HinflowError(f"--planner oracle: method {method.name} trains on a planner's predictions over its demos' "
+        raise HinflowError(f"--planner {cfg.planner}: method {method.name} trains on a planner's predictions over its demos' "
                            f"frames, and the oracle plans in a live simulator; use a learned planner")
     check_state_expert(cfg.task)
 
@@ -219,6 +256,19 @@ def choose_planner(cfg: RunConfig, b: dict) -> tuple[str, Path]:
     model = model_configs(cfg, b)[0]
     if cfg.planner == "oracle":
         return "oracle", Path(ORACLE)
+    if is_perturbed(cfg.planner):
+        kind, size, inner = parse_perturbed(cfg.planner)
+        return "perturbed", Path(perturbed_spec(kind, size, str(choose_planner(replace(cfg, planner=inner), b)[1])))
+    if is_hybrid(cfg.planner):
+        kind, k, learned = parse_hybrid(cfg.planner, need_path=False)
+        if learned:
+            learned = given_planner(Path(learned), spec.name, model)
+        else:
+            learned, why = shipped_for(spec.name, model)
+            if learned is None:
+                raise HinflowError(f"--planner {cfg.planner}: {why}; name the learned planner: "
+                                   f"hybrid:{kind}:{k}:PATH")
+        return "hybrid", Path(hybrid_spec(kind, k, learned))
     if cfg.planner not in PLANNER_CHOICES:
         return "given", given_planner(Path(cfg.planner), spec.name, model)
     if cfg.planner == "shipped" and get_method(cfg.method).use_flows:
@@ -233,6 +283,10 @@ def planner_source(cfg: RunConfig, planner: Path) -> str:
     """Which of choose_planner's sources prepare_task's planner path is (without choosing again)."""
     if str(planner) == ORACLE:
         return "oracle"
+    if is_perturbed(planner):
+        return "perturbed"
+    if is_hybrid(planner):
+        return "hybrid"
     if cfg.planner not in PLANNER_CHOICES:
         return "given"
     return "shipped" if is_planner_folder(planner) and planner == shipped_folder(cfg.task) else "train"
@@ -240,11 +294,20 @@ def planner_source(cfg: RunConfig, planner: Path) -> str:
 
 def planner_record(source: str, path: Path) -> dict:
     """What summary.json and a run folder's planner.json say of the planner: its source, name, path and sha256."""
+    if source == "perturbed":  # the record of what it bends, named with the bend
+        kind, size, inner = parse_perturbed(str(path))
+        record = planner_record("hybrid" if is_hybrid(inner) else "oracle", Path(inner))
+        return {**record, "source": source, "name": f"{kind}:{size:g}:{record['name']}", "spec": str(path)}
     if source == "oracle":
-        return {"source": source, "name": ORACLE, "path": None, "sha256": None}
+        return {"source": source, "name": ORACLE, "path": None, "sha256": None, "spec": ORACLE}
+    spec = str(path)
+    name = None
+    if source == "hybrid":  # the record names the learned part; `spec` is what the stages were given
+        kind, k, learned = parse_hybrid(spec)
+        path, name = Path(learned), f"{kind}:{k}"
     weights = path / WEIGHTS_FILE if is_planner_folder(path) else path
-    return {"source": source, "name": path.name if path.is_dir() else path.parent.name, "path": str(path),
-            "sha256": sha256(weights) if weights.exists() else None}
+    return {"source": source, "name": name or (path.name if path.is_dir() else path.parent.name), "path": str(path),
+            "sha256": sha256(weights) if weights.exists() else None, "spec": spec}
 
 
 def check_same_planner(out: Path, record: dict, retrain: tuple[str, ...]) -> None:
@@ -318,7 +381,7 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
     data = cfg.root / "data" / short
     method = get_method(cfg.method)
     source, chosen = choose_planner(cfg, b)
-    if source == "oracle":
+    if source in ("oracle", "hybrid", "perturbed"):
         check_oracle(cfg)
     # videos train the planner (and are Online VPT's pseudo-labelled data): a shipped or given planner needs none
     need_videos = method.pipeline == "online-vpt" or (source == "train" and method.use_flows)
@@ -350,6 +413,19 @@ def prepare_task(cfg: RunConfig, stage=None) -> tuple[Path, Path]:
         pcfg = resume_or_clear(planner_dir, pcfg, PLANNER_MAY_DIFFER)
         stage("train planner", lambda: train_planner(pcfg))
     return data, planner
+
+
+def online_config(cfg: RunConfig, b: dict, policy: Path, planner: Path, data: Path, out: Path) -> OnlineConfig:
+    """The HinFlow online phase of a run: the preset's budget (`b`, from `budget`) with the run's own settings."""
+    return OnlineConfig(policy=policy, planner=planner, demos=data / "demos", out=out / "online",
+                        env_steps=b["online_steps"], utd=b["utd"], eval_every=b["online_eval_every"],
+                        eval_episodes=b["online_eval_episodes"], episode_steps=b["episode_steps"],
+                        seed=cfg.seed, threads=max(1, cfg.threads - b["env_workers"]),  # a worker takes a core
+                        tracker=cfg.tracker, tracker_checkpoint=cfg.tracker_checkpoint, env_workers=b["env_workers"],
+                        flow_noise=cfg.flow_noise, ema_decay=b["ema_decay"], demo_fraction=b["demo_fraction"],
+                        batch_size=b["policy_batch"], seed_steps=b["seed_steps"], lr=b["online_lr"],
+                        device=cfg.device, precision=cfg.precision,
+                        resume=(out / "online" / "checkpoint.pt").exists(), progress=cfg.progress)
 
 
 def run(cfg: RunConfig) -> dict:
@@ -417,6 +493,8 @@ def run(cfg: RunConfig) -> dict:
             prcfg = resume_or_clear(out / "pretrain", prcfg, PRETRAIN_MAY_DIFFER)
             stage("pretrain", lambda: pretrain(prcfg))
         final_policy = policy
+    if cfg.until == "pretrain":
+        return {**summary, "pretrained": str(final_policy) if method.pipeline != "online-vpt" else None}
     if method.pipeline == "hinflow":
         started = (out / "online" / "checkpoint.pt").exists()
         done = read_config(out / "online") if started else None  # None for a run from before config.json
@@ -425,17 +503,7 @@ def run(cfg: RunConfig) -> dict:
         elif done is not None and done.get("env_steps", 0) > b["online_steps"]:
             raise HinflowError(f"{out / 'online'} ran {done['env_steps']} online steps, this run asks for "
                                f"{b['online_steps']}: give --online-steps {done['env_steps']} or more, or --retrain online")
-        ocfg = OnlineConfig(policy=policy, planner=planner, demos=data / "demos", out=out / "online",
-                            env_steps=b["online_steps"], utd=b["utd"], eval_every=b["online_eval_every"],
-                            eval_episodes=b["online_eval_episodes"], episode_steps=b["episode_steps"],
-                            seed=cfg.seed, threads=max(1, cfg.threads - b["env_workers"]),  # a worker takes a core
-                            tracker=cfg.tracker,
-                            tracker_checkpoint=cfg.tracker_checkpoint, env_workers=b["env_workers"],
-                            flow_noise=cfg.flow_noise,
-                            ema_decay=b["ema_decay"], demo_fraction=b["demo_fraction"],
-                            batch_size=b["policy_batch"], seed_steps=b["seed_steps"], device=cfg.device,
-                            precision=cfg.precision, resume=(out / "online" / "checkpoint.pt").exists(),
-                            progress=cfg.progress)
+        ocfg = online_config(cfg, b, policy, planner, data, out)
         res = stage("online", lambda: online(ocfg))
         summary["online"] = {k: res[k] for k in ("success_start", "success_end", "env_steps", "updates", "history")}
         final_policy = out / "online" / "policy.pt"
@@ -447,10 +515,10 @@ def run(cfg: RunConfig) -> dict:
     summary["eval"] = ev
     clear_stage(out / "agent", "the agent is saved again from the final policy")
     summary["agent"] = None  # an agent on oracle flows needs the simulator: there is nothing to deploy
-    if cfg.planner != "oracle":
+    if not needs_simulator(cfg):
         summary["agent"] = str(HinFlowAgent.from_checkpoint(final_policy, planner if method.use_flows else None)
                                .save_pretrained(out / "agent"))
-    summary["used"] = used_budget(data, planner if method.use_flows and cfg.planner != "oracle" else None, out)
+    summary["used"] = used_budget(data, planner if method.use_flows and not needs_simulator(cfg) else None, out)
     summary["stage_s"] = times
     summary["wall_s"] = sum(times.values())
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

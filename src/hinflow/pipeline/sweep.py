@@ -22,7 +22,7 @@ import tyro
 from hinflow.compute import Device, Precision
 from hinflow.errors import HinflowError, check_at_least
 from hinflow.methods import MethodName
-from hinflow.options import MaybeInt, TaskNames
+from hinflow.options import MaybeInt, MaybePath, MaybeStr, TaskNames
 from hinflow.pipeline.report import report
 from hinflow.pipeline.run import RunConfig, prepare_task, run, run_dir
 
@@ -42,6 +42,12 @@ class SweepConfig:
     threads_per_run: MaybeInt = None  # torch threads per run (default: cores / workers; 1 if the machine is shared)
     report: bool = True  # write <root>/report/ at the end
     progress: bool = True  # progress bars of the shared data and planner stages (each run logs without bars)
+    # An experiment file (experiments/*.toml) instead of the grid above: its cells, --workers at a time (default:
+    # the file's jobs), each in its own process; finished cells skipped, unfinished ones resumed
+    experiment: MaybePath = None
+    only: tuple[str, ...] = ()  # with --experiment: only the cells whose names match these shell patterns
+    cell: MaybeStr = None  # with --experiment: run this one cell here, in this process (what the runner starts)
+    list: bool = False  # with --experiment: list its cells (those --only picks) and where each stands; run nothing
 
     def __post_init__(self) -> None:
         check_at_least(self, 1, "workers", "threads_per_run")
@@ -121,6 +127,10 @@ def _run_logged(rc: RunConfig) -> dict:
 
 
 def sweep(cfg: SweepConfig) -> dict:
+    if cfg.experiment is not None:
+        return sweep_experiment(cfg)
+    if cfg.only or cfg.cell or cfg.list:
+        raise HinflowError("--only, --cell and --list are about an experiment file's cells: add --experiment FILE")
     import ray
 
     cores = os.cpu_count() or 1
@@ -150,3 +160,19 @@ def sweep(cfg: SweepConfig) -> dict:
     if cfg.report:
         summary["report"] = str(report(cfg.root / "runs", cfg.root / "report"))
     return summary
+
+
+def sweep_experiment(cfg: SweepConfig) -> dict:
+    """`hinflow sweep --experiment FILE`: its cells (or `--cell NAME` alone, in this process)."""
+    from hinflow.pipeline.experiment import load_experiment, run_cell, run_experiment
+
+    exp = load_experiment(cfg.experiment)
+    if cfg.list:
+        from hinflow.pipeline.experiment import cell_status
+
+        rows = [(c.name, cell_status(exp, c)) for c in exp.select(cfg.only)]
+        return {"done": [], "skipped": [], "failed": [], "cells": rows}
+    if cfg.cell is not None:
+        summary = run_cell(exp, exp.cell(cfg.cell), threads=cfg.threads_per_run or 1)
+        return {"done": [cfg.cell], "skipped": [], "failed": [], "summary": summary}
+    return run_experiment(exp, cfg.only, cfg.workers, cfg.progress)

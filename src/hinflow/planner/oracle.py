@@ -47,6 +47,7 @@ class OraclePlanner:
         self.rng = np.random.default_rng(0)  # the expert runs without video diversity: nothing is drawn from it
         # plans made, plans with no expert (zero motion), seconds spent planning
         self.stats = {"plans": 0, "no_expert": 0, "seconds": 0.0}
+        self.last_gripper = None  # the expert's gripper command at each step of the last plan (None: no expert)
 
     def predict_from_obs(self, obs: dict, points: np.ndarray) -> np.ndarray:
         """Query points (V, N, 2) in [0, 1] of the observation `obs` just returned by the env -> their positions
@@ -57,9 +58,17 @@ class OraclePlanner:
         expert = expert_from_state(self.env.spec_.name, self.physics.sim, self.rng)
         if expert is None:
             self.stats["no_expert"] += 1
+            self.last_gripper = None
             out = np.repeat(points[:, None], self.horizon, 1).astype(np.float32)
         else:
-            poses = self.physics.play(expert.act, self.horizon)
+            actions = []
+
+            def act():  # the expert's action, kept: its gripper commands tell where the plan's events are
+                actions.append(expert.act())
+                return actions[-1]
+
+            poses = self.physics.play(act, self.horizon)
+            self.last_gripper = np.array([a[-1] for a in actions], np.float32)
             out = np.stack([carry_points(obs, view, points[v], poses, self.mounts[view]) for v, view in enumerate(VIEWS)])
         self.stats["seconds"] += time.perf_counter() - start
         return out

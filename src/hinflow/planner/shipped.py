@@ -113,9 +113,11 @@ def render_readme(card: dict) -> str:
         "## How it was made",
         "",
         f"{card['train_episodes']} training and {card['val_episodes']} held-out videos of the scripted expert; "
-        f"{card['steps']:,} updates at batch {card['batch_size']}, lr {card['lr']:g}, in {card['wall_s'] / 60:.1f} "
-        f"min (loading the videos included) on {card['cpu']} ({card['threads']} threads, {card['precision']}), "
-        f"hinflow git {card['git']}.",
+        f"{card['steps']:,} updates at batch {card['batch_size']}, lr {card['lr']:g}, "
+        + (f"in {card['wall_s'] / 60:.1f} min (loading the videos included)" if not card.get("resumed_at") else
+           f"resumed from its checkpoint at update {card['resumed_at']:,}, the last "
+           f"{card['steps'] - card['resumed_at']:,} in {card['wall_s'] / 60:.1f} min (loading the videos included)")
+        + f" on {card['cpu']} ({card['threads']} threads, {card['precision']}), hinflow git {card['git']}.",
         "",
         "```bash",
         *card["commands"],

@@ -41,6 +41,8 @@ from hinflow.tasks import get_task
 from hinflow.train.acting import EVAL_SEED0, online_seed, record_eval
 from hinflow.train.pretrain import fit_to_data, policy_config_for, train_steps, unaugmented_loss
 
+START_POLICY = "policy_start.pt"  # the first fit (offline VPT): where the online phase starts
+
 
 @dataclass
 class OnlineVPTConfig:
@@ -197,6 +199,9 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
 
     print(f"[online-vpt] IDM on {len(demos)} demos, pseudo-labels for {len(videos)} videos, BC policy", flush=True)
     refit(cfg.idm_steps, cfg.policy_steps)
+    # the policy the online phase starts from (offline VPT), kept so its start can be evaluated on other seeds
+    save_checkpoint(out / START_POLICY, policy_record(pcfg, policy.state_dict(), "online-vpt", spec.name,
+                                                      demos[0].task_id, env.image_size, None, env.body_names))
     for opt in (idm_opt, pol_opt):  # later refits fine-tune
         for g in opt.param_groups:
             g["lr"] = cfg.finetune_lr

@@ -1,0 +1,113 @@
+"""Hybrid flows: oracle flows everywhere except near the gripper events, where a learned planner's are used (or the
+converse), to measure which part of the learned flows costs the success.
+
+A gripper event is a change of the scripted expert's gripper command. At each planning step the oracle
+(hinflow.planner.oracle) runs the expert on from the current state; the step is *near an event* when the
+expert's command changes within the next `k` steps of that plan, or changed within the last `k` planning steps of
+the episode. `learned-at-events` acts on the learned planner's flows near events and on oracle flows elsewhere;
+`oracle-at-events` the converse. The spec names both parts, so it travels as a planner argument to every process
+that builds an actor:
+
+    hybrid:<learned-at-events|oracle-at-events>:<k>:<learned planner folder or planner.pt>
+"""
+from __future__ import annotations
+
+import time
+from collections import deque
+
+import numpy as np
+import torch
+
+from hinflow.envs.base import VIEWS
+from hinflow.errors import HinflowError
+from hinflow.planner.oracle import OraclePlanner
+
+PREFIX = "hybrid:"
+KINDS = ("learned-at-events", "oracle-at-events")
+
+
+def is_hybrid(planner) -> bool:
+    return planner is not None and str(planner).startswith(PREFIX)
+
+
+def parse_hybrid(spec: str, need_path: bool = True) -> tuple[str, int, str]:
+    """"hybrid:KIND:K[:PATH]" -> (kind, k, path or ""); one line naming what is wrong otherwise."""
+    parts = str(spec).split(":", 3)
+    kind, k = (parts[1] if len(parts) > 1 else ""), (parts[2] if len(parts) > 2 else "")
+    path = parts[3] if len(parts) > 3 else ""
+    if kind not in KINDS or not k.isdigit() or (need_path and not path):
+        raise HinflowError(f"planner {spec!r}: expected hybrid:<{'|'.join(KINDS)}>:<k steps>"
+                           f"{':<learned planner>' if need_path else '[:<learned planner>]'}")
+    return kind, int(k), path
+
+
+def hybrid_spec(kind: str, k: int, learned) -> str:
+    return f"{PREFIX}{kind}:{k}:{learned}"
+
+
+class HybridPlanner:
+    """Plans like the oracle (from the simulator's state: the agent calls predict_from_obs) and swaps in the
+    learned planner's flows where `kind` says. `stats` counts the plans of each source."""
+
+    is_oracle = True  # reads the simulator: built beside an env, never saved as a deployable agent
+
+    def __init__(self, env, learned, kind: str, k: int, task_id: int):
+        if kind not in KINDS:
+            raise HinflowError(f"hybrid planner kind {kind!r}: expected one of {', '.join(KINDS)}")
+        if getattr(learned.cfg, "frames", 1) != 1:
+            raise HinflowError("a hybrid planner takes a learned planner of one input frame")
+        self.oracle = OraclePlanner(env)
+        self.learned, self.kind, self.k, self.task_id = learned.eval(), kind, k, task_id
+        self.env = env
+        self.recent = deque(maxlen=k + 1)  # the expert's gripper command at this episode's last planning steps
+        self.stats = {"plans": 0, "no_expert": 0, "seconds": 0.0, "learned": 0, "near_event": 0}
+
+    def near_event(self) -> bool:
+        """From the oracle's last plan: does the expert's gripper command change within k steps either side?"""
+        commands = self.oracle.last_gripper
+        if commands is None or not len(commands):  # no expert from here: no event to be near
+            self.recent.clear()
+            return False
+        now = np.sign(commands[0])
+        if self.env.elapsed_steps == 0:  # a new episode: its past holds no event
+            self.recent.clear()
+        self.recent.append(now)
+        ahead = np.any(np.sign(commands[: self.k + 1]) != now)
+        behind = len(set(self.recent)) > 1
+        return bool(ahead or behind)
+
+    @torch.no_grad()
+    def predict_from_obs(self, obs: dict, points: np.ndarray) -> np.ndarray:
+        """Query points (V, N, 2) in [0, 1] -> (V, horizon, N, 2) in [0, 1], from the oracle or the learned planner."""
+        plan = self.oracle.predict_from_obs(obs, points)
+        start = time.perf_counter()
+        near = self.near_event()
+        self.stats["near_event"] += near
+        if near == (self.kind == "learned-at-events"):
+            size = self.learned.cfg.image_size
+            img = np.stack([_resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS])
+            pred = self.learned.predict(torch.from_numpy(img), torch.from_numpy(points).float(),
+                                        torch.full((len(VIEWS),), self.task_id), torch.arange(len(VIEWS))).numpy()
+            plan = pred[:, : plan.shape[1]].astype(np.float32)
+            self.stats["learned"] += 1
+        for key in ("plans", "no_expert"):
+            self.stats[key] = self.oracle.stats[key]
+        self.stats["seconds"] = self.oracle.stats["seconds"] + time.perf_counter() - start
+        return plan
+
+    def to(self, device) -> "HybridPlanner":
+        self.learned.to(device)
+        return self
+
+    def eval(self) -> "HybridPlanner":
+        return self
+
+    def close(self) -> None:
+        self.oracle.close()
+
+
+def _resize(img: np.ndarray, size: int) -> np.ndarray:
+    """As the agent resizes what its planner sees (area averaging)."""
+    import cv2
+
+    return img if img.shape[0] == size else cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA)
