@@ -38,7 +38,7 @@ name = "flow16"
 flow_len = 16
 """))
     assert len(exp.cells) == 2 * 2 * 2 * 2
-    c = exp.cell("place-sphere_hinflow_oracle_seed1__flow16_demos=5_flow_noise=8_flow_len=16")
+    c = exp.cell("place-sphere_hinflow_oracle_seed1__flow16_demos=5_flow_noise=8")  # the variant names its fields
     assert (c.config.seed, c.config.demos, c.config.flow_noise, c.config.flow_len) == (1, 5, 8.0, 16)
     assert c.config.root == Path("runs/t/demos=5")  # a data folder holds one demo count
     assert c.variant == "flow16" and c.fields == {"demos": 5, "seed": 1, "flow_noise": 8.0, "flow_len": 16}

@@ -174,13 +174,13 @@ def load_experiment(path: str | Path) -> Experiment:
                                    f"the file decides")
             values = {**combo, **extra}
             where = f"{path} [grid]" + (f" variant {variant['name']}" if variant["name"] else "")
-            planned.append((_apply(base, values, where), values, variant["name"]))
+            planned.append((_apply(base, values, where), values, combo, variant["name"]))
     # a data field that takes several values across the cells gets a root per value: data folders hold one count
-    data_axes = [k for k in DATA_FIELDS if len({budget(cfg)[k] for cfg, _, _ in planned}) > 1]
+    data_axes = [k for k in DATA_FIELDS if len({budget(cfg)[k] for cfg, *_ in planned}) > 1]
     root = Path(spec["root"])
     cells = []
-    for cfg, values, variant in planned:
-        labels = [_label(k, Path(str(v)).name if k == "planner" else v) for k, v in values.items()
+    for cfg, values, combo, variant in planned:  # named by the variant and the grid's values (not the variant's)
+        labels = [_label(k, Path(str(v)).name if k == "planner" else v) for k, v in combo.items()
                   if k not in ("task", "method", "seed") and not (k == "planner" and planner_label(cfg.planner))]
         tag = "_".join(([variant] if variant else []) + labels)
         sub = "_".join(_label(k, budget(cfg)[k]) for k in data_axes)
