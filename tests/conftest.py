@@ -147,3 +147,18 @@ def libero_butter_env():
 def libero_butter_episode(libero_butter_env):
     """The scripted expert placing the butter from LIBERO's init state 0: gripper, butter and wrist camera move."""
     return _expert_episode(libero_butter_env, seed=0)
+
+
+def force_success(monkeypatch, value: bool) -> None:
+    """Every ManiSkill step from now on reports success = `value`, whatever the simulator says (for tests that
+    no success signal reaches a learner)."""
+    from hinflow.envs.maniskill import ManiSkillEnv
+
+    real_step = getattr(ManiSkillEnv.step, "real_step", ManiSkillEnv.step)
+
+    def step(self, action):
+        obs, r, term, trunc, info = real_step(self, action)
+        return obs, r, term, trunc, {**info, "success": value}
+
+    step.real_step = real_step
+    monkeypatch.setattr(ManiSkillEnv, "step", step)

@@ -107,16 +107,11 @@ def _online_cfg(p, out, **kw):
 def test_no_success_signal_reaches_the_learner(tiny_pipeline, tmp_path, monkeypatch):
     """Flip every success flag the simulator reports: the learned policy must come out bit-identical."""
     from hinflow.train.online import online
-    from hinflow.envs.maniskill import ManiSkillEnv
+    from conftest import force_success
 
-    real_step = ManiSkillEnv.step
     params = {}
     for forced in (False, True):
-        def step(self, action, _forced=forced):
-            obs, r, term, trunc, info = real_step(self, action)
-            return obs, r, term, trunc, {**info, "success": _forced}
-
-        monkeypatch.setattr(ManiSkillEnv, "step", step)
+        force_success(monkeypatch, forced)
         out = tmp_path / f"forced_{forced}"
         online(_online_cfg(tiny_pipeline, out))
         params[forced] = torch.load(out / "checkpoint.pt", weights_only=False)["policy"]

@@ -73,21 +73,16 @@ def test_no_success_signal_reaches_online_vpt(tiny_pipeline, tmp_path, monkeypat
     online phase runs its episodes to the horizon and keeps no success), while its evaluations see the flip."""
     import torch
 
-    from hinflow.envs.maniskill import ManiSkillEnv
+    from conftest import force_success
     from hinflow.methods import METHODS
     from hinflow.runlog import load_checkpoint
     from hinflow.train.online_vpt import START_POLICY
 
     # every online method has its own such test: HinFlow's is tests/test_online.py's
     assert {m.pipeline for m in METHODS.values()} - {"offline"} == {"hinflow", "online-vpt"}
-    real_step = ManiSkillEnv.step
     weights, hist = {}, {}
     for forced in (False, True):
-        def step(self, action, _forced=forced):
-            obs, r, term, trunc, info = real_step(self, action)
-            return obs, r, term, trunc, {**info, "success": _forced}
-
-        monkeypatch.setattr(ManiSkillEnv, "step", step)
+        force_success(monkeypatch, forced)
         out = tmp_path / f"forced_{forced}"
         cfg = OnlineVPTConfig(demos=tiny_pipeline["demos"], videos=tiny_pipeline["demos"], out=out, env_steps=12,
                               iteration_steps=6, idm_steps=3, idm_finetune_steps=2, policy_steps=3,
