@@ -194,7 +194,8 @@ def model_configs(cfg: RunConfig, b: dict):
 
 
 def needs_simulator(cfg: RunConfig) -> bool:
-    """Whether the run's flows are read from the simulator's state (oracle or hybrid): nothing to deploy."""
+    """Whether the run's flows are read from the simulator's state (oracle, hybrid or perturbed): nothing to
+    deploy."""
     return cfg.planner == "oracle" or is_hybrid(cfg.planner) or is_perturbed(cfg.planner)
 
 
@@ -218,14 +219,14 @@ def planner_label(planner: str) -> str:
 
 
 def check_oracle(cfg: RunConfig) -> None:
-    """Oracle (or hybrid) flows replace the planner of a method that acts on planner flows and trains on hindsight
-    ones."""
+    """Flows read from the simulator (oracle, hybrid, perturbed) replace the planner of a method that acts on planner
+    flows and trains on hindsight ones."""
     method = get_method(cfg.method)
     if not method.use_flows or method.pipeline == "online-vpt":
         raise HinflowError(f"--planner {cfg.planner}: method {method.name} acts on no planner flows")
     if method.train_flows == "planner":
-        raise HinflowError(f"--planner {cfg.planner}: method {method.name} trains on a planner's predictions over its demos' "
-                           f"frames, and the oracle plans in a live simulator; use a learned planner")
+        raise HinflowError(f"--planner {cfg.planner}: method {method.name} trains on a planner's predictions over its "
+                           f"demos' frames, and the oracle plans in a live simulator; use a learned planner")
     check_state_expert(cfg.task)
 
 
