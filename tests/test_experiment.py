@@ -195,6 +195,8 @@ def _fake_cell(results, task, method, seed, start, end, online_steps=20_000):
             "variant": "", "success_start": start if online else end, "success_end": end,
             "curve": [[0, 0.1], [5100, 0.3], [online_steps, 0.9]] if online else [], "online_steps": online_steps * online,
             "paired": {"episodes": 50, "gained": 10, "lost": 2, "sign_test_p": 0.04}, "wall_s": 60.0, "git": "abc",
+            "outcomes_start": {str(k): int(k < 50 * (start if online else end)) for k in range(50)},
+            "outcomes_end": {str(k): int(k < 50 * end) for k in range(50)},
             "command": "hinflow sweep ...", "machine": {"cpu": "test CPU"}, "planner": None}
     results.mkdir(parents=True, exist_ok=True)
     (results / f"{cell['cell']}.json").write_text(json.dumps(cell))
@@ -225,6 +227,11 @@ def test_the_report_tabulates_aggregates_and_checks_the_papers_targets_from_the_
     assert goal["strongest_baseline"] == "BC" and goal["baseline_end"] == pytest.approx(0.22)
     assert goal["over_start"] == pytest.approx(3.0) and goal["meets_2x_start"] and goal["meets_1_45x_baseline"]
     assert goal["above_start_every_seed"]
+    row = next(g for g in rep["groups"] if g["task"] == "maniskill/place-sphere" and g["label"] == "HinFlow")
+    assert row["seeds"] == [0, 1, 2] and row["success_end"] == pytest.approx([0.5, 0.6, 0.7])
+    assert row["pooled"]["episodes"] == 150 and row["pooled"]["success_before"] == pytest.approx(0.2)
+    assert row["pooled"]["gained"] == (25 - 10) + (30 - 10) + (35 - 10) and row["pooled"]["lost"] == 0
+    assert "outcomes_start" not in rep["cells"][0]
     table = (tmp_path / "out" / "table.md").read_text()
     assert "| HinFlow | 60 ± 8 % (n=3) | 70 ± 8 % (n=3) |" in table
     assert sum(line.startswith("| maniskill/") for line in table.splitlines()) == 6  # paired rows: online cells

@@ -25,7 +25,8 @@ from hinflow.pipeline.experiment import Experiment
 from hinflow.pipeline.report import aligned
 
 CELL_KEYS = ("cell", "task", "method", "seed", "variant", "success_start", "success_end", "curve", "online_steps",
-             "paired", "wall_s", "git", "command", "machine", "planner")
+             "paired", "wall_s", "git", "command", "machine", "planner", "outcomes_start", "outcomes_end")
+OUTCOMES = ("outcomes_start", "outcomes_end")  # read for the pooled tests, not repeated in report.json
 BOOTSTRAP_REPS = 2000  # rliable's stratified bootstrap; the interval's Monte-Carlo error is well under a point
 
 
@@ -105,6 +106,29 @@ def iqm_with_ci(scores: dict[str, dict[str, list[float]]], reps: int = BOOTSTRAP
             low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
         out[lab] = {"iqm": iqm, "ci95": [low, high], "tasks": tasks, "runs": int(values.size), "how": how}
     return out
+
+
+def groups(cells: list[dict]) -> list[dict]:
+    """One row per (task, method and flows): its seeds, start and end per seed, and the start/end comparison pooled
+    over every seed's episodes (gained, lost, sign test), naming the planners (sha256) its cells acted on."""
+    from hinflow.diagnose.paired import compare
+
+    by: dict[tuple, list[dict]] = defaultdict(list)
+    for c in cells:
+        by[(c["task"], label(c))].append(c)
+    rows = []
+    for (task, lab), cs in sorted(by.items()):
+        cs = sorted(cs, key=lambda c: c["seed"])
+        row = {"task": task, "label": lab, "method": cs[0]["method"], "seeds": [c["seed"] for c in cs],
+               "success_start": [c["success_start"] for c in cs], "success_end": [c["success_end"] for c in cs],
+               "planners": sorted({(c.get("planner") or {}).get("sha256") or (c.get("planner") or {}).get("spec")
+                                   or "none" for c in cs})}
+        if all(c.get("outcomes_start") and c.get("outcomes_end") for c in cs):
+            before = {(c["seed"], int(k)): v for c in cs for k, v in c["outcomes_start"].items()}
+            after = {(c["seed"], int(k)): v for c in cs for k, v in c["outcomes_end"].items()}
+            row["pooled"] = compare(before, after)
+        rows.append(row)
+    return rows
 
 
 def targets(cells: list[dict]) -> dict:
@@ -210,5 +234,6 @@ def experiment_report(exp: Experiment, out: Path | None = None) -> Path:
     machines = sorted({(c.get("machine") or {}).get("cpu", "?") for c in cells})
     (out / "report.json").write_text(json.dumps({
         "experiment": exp.name, "file": str(exp.path), "command": f"hinflow report {exp.path}", "cpus": machines,
-        "table": table, "aggregate_iqm": aggregate, "targets": goal, "cells": cells}, indent=2) + "\n")
+        "table": table, "aggregate_iqm": aggregate, "targets": goal, "groups": groups(cells),
+        "cells": [{k: v for k, v in c.items() if k not in OUTCOMES} for c in cells]}, indent=2) + "\n")
     return out / "table.md"
