@@ -24,7 +24,7 @@ from hinflow.methods import METHODS, get_method
 from hinflow.pipeline.experiment import Experiment
 from hinflow.pipeline.report import aligned
 
-CELL_KEYS = ("cell", "task", "method", "seed", "variant", "success_start", "success_end", "curve", "online_steps",
+CELL_KEYS = ("cell", "task", "method", "seed", "variant", "fields", "success_start", "success_end", "curve", "online_steps",
              "paired", "wall_s", "git", "command", "machine", "planner", "outcomes_start", "outcomes_end")
 OUTCOMES = ("outcomes_start", "outcomes_end")  # read for the pooled tests, not repeated in report.json
 BOOTSTRAP_REPS = 2000  # rliable's stratified bootstrap; the interval's Monte-Carlo error is well under a point
@@ -55,7 +55,11 @@ def label(cell: dict) -> str:
     planner = cell.get("planner") or {}
     flows = {"oracle": " (oracle flows)", "hybrid": f" ({planner.get('name')} flows)",
              "perturbed": f" ({planner.get('name')} flows)"}.get(planner.get("source"), "")
-    return name + flows + (f" [{cell['variant']}]" if cell.get("variant") else "")
+    # the other values that tell the cell apart (demos, flow noise, ...): cells differing in them are not pooled
+    extra = [f"{k.split('.')[-1]}={v:g}" if isinstance(v, float) else f"{k.split('.')[-1]}={v}"
+             for k, v in (cell.get("fields") or {}).items() if k not in ("task", "method", "seed", "planner")]
+    return (name + flows + (f" [{cell['variant']}]" if cell.get("variant") else "")
+            + (f" ({', '.join(extra)})" if extra else ""))
 
 
 def is_online(cell: dict) -> bool:
