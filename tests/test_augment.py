@@ -83,3 +83,21 @@ def test_colour_jitter_equals_the_three_steps_applied_one_by_one():
     grey = 0.299 * ref[..., 0:1, :, :] + 0.587 * ref[..., 1:2, :, :] + 0.114 * ref[..., 2:3, :, :]
     ref = ((ref - grey) * f[:, 2].reshape(shape) + grey).clamp(0, 1)
     torch.testing.assert_close(colour_jitter(x, f), ref, rtol=0, atol=1e-6)
+
+
+def test_flow_drift_is_one_ramp_per_sample_and_view_shared_by_its_points():
+    from hinflow.data.augment import flow_drift
+    from hinflow.train.pretrain import augment_policy_batch
+
+    flows = torch.rand(2000, 2, 9, 32, 2)
+    out = flow_drift(flows, 4.0, torch.Generator().manual_seed(0))
+    delta = out - flows
+    torch.testing.assert_close(delta[:, :, 0], torch.zeros_like(delta[:, :, 0]))  # query points stay
+    torch.testing.assert_close(delta, delta[:, :, :, :1].expand_as(delta))  # every point of a view moves alike
+    torch.testing.assert_close(delta[:, :, 4], delta[:, :, 8] / 2)  # a ramp: half way at half the steps
+    assert not torch.allclose(delta[:, 0], delta[:, 1])  # the views drift apart
+    assert abs(delta[:, :, -1, 0].std().item() - 4.0 / 128) < 0.002  # the requested spread at the last step
+    assert flow_drift(flows, 0.0) is flows
+    batch = {"images": torch.zeros(8, 2, 2, 3, 16, 16, dtype=torch.uint8), "flows": flows[:8]}
+    off = augment_policy_batch(batch, AugmentConfig(augment=False, flow_drift_px=4.0), torch.Generator())
+    torch.testing.assert_close(off["flows"], flows[:8])

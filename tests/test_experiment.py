@@ -96,7 +96,7 @@ def test_the_committed_experiment_files_load_with_the_cells_they_promise():
     assert {c.config.method for c in main} == {"bc", "atm-grid", "atm-seg", "online-vpt", "hinflow"}
     assert {c.config.preset for c in cells["main-maniskill-paper"]} == {"paper"}
     anatomy = cells["flow-anatomy"]  # hybrid and perturbed flows: named by them, pretrained once
-    assert len(anatomy) == 15 and len({pretrain_key(c.config) for c in anatomy}) == 1
+    assert len(anatomy) == 17 and len({pretrain_key(c.config) for c in anatomy}) == 1
     assert "place-sphere_hinflow_learned-at-events4_seed0" in {c.name for c in anatomy}
     assert "place-sphere_hinflow_oracle-lag8_seed0" in {c.name for c in anatomy}
 

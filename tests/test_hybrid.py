@@ -1,5 +1,5 @@
 """Hybrid flows (hinflow.planner.hybrid): oracle flows except near the expert's gripper events, where a learned
-planner's are used, or the converse."""
+planner's are used, or the converse; or learned on one camera and the oracle's on the other."""
 import re
 from pathlib import Path
 
@@ -18,8 +18,11 @@ def test_a_hybrid_spec_names_its_kind_window_and_learned_planner():
     assert parse_hybrid("hybrid:oracle-at-events:0", need_path=False) == ("oracle-at-events", 0, "")
     assert hybrid_spec("oracle-at-events", 2, Path("a/b")) == "hybrid:oracle-at-events:2:a/b"
     for bad in ("hybrid:learned:4:x", "hybrid:learned-at-events:-1:x", "hybrid:learned-at-events:4", "hybrid:"):
-        with pytest.raises(HinflowError, match=re.escape("expected hybrid:<learned-at-events|oracle-at-events>")):
+        with pytest.raises(HinflowError, match=re.escape("expected hybrid:<learned-at-events|oracle-at-events|")):
             parse_hybrid(bad)
+    assert parse_hybrid("hybrid:learned-wrist:0:x") == ("learned-wrist", 0, "x")
+    with pytest.raises(HinflowError, match="splits by camera, not by time: its k is 0"):
+        parse_hybrid("hybrid:learned-third:4:x")
 
 
 def test_a_run_on_hybrid_flows_takes_the_shipped_planner_as_its_learned_part_and_says_so(tmp_path):
@@ -57,6 +60,7 @@ def test_hybrid_flows_are_learned_exactly_near_the_experts_gripper_events_and_or
     learned = load_planner(tiny_pipeline["planner"])
     hybrids = {kind: load_planner(hybrid_spec(kind, k, tiny_pipeline["planner"]), env)
                for kind in ("learned-at-events", "oracle-at-events")}
+    by_view = {v: load_planner(hybrid_spec(f"learned-{v}", 0, tiny_pipeline["planner"]), env) for v in ("third", "wrist")}
     oracle = OraclePlanner(env)
     samplers = default_samplers(get_task(TASK), env.body_names, env.image_size)
     rng = np.random.default_rng(0)
@@ -72,6 +76,10 @@ def test_hybrid_flows_are_learned_exactly_near_the_experts_gripper_events_and_or
         want_learned = learned.predict(torch.from_numpy(img), torch.from_numpy(pts).float(),
                                        torch.full((2,), task_index(TASK)), torch.arange(2)).numpy()
         got = {kind: h.predict_from_obs(obs, pts) for kind, h in hybrids.items()}
+        for i, (v, h) in enumerate(by_view.items()):  # learned on that camera at every step, the oracle's on the other
+            plan = h.predict_from_obs(obs, pts)
+            np.testing.assert_allclose(plan[i], want_learned[i, : plan.shape[1]], atol=1e-6)
+            np.testing.assert_array_equal(plan[1 - i], want_oracle[1 - i])
         commands = np.sign(oracle.last_gripper)  # the oracle's own expert, run on from this state
         firsts.append(commands[0])
         # near, by the definition: a change within the plan's next k steps, or among the last k + 1 plans' first
@@ -95,5 +103,6 @@ def test_hybrid_flows_are_learned_exactly_near_the_experts_gripper_events_and_or
     assert far and not near[far].any()
     assert hybrids["oracle-at-events"].stats["learned"] == len(near) - near.sum()
     assert hybrids["learned-at-events"].stats["near_event"] == hybrids["oracle-at-events"].stats["near_event"] == near.sum()
-    for h in (*hybrids.values(), oracle):
+    assert all(h.stats["learned"] == len(near) and h.stats["near_event"] == 0 for h in by_view.values())
+    for h in (*hybrids.values(), *by_view.values(), oracle):
         h.close()

@@ -109,3 +109,17 @@ def test_checkpoint_without_flow_encoding_loads_as_positions(tmp_path):
                                           "state_dict": FlowPolicy(_tiny()).state_dict()})
     policy, _ = load_policy(tmp_path / "old.pt")
     assert policy.cfg.flow_encoding == "positions"
+
+
+def test_a_policy_reads_the_flows_of_its_flow_views_only():
+    ds = PolicyDataset([_episode(T=6, N=5, H=32)])
+    batch = {k: torch.stack([ds[i][k] for i in range(4)]) for k in ds[0]}
+    torch.manual_seed(0)
+    third = FlowPolicy(_tiny(flow_views=("third",)))
+    moved = {v: dict(batch, flows=batch["flows"].clone()) for v in (0, 1)}
+    for v, b in moved.items():
+        b["flows"][:, v, 1:] += 0.05  # that camera's points all move elsewhere
+    torch.testing.assert_close(third.predict_chunk(moved[1]), third.predict_chunk(batch))  # wrist flows unread
+    assert not torch.allclose(third.predict_chunk(moved[0]), third.predict_chunk(batch))
+    both = FlowPolicy(_tiny())
+    assert not torch.allclose(both.predict_chunk(moved[1]), both.predict_chunk(batch))

@@ -21,6 +21,11 @@ class AugmentConfig:
     # flows are exact but the planner's are not; noise keeps the policy from trusting every pixel of a plan.
     # Not in the paper (0 = off); applied to every sample (not gated by aug_prob), off with augment=False.
     flow_noise_px: float = 0.0
+    # A drift shared by every point of a sample's view (pixels of a 128 px image at the last flow step read): one
+    # draw d ~ N(0, flow_drift_px) per sample and view, position i of L moved by d * i / L. The planner's errors are
+    # of this kind (a plan's points err together; on the wrist camera, which rides on the arm, that is a wrong arm
+    # motion), which independent noise does not imitate. Not in the paper (0 = off); like flow_noise_px otherwise.
+    flow_drift_px: float = 0.0
 
 
 def flow_noise(flows: torch.Tensor, noise_px: float, gen: torch.Generator | None = None) -> torch.Tensor:
@@ -30,6 +35,17 @@ def flow_noise(flows: torch.Tensor, noise_px: float, gen: torch.Generator | None
     # drawn on the CPU generator (the same draws on every device), then moved to the flows' device
     noise = (torch.randn(flows[..., 1:, :, :].shape, generator=gen, dtype=flows.dtype) * (noise_px / 128)).to(flows.device)
     return torch.cat([flows[..., :1, :, :], flows[..., 1:, :, :] + noise], -3)
+
+
+def flow_drift(flows: torch.Tensor, drift_px: float, gen: torch.Generator | None = None) -> torch.Tensor:
+    """flows (B, V, L+1, N, 2) in [0, 1]: position i of each sample's view moves by d * i / L, one d ~ N(0, drift_px/128)
+    per sample and view (both coordinates), shared by all its points; the query points (i = 0) stay."""
+    if drift_px <= 0:
+        return flows
+    B, V, L1 = flows.shape[:3]
+    d = torch.randn((B, V, 1, 1, 2), generator=gen, dtype=flows.dtype) * (drift_px / 128)
+    ramp = (torch.arange(L1, dtype=flows.dtype) / (L1 - 1)).reshape(1, 1, L1, 1, 1)
+    return flows + (d * ramp).to(flows.device)
 
 
 def random_shift(images: torch.Tensor, tracks: list[torch.Tensor], shift_px: torch.Tensor):

@@ -2,13 +2,15 @@
 
 Errors are in pixels at 128 px (the paper's resolution), over visible positions, at future steps 4, 8, 16:
 mean error and the fraction within 4 px. References: zero motion (every point stays put) and constant velocity
-(each point keeps its last one-step displacement, from where it was at t - 1).
+(each point keeps its last one-step displacement, from where it was at t - 1). `by_view` gives the same per camera.
 """
 from __future__ import annotations
 
 import numpy as np
 import torch
 from torch.utils.data import DataLoader
+
+from hinflow.data.datasets import VIEW_ORDER
 
 STEPS = (4, 8, 16)
 EVAL_PX = 128
@@ -29,20 +31,25 @@ def _metrics(pred: np.ndarray, gt: np.ndarray, vis: np.ndarray) -> dict:
 def evaluate_planner(model, dataset, batch_size: int = 256) -> dict:
     """dataset: PlannerDataset (held-out episodes). Returns {"planner": {...}, "zero_motion": ..., "constant_velocity": ...}."""
     model.eval()
-    preds, gts, vis, queries = [], [], [], []
+    preds, gts, vis, queries, views = [], [], [], [], []
     for b in DataLoader(dataset, batch_size=batch_size, shuffle=False):
         preds.append(model.predict(b["image"], b["points"], b["task_id"], b["view_id"]).numpy())
         gts.append(b["tracks"].numpy())
         vis.append(b["vis"].numpy())
         queries.append(b["points"].numpy())
-    pred, gt, vis, q = map(np.concatenate, (preds, gts, vis, queries))
+        views.append(b["view_id"].numpy())
+    pred, gt, vis, q, view = map(np.concatenate, (preds, gts, vis, queries, views))
     H = gt.shape[1]
     past, past_ok = _past_positions(dataset)
     velocity = np.where(past_ok[..., None], q - past, 0.0)
     const_vel = q[:, None] + np.arange(1, H + 1)[None, :, None, None] * velocity[:, None]
     zero = np.repeat(q[:, None], H, 1)
-    return {"planner": _metrics(pred, gt, vis), "zero_motion": _metrics(zero, gt, vis),
-            "constant_velocity": _metrics(const_vel, gt, vis), "items": int(len(gt)), "visible_fraction": float(vis.mean())}
+    refs = {"planner": pred, "zero_motion": zero, "constant_velocity": const_vel}
+    # per camera: the wrist camera rides on the arm, so its points move with the arm's own motion
+    by_view = {name: {k: _metrics(p[view == i], gt[view == i], vis[view == i]) for k, p in refs.items()}
+               for i, name in enumerate(VIEW_ORDER) if (view == i).any()}
+    return {**{k: _metrics(p, gt, vis) for k, p in refs.items()}, "by_view": by_view, "items": int(len(gt)),
+            "visible_fraction": float(vis.mean())}
 
 
 def _past_positions(dataset) -> tuple[np.ndarray, np.ndarray]:

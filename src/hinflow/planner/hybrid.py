@@ -5,10 +5,11 @@ A gripper event is a change of the scripted expert's gripper command. At each pl
 (hinflow.planner.oracle) runs the expert on from the current state; the step is *near an event* when the
 expert's command changes within the next `k` steps of that plan, or changed within the last `k` planning steps of
 the episode. `learned-at-events` acts on the learned planner's flows near events and on oracle flows elsewhere;
-`oracle-at-events` the converse. The spec names both parts, so it travels as a planner argument to every process
-that builds an actor:
+`oracle-at-events` the converse. `learned-third` and `learned-wrist` split by camera instead of by time: the
+learned planner's flows on that view at every step, the oracle's on the other (k is 0 for them). The spec names
+both parts, so it travels as a planner argument to every process that builds an actor:
 
-    hybrid:<learned-at-events|oracle-at-events>:<k>:<learned planner folder or planner.pt>
+    hybrid:<learned-at-events|oracle-at-events|learned-third|learned-wrist>:<k>:<learned planner folder or planner.pt>
 """
 from __future__ import annotations
 
@@ -23,7 +24,9 @@ from hinflow.errors import HinflowError
 from hinflow.planner.oracle import OraclePlanner
 
 PREFIX = "hybrid:"
-KINDS = ("learned-at-events", "oracle-at-events")
+EVENT_KINDS = ("learned-at-events", "oracle-at-events")
+VIEW_KINDS = {"learned-third": VIEWS.index("third"), "learned-wrist": VIEWS.index("wrist")}  # kind -> learned view
+KINDS = EVENT_KINDS + tuple(VIEW_KINDS)
 
 
 def is_hybrid(planner) -> bool:
@@ -38,6 +41,8 @@ def parse_hybrid(spec: str, need_path: bool = True) -> tuple[str, int, str]:
     if kind not in KINDS or not k.isdigit() or (need_path and not path):
         raise HinflowError(f"planner {spec!r}: expected hybrid:<{'|'.join(KINDS)}>:<k steps>"
                            f"{':<learned planner>' if need_path else '[:<learned planner>]'}")
+    if kind in VIEW_KINDS and int(k) != 0:
+        raise HinflowError(f"planner {spec!r}: {kind} splits by camera, not by time: its k is 0")
     return kind, int(k), path
 
 
@@ -81,19 +86,28 @@ class HybridPlanner:
         """Query points (V, N, 2) in [0, 1] -> (V, horizon, N, 2) in [0, 1], from the oracle or the learned planner."""
         plan = self.oracle.predict_from_obs(obs, points)
         start = time.perf_counter()
-        near = self.near_event()
-        self.stats["near_event"] += near
-        if near == (self.kind == "learned-at-events"):
-            size = self.learned.cfg.image_size
-            img = np.stack([_resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS])
-            pred = self.learned.predict(torch.from_numpy(img), torch.from_numpy(points).float(),
-                                        torch.full((len(VIEWS),), self.task_id), torch.arange(len(VIEWS))).numpy()
-            plan = pred[:, : plan.shape[1]].astype(np.float32)
+        if self.kind in VIEW_KINDS:  # no event window: near_event stays 0
+            v = VIEW_KINDS[self.kind]
+            plan = plan.copy()
+            plan[v] = self.learned_plan(obs, points)[v, : plan.shape[1]]
             self.stats["learned"] += 1
+        else:
+            near = self.near_event()
+            self.stats["near_event"] += near
+            if near == (self.kind == "learned-at-events"):
+                plan = self.learned_plan(obs, points)[:, : plan.shape[1]]
+                self.stats["learned"] += 1
         for key in ("plans", "no_expert"):
             self.stats[key] = self.oracle.stats[key]
         self.stats["seconds"] = self.oracle.stats["seconds"] + time.perf_counter() - start
         return plan
+
+    def learned_plan(self, obs: dict, points: np.ndarray) -> np.ndarray:
+        size = self.learned.cfg.image_size
+        img = np.stack([_resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS])
+        return self.learned.predict(torch.from_numpy(img), torch.from_numpy(points).float(),
+                                    torch.full((len(VIEWS),), self.task_id),
+                                    torch.arange(len(VIEWS))).numpy().astype(np.float32)
 
     def to(self, device) -> "HybridPlanner":
         self.learned.to(device)

@@ -22,6 +22,9 @@ class PolicyConfig:
     # start (the same information, but the motion that carries the action is no longer a small difference of
     # two large inputs; benchmarks/results/flow_inverse_dynamics.json). "positions": raw positions (ATM's way).
     flow_encoding: Literal["displacement", "positions"] = "displacement"
+    # The cameras whose flows the head reads (the paper: both); a view left out has its flows zeroed in training
+    # and acting, as plain BC has all of them. Views are in hinflow.data.datasets.VIEW_ORDER.
+    flow_views: tuple[Literal["third", "wrist"], ...] = ("third", "wrist")
     flow_disp_scale: float = 10.0  # displacements in image-width units are ~0.01-0.1; scale them to ~0.1-1
     encoder: str = "conv"  # "conv": strided-conv stem (CPU); "patch": ViT patch embedding (paper)
     patch_size: int = 16  # for encoder="patch"

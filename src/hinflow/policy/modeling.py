@@ -18,6 +18,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from hinflow.data.datasets import VIEW_ORDER
 from hinflow.layers import transformer
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.policy.ensemble import TemporalEnsembler
@@ -100,9 +101,13 @@ class FlowPolicy(nn.Module):
         seq = (seq + self.temporal_pos).reshape(B, 3 * F_, -1)
         out = self.temporal(seq, mask=self.causal)
         act_tok = out[:, -1]  # the action CLS of the current (last) frame
-        f = flow_features(flows, cfg).reshape(B, -1)
+        f = flow_features(flows, cfg)
         if not cfg.use_flows:
             f = torch.zeros_like(f)
+        elif len(set(cfg.flow_views)) < V:  # views left out read zeros, as plain BC reads for all
+            keep = torch.tensor([v in cfg.flow_views for v in VIEW_ORDER[:V]], dtype=f.dtype, device=f.device)
+            f = f * keep[None, :, None, None, None]
+        f = f.reshape(B, -1)
         return torch.tanh(self.head(torch.cat([act_tok, f], 1))).reshape(B, cfg.chunk, cfg.action_dim)
 
     def forward(self, batch: dict) -> tuple[torch.Tensor, dict]:

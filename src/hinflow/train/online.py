@@ -43,7 +43,7 @@ from hinflow.tracking.factory import TrackerName
 from hinflow.tracking.label import default_samplers, label_episode
 from hinflow.train.acting import OnlineActors, record_eval
 from hinflow.train.online_checkpoint import check_online_out, export_policy, fresh_state, restore_online, save_online
-from hinflow.train.pretrain import train_steps, unaugmented_loss
+from hinflow.train.pretrain import load_policy_demos, train_steps, unaugmented_loss
 
 
 @dataclass
@@ -147,7 +147,9 @@ def online(cfg: OnlineConfig) -> dict:
     tracker = make_tracker(cfg.tracker, cfg.tracker_checkpoint)
     buffer = ReplayBuffer(cfg.capacity, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk, seed=cfg.seed,
                           demo_fraction=cfg.demo_fraction)
-    for demo in load_episodes(cfg.demos, pcfg.image_size):
+    # the demos as pretraining gave them (with demo_flows exact+planner also with the planner's flows)
+    for demo in load_policy_demos(cfg.demos, pre["method"], pre.get("demo_flows", "exact"), pre["planner"],
+                                  pcfg.image_size)[0]:
         buffer.add_demo(demo)
     point_sets = max(d.views["third"].point_sets for d in buffer.demos)  # rollouts are labelled like the demos
     write_config(out, cfg)  # the run's folder is made once its policy, planner and demos have loaded

@@ -242,7 +242,11 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
     if val_eps:
         result["eval"] = evaluate_planner(model, PlannerDataset(val_eps, frames=cfg.model.frames))
         for name, m in result["eval"].items():
-            if isinstance(m, dict):
+            if name == "by_view":
+                for view, refs in m.items():
+                    for ref, metrics in refs.items():
+                        log.scalars(metrics, cfg.steps, f"eval/{view}/{ref}/")
+            elif isinstance(m, dict):
                 log.scalars(m, cfg.steps, f"eval/{name}/")
     if cfg.event_episodes:
         result["events"] = {task: evaluate_events(model.eval(), task, cfg.event_episodes) if has_event_metrics(task)

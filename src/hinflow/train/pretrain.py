@@ -14,7 +14,7 @@ import torch
 from tqdm import tqdm
 
 from hinflow.compute import Device, Precision, autocast, choose_precision, resolve_device, threads_for, to_device
-from hinflow.data.augment import AugmentConfig, augment, flow_noise
+from hinflow.data.augment import AugmentConfig, augment, flow_drift, flow_noise
 from hinflow.data.datasets import PolicyDataset, load_episodes
 from hinflow.errors import HinflowError, check_at_least, check_positive
 from hinflow.guards import check_loss
@@ -34,14 +34,17 @@ from hinflow.resume import (
     stop_if_interrupted,
 )
 from hinflow.runlog import RunLogger, save_checkpoint, write_config
-from hinflow.train.planner_flows import with_planner_flows
+from hinflow.train.planner_flows import DemoFlows, with_planner_copies, with_planner_flows
 
 
 @dataclass
 class PretrainConfig:
     demos: Path = Path("runs/data/place-sphere/demos")  # folder of demo episodes (collect --kind demos)
     method: PretrainMethod = "hinflow"  # which flows the policy reads, if any
-    planner: MaybePath = None  # needed by atm-grid (it trains on predicted flows)
+    planner: MaybePath = None  # needed by atm-grid (it trains on predicted flows) and by demo_flows exact+planner
+    # exact: the demos' flows as tracked. exact+planner: each demo also a second time with the planner's flows from
+    # the same query points, so the policy learns the demo's actions from flows as imprecise as those it acts on.
+    demo_flows: DemoFlows = "exact"
     out: Path = Path("runs/pretrain")  # new folder for policy.pt, config.json, metrics.csv, tb/
     steps: int = 3000  # updates (paper: 10k)
     batch_size: int = 32  # samples per update (paper: 64)
@@ -68,6 +71,14 @@ class PretrainConfig:
                        "flow_len")
         check_at_least(self, 0, "threads", "loader_workers", "weight_decay")
         check_positive(self, "lr", "grad_clip")
+        if self.demo_flows != "exact":
+            m = get_method(self.method)
+            if not m.use_flows or m.train_flows == "planner":
+                raise HinflowError(f"--demo-flows {self.demo_flows} is for methods trained on tracked flows, "
+                                   f"not {m.name}")
+            if self.planner is None:
+                raise HinflowError(f"--demo-flows {self.demo_flows} gives the demos the planner's flows too: "
+                                   "pass --planner PATH")
 
 
 def policy_config_for(method_name: str, base: PolicyConfig, frame_stack: int | None = None,
@@ -85,6 +96,31 @@ def fit_to_data(pcfg: PolicyConfig, demos) -> PolicyConfig:
                    action_dim=ep.actions.shape[-1] if ep.actions is not None else pcfg.action_dim)
 
 
+def load_policy_demos(folder, method: PretrainMethod, demo_flows: DemoFlows = "exact", planner=None,
+                      image_size: int | None = None, max_demos: int | None = None) -> tuple[list, int]:
+    """The demo episodes a policy of `method` learns from (pretraining, and the online phase's buffer), and how many
+    demos they come from: ATM (grid)'s with the planner's grid flows; with `demo_flows` exact+planner each demo
+    twice, with its exact flows and with the planner's (hinflow.train.planner_flows)."""
+    method = get_method(method)
+    needs_planner = method.train_flows == "planner" or demo_flows != "exact"
+    # the planner reads the recorded frames, the policy its own resolution
+    demos = load_episodes(folder, None if needs_planner else image_size, max_demos)
+    if not demos:
+        raise HinflowError(f"{folder}: no demo episodes")
+    if any(d.actions is None for d in demos):
+        raise HinflowError(f"{folder}: holds action-free videos, not demos (pretraining needs actions)")
+    n_demos = len(demos)
+    if needs_planner and planner is None:
+        raise HinflowError(f"method {method.name} with demo flows {demo_flows} needs the planner: pass --planner PATH")
+    if method.train_flows == "planner":
+        demos = with_planner_flows(demos, load_planner(planner))
+    if demo_flows != "exact":
+        demos = demos + with_planner_copies(demos, load_planner(planner))
+    if needs_planner:
+        demos = load_episodes(demos, image_size)
+    return demos, n_demos
+
+
 def augment_policy_batch(batch: dict, cfg: AugmentConfig, gen: torch.Generator) -> dict:
     """Augment each view's frame stack together with that view's flows."""
     images = batch["images"].float() / 255.0
@@ -94,6 +130,7 @@ def augment_policy_batch(batch: dict, cfg: AugmentConfig, gen: torch.Generator) 
         views.append(img)
         flows.append(fl)
     flows = flow_noise(torch.stack(flows, 1), cfg.flow_noise_px if cfg.augment else 0.0, gen)
+    flows = flow_drift(flows, cfg.flow_drift_px if cfg.augment else 0.0, gen)
     return dict(batch, images=torch.stack(views, 1), flows=flows)
 
 
@@ -149,15 +186,7 @@ def pretrain(cfg: PretrainConfig) -> dict:
     torch.set_num_threads(threads_for(1, cfg.threads))
     device = resolve_device(cfg.device)
     pcfg = policy_config_for(cfg.method, cfg.policy, cfg.frame_stack, cfg.flow_len)
-    demos = load_episodes(cfg.demos, pcfg.image_size, cfg.max_demos)
-    if not demos:
-        raise HinflowError(f"{cfg.demos}: no demo episodes")
-    if any(d.actions is None for d in demos):
-        raise HinflowError(f"{cfg.demos}: holds action-free videos, not demos (pretraining needs actions)")
-    if method.train_flows == "planner":
-        if cfg.planner is None:
-            raise HinflowError(f"method {method.name} trains on planner flows: pass --planner PATH")
-        demos = with_planner_flows(demos, load_planner(cfg.planner))
+    demos, n_demos = load_policy_demos(cfg.demos, cfg.method, cfg.demo_flows, cfg.planner, pcfg.image_size, cfg.max_demos)
     pcfg = fit_to_data(pcfg, demos)
     ds = PolicyDataset(demos, pcfg.frame_stack, pcfg.flow_len, pcfg.chunk)
     step0 = resumed["step"] if resumed else 0
@@ -197,10 +226,11 @@ def pretrain(cfg: PretrainConfig) -> dict:
     wall = time.perf_counter() - t0
     ckpt = save_checkpoint(cfg.out / "policy.pt", policy_record(
         pcfg, policy.state_dict(), method.name, demos[0].task, demos[0].task_id, demos[0].recorded_image_size,
-        cfg.planner, demos[0].body_names, demos=len(demos), steps=cfg.steps))
+        cfg.planner, demos[0].body_names, demos=n_demos, steps=cfg.steps,
+        demo_flows=cfg.demo_flows))
     (cfg.out / STATE_FILE).unlink(missing_ok=True)  # the finished policy supersedes the training state
     log.close()
     done = cfg.steps - step0
     return {"checkpoint": str(ckpt), "train_s": wall, "s_per_update": wall / max(done, 1),
             "final_loss": loss.item() if loss is not None else None, "resumed_at": step0 if cfg.resume else None,
-            "demos": len(demos), "device": device.type, "precision": precision, "threads": torch.get_num_threads()}
+            "demos": n_demos, "device": device.type, "precision": precision, "threads": torch.get_num_threads()}
