@@ -66,7 +66,7 @@ def test_hybrid_flows_are_learned_exactly_near_the_experts_gripper_events_and_or
     rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=5)
     expert = make_expert(TASK, env, np.random.default_rng(5))
-    grips, near, expected, firsts, steps = [], [], [], [], 0
+    grips, near, expected, firsts, errs, steps = [], [], [], [], [], 0
     while not expert.done and steps < 120:
         pts = np.stack([samplers[v].sample(obs["seg"][v], rng) for v in ("third", "wrist")]) / env.image_size
         want_oracle = oracle.predict_from_obs(obs, pts)
@@ -76,6 +76,8 @@ def test_hybrid_flows_are_learned_exactly_near_the_experts_gripper_events_and_or
         want_learned = learned.predict(torch.from_numpy(img), torch.from_numpy(pts).float(),
                                        torch.full((2,), task_index(TASK)), torch.arange(2)).numpy()
         got = {kind: h.predict_from_obs(obs, pts) for kind, h in hybrids.items()}
+        step = min(8, want_oracle.shape[1]) - 1  # the learned plan's distance from the oracle's, px at 128
+        errs.append(np.linalg.norm(want_learned[:, step] - want_oracle[:, step], axis=-1).mean(-1) * 128)
         for i, (v, h) in enumerate(by_view.items()):  # learned on that camera at every step, the oracle's on the other
             plan = h.predict_from_obs(obs, pts)
             np.testing.assert_allclose(plan[i], want_learned[i, : plan.shape[1]], atol=1e-6)
@@ -104,5 +106,9 @@ def test_hybrid_flows_are_learned_exactly_near_the_experts_gripper_events_and_or
     assert hybrids["oracle-at-events"].stats["learned"] == len(near) - near.sum()
     assert hybrids["learned-at-events"].stats["near_event"] == hybrids["oracle-at-events"].stats["near_event"] == near.sum()
     assert all(h.stats["learned"] == len(near) and h.stats["near_event"] == 0 for h in by_view.values())
+    for h in by_view.values():  # every plan compared, per camera
+        assert h.stats["compared"] == len(near)
+        np.testing.assert_allclose([h.stats["err8_third"], h.stats["err8_wrist"]], np.sum(errs, 0), rtol=1e-4)
+    assert hybrids["learned-at-events"].stats["compared"] == near.sum()  # only where it planned
     for h in (*hybrids.values(), *by_view.values(), oracle):
         h.close()

@@ -187,6 +187,11 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
                              "s_per_plan": sum(r["oracle_seconds"] for r in rows) / max(plans, 1)}
         if "oracle_learned" in rows[0]:  # hinflow.planner.hybrid: the share of plans from the learned planner
             summary["oracle"].update({k: sum(r[f"oracle_{k}"] for r in rows) for k in ("learned", "near_event")})
+            compared = sum(r["oracle_compared"] for r in rows)
+            if compared:  # where both planned: the learned plan's mean distance from the oracle's, px at 128, step 8
+                summary["oracle"]["learned_vs_oracle_px_at_8"] = {
+                    k[len("oracle_err8_"):]: sum(r[k] for r in rows) / compared
+                    for k in rows[0] if k.startswith("oracle_err8_")}
     if out is not None:
         with open(out / "episodes.csv", "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))

@@ -27,6 +27,7 @@ PREFIX = "hybrid:"
 EVENT_KINDS = ("learned-at-events", "oracle-at-events")
 VIEW_KINDS = {"learned-third": VIEWS.index("third"), "learned-wrist": VIEWS.index("wrist")}  # kind -> learned view
 KINDS = EVENT_KINDS + tuple(VIEW_KINDS)
+ERR_STEP, ERR_PX = 8, 128  # the learned plan's distance from the oracle's: at the step the policy reads last, px at 128
 
 
 def is_hybrid(planner) -> bool:
@@ -65,7 +66,10 @@ class HybridPlanner:
         self.learned, self.kind, self.k, self.task_id = learned.eval(), kind, k, task_id
         self.env = env
         self.recent = deque(maxlen=k + 1)  # the expert's gripper command at this episode's last planning steps
-        self.stats = {"plans": 0, "no_expert": 0, "seconds": 0.0, "learned": 0, "near_event": 0}
+        # compared: plans where both planners planned; err8_<view>: the sum over them of the learned plan's mean
+        # distance from the oracle's at step ERR_STEP (px at 128 px), on the states the acting policy visits
+        self.stats = {"plans": 0, "no_expert": 0, "seconds": 0.0, "learned": 0, "near_event": 0, "compared": 0,
+                      **{f"err8_{v}": 0.0 for v in VIEWS}}
 
     def near_event(self) -> bool:
         """From the oracle's last plan: does the expert's gripper command change within k steps either side?"""
@@ -88,26 +92,35 @@ class HybridPlanner:
         start = time.perf_counter()
         if self.kind in VIEW_KINDS:  # no event window: near_event stays 0
             v = VIEW_KINDS[self.kind]
+            learned = self.learned_plan(obs, points, plan)
             plan = plan.copy()
-            plan[v] = self.learned_plan(obs, points)[v, : plan.shape[1]]
+            plan[v] = learned[v]
             self.stats["learned"] += 1
         else:
             near = self.near_event()
             self.stats["near_event"] += near
             if near == (self.kind == "learned-at-events"):
-                plan = self.learned_plan(obs, points)[:, : plan.shape[1]]
+                plan = self.learned_plan(obs, points, plan)
                 self.stats["learned"] += 1
         for key in ("plans", "no_expert"):
             self.stats[key] = self.oracle.stats[key]
         self.stats["seconds"] = self.oracle.stats["seconds"] + time.perf_counter() - start
         return plan
 
-    def learned_plan(self, obs: dict, points: np.ndarray) -> np.ndarray:
+    def learned_plan(self, obs: dict, points: np.ndarray, oracle_plan: np.ndarray) -> np.ndarray:
+        """The learned planner's plan (V, H, N, 2), cut to the oracle's horizon; its distance from the oracle's plan
+        is added to the stats."""
         size = self.learned.cfg.image_size
         img = np.stack([_resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS])
-        return self.learned.predict(torch.from_numpy(img), torch.from_numpy(points).float(),
+        pred = self.learned.predict(torch.from_numpy(img), torch.from_numpy(points).float(),
                                     torch.full((len(VIEWS),), self.task_id),
-                                    torch.arange(len(VIEWS))).numpy().astype(np.float32)
+                                    torch.arange(len(VIEWS))).numpy().astype(np.float32)[:, : oracle_plan.shape[1]]
+        step = min(ERR_STEP, pred.shape[1]) - 1
+        err = np.linalg.norm(pred[:, step] - oracle_plan[:, step], axis=-1).mean(-1) * ERR_PX  # (V,)
+        self.stats["compared"] += 1
+        for v, e in zip(VIEWS, err):
+            self.stats[f"err8_{v}"] += float(e)
+        return pred
 
     def to(self, device) -> "HybridPlanner":
         self.learned.to(device)
