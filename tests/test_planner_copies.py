@@ -50,3 +50,23 @@ def test_demo_flows_refused_where_it_means_nothing(tmp_path, kw, match):
     with pytest.raises(HinflowError, match=match):
         PretrainConfig(demos=tmp_path, out=tmp_path / "p", demo_flows="exact+planner",
                        **{"planner": tmp_path / "planner.pt", **kw})
+
+
+def test_atm_grid_learns_from_the_planners_grid_flows_on_the_recorded_frames(tiny_pipeline):
+    from hinflow.train.pretrain import load_policy_demos
+    from hinflow.tracking.samplers import GridSampler
+
+    raw = load_episodes(tiny_pipeline["demos"])
+    planner = load_planner(tiny_pipeline["planner"])
+    demos, n = load_policy_demos(tiny_pipeline["demos"], "atm-grid", planner=tiny_pipeline["planner"], image_size=16)
+    assert n == len(raw) == len(demos)
+    for v in VIEW_ORDER:
+        vd, rv = demos[0].views[v], raw[0].views[v]
+        assert vd.video.shape[1] == 16  # the policy's resolution, once the planner has planned
+        grid = GridSampler(rv.video.shape[1]).sample() / rv.video.shape[1]
+        t = len(rv.video) // 2
+        np.testing.assert_allclose(vd.tracks[t, 0], grid, atol=1e-6)
+        img = torch.from_numpy(resize(rv.video[t], planner.cfg.image_size).transpose(2, 0, 1))[None]
+        want = planner.predict(img, torch.from_numpy(grid)[None].float(), torch.tensor([raw[0].task_id]),
+                               torch.tensor([VIEW_ORDER.index(v)]))[0]
+        np.testing.assert_allclose(vd.tracks[t, 1:], want.numpy(), atol=1e-5)  # planned on the recorded frame
