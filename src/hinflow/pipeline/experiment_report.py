@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import json
+import textwrap
 import warnings
 from collections import defaultdict
 from pathlib import Path
@@ -193,7 +194,7 @@ def write_figure(cells: list[dict], out: Path, title: str) -> None:
         ax.title.set_fontsize(9)
         ax.grid(alpha=0.3)
     axes[0][-1].legend(fontsize=7, loc="best")
-    fig.suptitle(title, fontsize=9)
+    fig.suptitle(textwrap.fill(title, 60 * len(tasks)), fontsize=9)  # a one-panel figure cut a long title off
     fig.tight_layout()
     for ext in ("png", "svg"):
         fig.savefig(out / f"figure.{ext}")
