@@ -34,6 +34,24 @@ def test_observation_format(libero_butter_env):
     assert env.action_space.shape == (4,)  # translation + gripper: no rotation for Place Butter
 
 
+def test_a_scene_renders_the_same_after_another_scene_is_made_and_closed(libero_butter_env):
+    """robosuite draws into whichever GL context is current; a second scene made and closed in the same process
+    (a test, an evaluation beside a collection) left the first drawing black images and depth from nowhere."""
+    from hinflow.envs import make_env
+
+    env = libero_butter_env
+    before = env.reset(seed=2)[0]
+    other = make_env("libero/place-butter")
+    other.reset(seed=3)
+    other.close()
+    after = env.reset(seed=2)[0]
+    for view in ("third", "wrist"):
+        np.testing.assert_array_equal(after["rgb"][view], before["rgb"][view])
+        np.testing.assert_allclose(after["depth"][view], before["depth"][view], atol=1e-5)
+        np.testing.assert_array_equal(after["seg"][view], before["seg"][view])
+    assert before["rgb"]["third"].std() > 10  # a scene, not a blank image
+
+
 def test_seeds_below_50_are_the_shipped_init_states_others_are_fresh_placements(libero_butter_env):
     env = libero_butter_env
     butter = env.seg_ids(["butter_1_main"])[0]

@@ -71,6 +71,7 @@ class LiberoEnv(gym.Env):
             model.vis.quality.offsamples = 0
         if mesh_keep is not None or not msaa:  # the GL context holds the meshes and the MSAA buffers: rebuild it
             ctx = self._sim._render_context_offscreen
+            ctx.gl_ctx.make_current()
             ctx.con.free()
             ctx._set_mujoco_context_and_buffers()
         self._cam_ids = {v: model.camera_name2id(c) for v, c in self._cams.items()}
@@ -95,6 +96,9 @@ class LiberoEnv(gym.Env):
     # -- rendering -------------------------------------------------------------------------------
     def _render(self, view: str):
         ctx, s = self._sim._render_context_offscreen, self.image_size
+        # robosuite draws into whichever GL context is current: another scene made or closed in this process since
+        # would leave ours drawing into that one, or into none (black images, depth from nowhere).
+        ctx.gl_ctx.make_current()
         ctx.render(s, s, camera_id=self._cam_ids[view], segmentation=False)
         rgb, z = ctx.read_pixels(s, s, depth=True)
         depth = self._near / (1.0 - z * (1.0 - self._near / self._far))  # normalised z-buffer -> metres
