@@ -112,3 +112,42 @@ def test_hybrid_flows_are_learned_exactly_near_the_experts_gripper_events_and_or
     assert hybrids["learned-at-events"].stats["compared"] == near.sum()  # only where it planned
     for h in (*hybrids.values(), *by_view.values(), oracle):
         h.close()
+
+
+@pytest.mark.sim
+def test_a_hybrid_gives_a_two_frame_planner_the_frame_before_as_the_agent_does(place_sphere_env):
+    """A learned planner of two input frames plans, inside a hybrid, on the previous observation and the current
+    one (the first observation of an episode repeated), exactly as the agent feeds it when it acts alone."""
+    import torch
+
+    from hinflow.data.datasets import resize
+    from hinflow.planner.hybrid import HybridPlanner
+    from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
+    from hinflow.tasks import task_index
+
+    env = place_sphere_env
+    torch.manual_seed(0)
+    learned = TrackTransformer(PlannerConfig(image_size=64, dim=32, depth=1, heads=2, frames=2)).eval()
+    with torch.no_grad():  # random weights everywhere: a fresh model's zero-initialised head ignores the image
+        for p in learned.parameters():
+            p.normal_(0, 0.1)
+    hybrid = HybridPlanner(env, learned, "learned-third", 0, task_index(TASK))
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(0.2, 0.8, (2, 8, 2)).astype(np.float32)
+
+    @torch.no_grad()
+    def wanted(frames):
+        img = np.stack([np.stack([resize(o["rgb"][v], 64).transpose(2, 0, 1) for o in frames]) for v in ("third", "wrist")])
+        return learned.predict(torch.from_numpy(img), torch.from_numpy(pts), torch.full((2,), task_index(TASK)),
+                               torch.arange(2)).numpy()
+
+    for seed in (1, 2):  # a second episode starts its own window
+        seen = [env.reset(seed=seed)[0]]
+        for t in range(3):
+            plan = hybrid.predict_from_obs(seen[-1], pts)
+            frames = [seen[0], seen[0]] if t == 0 else seen[-2:]
+            np.testing.assert_allclose(plan[0], wanted(frames)[0, : plan.shape[1]], atol=1e-5)
+            if t:  # the frame before matters: planning on the current frame twice differs
+                assert np.abs(plan[0] - wanted([seen[-1], seen[-1]])[0, : plan.shape[1]]).max() > 1e-4
+            seen.append(env.step(env.action_space.sample() * 0.8)[0])
+    hybrid.close()

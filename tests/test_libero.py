@@ -34,24 +34,6 @@ def test_observation_format(libero_butter_env):
     assert env.action_space.shape == (4,)  # translation + gripper: no rotation for Place Butter
 
 
-def test_a_scene_renders_the_same_after_another_scene_is_made_and_closed(libero_butter_env):
-    """robosuite draws into whichever GL context is current; a second scene made and closed in the same process
-    (a test, an evaluation beside a collection) left the first drawing black images and depth from nowhere."""
-    from hinflow.envs import make_env
-
-    env = libero_butter_env
-    before = env.reset(seed=2)[0]
-    other = make_env("libero/place-butter")
-    other.reset(seed=3)
-    other.close()
-    after = env.reset(seed=2)[0]
-    for view in ("third", "wrist"):
-        np.testing.assert_array_equal(after["rgb"][view], before["rgb"][view])
-        np.testing.assert_allclose(after["depth"][view], before["depth"][view], atol=1e-5)
-        np.testing.assert_array_equal(after["seg"][view], before["seg"][view])
-    assert before["rgb"]["third"].std() > 10  # a scene, not a blank image
-
-
 def test_seeds_below_50_are_the_shipped_init_states_others_are_fresh_placements(libero_butter_env):
     env = libero_butter_env
     butter = env.seg_ids(["butter_1_main"])[0]
@@ -108,18 +90,26 @@ def test_collect_a_libero_video_episode(tmp_path):
 
 def test_decimated_scene_renders_like_the_original(libero_butter_env):
     """The default env renders lighter meshes; the picture must stay the same scene (a broken decimation, with
-    holes or scrambled texture coordinates, differs by tens of grey levels)."""
+    holes or scrambled texture coordinates, differs by tens of grey levels). The second scene, made and closed
+    beside the first, must leave the first rendering as before: robosuite draws into whichever GL context is
+    current, and the first scene drew black images and depth from nowhere once the second was closed."""
     from hinflow.envs import make_env
 
     env = libero_butter_env
     assert env.mesh_stats["faces_after"] < 0.6 * env.mesh_stats["faces_before"]
     original = make_env("libero/place-butter", mesh_keep=None)
     try:
-        a = env.reset(seed=0)[0]["rgb"]["third"].astype(int)
+        first = env.reset(seed=0)[0]
         b = original.reset(seed=0)[0]["rgb"]["third"].astype(int)
     finally:
         original.close()
+    a = first["rgb"]["third"].astype(int)
+    assert a.std() > 10  # a scene, not a blank image
     assert np.abs(a - b).mean() < 8.0
+    again = env.reset(seed=0)[0]
+    for key in ("rgb", "depth", "seg"):
+        for view in ("third", "wrist"):
+            np.testing.assert_allclose(again[key][view], first[key][view], atol=1e-5, err_msg=f"{key} {view}")
 
 
 def test_same_seed_same_rollout(libero_butter_env):

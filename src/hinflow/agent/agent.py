@@ -17,13 +17,13 @@ from collections import deque
 from dataclasses import asdict
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file
 
 from hinflow.compute import autocast
+from hinflow.data.datasets import resize
 from hinflow.envs import make_env
 from hinflow.envs.base import VIEWS
 from hinflow.errors import HinflowError
@@ -41,10 +41,6 @@ from hinflow.tracking.samplers import GridSampler
 FORMAT = "hinflow-agent"
 FORMAT_VERSION = 1
 CONFIG_FILE, WEIGHTS_FILE = "config.json", "model.safetensors"
-
-
-def resize(img: np.ndarray, size: int) -> np.ndarray:
-    return img if img.shape[0] == size else cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA)
 
 
 def make_query_samplers(method, spec, body_names, image_size: int) -> dict:

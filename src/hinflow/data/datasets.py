@@ -30,10 +30,13 @@ def random_batch(dataset: Dataset, batch_size: int, rng: np.random.Generator) ->
     return default_collate([dataset[int(i)] for i in rng.integers(0, len(dataset), batch_size)])
 
 
+def resize(img: np.ndarray, size: int) -> np.ndarray:
+    """One square frame at `size` px, area-averaged: how every model input is resized, in training and acting."""
+    return img if img.shape[0] == size else cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA)
+
+
 def _resize_video(video: np.ndarray, size: int) -> np.ndarray:
-    if video.shape[1] == size:
-        return video
-    return np.stack([cv2.resize(f, (size, size), interpolation=cv2.INTER_AREA) for f in video])
+    return video if video.shape[1] == size else np.stack([resize(f, size) for f in video])
 
 
 def load_episodes(sources: Sequence[str | Path | EpisodeData] | str | Path, image_size: int | None = None,

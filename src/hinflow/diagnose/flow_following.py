@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hinflow.agent.agent import resize
+from hinflow.data.datasets import resize
 from hinflow.data.datasets import stack_frames
 from hinflow.data.hdf5 import episode_files, read_episode
 from hinflow.diagnose.output import check_out, write_result

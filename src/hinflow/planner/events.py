@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from hinflow.agent.agent import resize
+from hinflow.data.datasets import resize
 from hinflow.envs import make_env
 from hinflow.envs.base import VIEWS
 from hinflow.errors import HinflowError

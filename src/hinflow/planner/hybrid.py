@@ -19,6 +19,7 @@ from collections import deque
 import numpy as np
 import torch
 
+from hinflow.data.datasets import resize
 from hinflow.envs.base import VIEWS
 from hinflow.errors import HinflowError
 from hinflow.planner.oracle import OraclePlanner
@@ -60,12 +61,13 @@ class HybridPlanner:
     def __init__(self, env, learned, kind: str, k: int, task_id: int):
         if kind not in KINDS:
             raise HinflowError(f"hybrid planner kind {kind!r}: expected one of {', '.join(KINDS)}")
-        if getattr(learned.cfg, "frames", 1) != 1:
-            raise HinflowError("a hybrid planner takes a learned planner of one input frame")
         self.oracle = OraclePlanner(env)
         self.learned, self.kind, self.k, self.task_id = learned.eval(), kind, k, task_id
         self.env = env
         self.recent = deque(maxlen=k + 1)  # the expert's gripper command at this episode's last planning steps
+        # A planner of several input frames reads the frames before the one it plans on, as the agent keeps them:
+        # every observation planned on is kept (the agent plans at every step), the first one repeated.
+        self.window = deque(maxlen=getattr(learned.cfg, "frames", 1))
         # compared: plans where both planners planned; err8_<view>: the sum over them of the learned plan's mean
         # distance from the oracle's at step ERR_STEP (px at 128 px), on the states the acting policy visits
         self.stats = {"plans": 0, "no_expert": 0, "seconds": 0.0, "learned": 0, "near_event": 0, "compared": 0,
@@ -90,6 +92,7 @@ class HybridPlanner:
         """Query points (V, N, 2) in [0, 1] -> (V, horizon, N, 2) in [0, 1], from the oracle or the learned planner."""
         plan = self.oracle.predict_from_obs(obs, points)
         start = time.perf_counter()
+        self.see(obs)
         if self.kind in VIEW_KINDS:  # no event window: near_event stays 0
             v = VIEW_KINDS[self.kind]
             learned = self.learned_plan(obs, points, plan)
@@ -107,11 +110,20 @@ class HybridPlanner:
         self.stats["seconds"] = self.oracle.stats["seconds"] + time.perf_counter() - start
         return plan
 
-    def learned_plan(self, obs: dict, points: np.ndarray, oracle_plan: np.ndarray) -> np.ndarray:
-        """The learned planner's plan (V, H, N, 2), cut to the oracle's horizon; its distance from the oracle's plan
-        is added to the stats."""
+    def see(self, obs: dict) -> None:
+        """Keep `obs`'s frames (V, 3, H, W) at the learned planner's size; a new episode starts a new window."""
         size = self.learned.cfg.image_size
-        img = np.stack([_resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS])
+        img = np.stack([resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS])
+        if self.env.elapsed_steps == 0:
+            self.window.clear()
+        while len(self.window) < self.window.maxlen - 1:
+            self.window.append(img)
+        self.window.append(img)
+
+    def learned_plan(self, obs: dict, points: np.ndarray, oracle_plan: np.ndarray) -> np.ndarray:
+        """The learned planner's plan (V, H, N, 2) from the frames seen, cut to the oracle's horizon; its distance
+        from the oracle's plan is added to the stats."""
+        img = self.window[-1] if self.window.maxlen == 1 else np.stack(self.window, 1)  # (V, frames, 3, H, W)
         pred = self.learned.predict(torch.from_numpy(img), torch.from_numpy(points).float(),
                                     torch.full((len(VIEWS),), self.task_id),
                                     torch.arange(len(VIEWS))).numpy().astype(np.float32)[:, : oracle_plan.shape[1]]
@@ -131,10 +143,3 @@ class HybridPlanner:
 
     def close(self) -> None:
         self.oracle.close()
-
-
-def _resize(img: np.ndarray, size: int) -> np.ndarray:
-    """As the agent resizes what its planner sees (area averaging)."""
-    import cv2
-
-    return img if img.shape[0] == size else cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA)

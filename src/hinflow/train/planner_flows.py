@@ -13,7 +13,7 @@ from typing import Literal
 import numpy as np
 import torch
 
-from hinflow.agent.agent import resize
+from hinflow.data.datasets import resize
 from hinflow.data.datasets import VIEW_ORDER, stack_frames
 from hinflow.tracking.samplers import GridSampler
 
@@ -37,43 +37,48 @@ def predict_view(planner, video: np.ndarray, queries: np.ndarray, task_id: int, 
                            for i in range(0, T, batch)])
 
 
-def with_planner_flows(episodes, planner, grid_views=("third", "wrist"), batch: int = 256):
-    """Copies of `episodes` whose tracks are [grid query, planner's 16 predictions] on `grid_views`."""
-    out = []
-    for ep in episodes:
-        ep = copy.copy(ep)
-        ep.views = dict(ep.views)
-        for view in grid_views:
-            vd = copy.copy(ep.views[view])
-            H = vd.video.shape[1]
-            pts = GridSampler(H).sample() / H  # the grid is fixed: same points every frame
-            q = np.repeat(pts[None], len(vd.video), 0).astype(np.float32)
-            pred = predict_view(planner, vd.video, q, ep.task_id, view, batch)
-            vd.tracks = np.concatenate([q[:, None], pred], 1).astype(np.float32)
-            vd.vis = np.ones(vd.tracks.shape[:3], bool)
-            vd.points = q
-            vd.point_sets = 1
-            ep.views[view] = vd
-        out.append(ep)
-    return out
-
-
-def with_planner_copies(episodes, planner, views=VIEW_ORDER, batch: int = 256):
-    """Copies of `episodes` whose tracks past the query points are the planner's predictions from those points,
-    each query-point set planned on its own (as when acting); visibility all true, as the planner's flows are."""
+def _with_views_replaced(episodes, views, replace):
+    """Shallow copies of `episodes` whose data of each view in `views` is `replace(copy of the view's data,
+    episode)`; the episodes given are left as they are."""
     out = []
     for ep in episodes:
         ep = copy.copy(ep)
         ep.views = dict(ep.views)
         for view in views:
-            vd = copy.copy(ep.views[view])
-            tracks = vd.tracks.copy()
-            horizon = tracks.shape[1] - 1
-            for r in range(vd.point_sets):
-                c = vd.point_set(r)
-                tracks[:, 1:, c] = predict_view(planner, vd.video, tracks[:, 0, c], ep.task_id, view, batch)[:, :horizon]
-            vd.tracks = tracks
-            vd.vis = np.ones(tracks.shape[:3], bool)
-            ep.views[view] = vd
+            ep.views[view] = replace(copy.copy(ep.views[view]), ep, view)
         out.append(ep)
     return out
+
+
+def with_planner_flows(episodes, planner, grid_views=("third", "wrist"), batch: int = 256):
+    """Copies of `episodes` whose tracks are [grid query, planner's 16 predictions] on `grid_views`."""
+
+    def grid_flows(vd, ep, view):
+        H = vd.video.shape[1]
+        pts = GridSampler(H).sample() / H  # the grid is fixed: same points every frame
+        q = np.repeat(pts[None], len(vd.video), 0).astype(np.float32)
+        pred = predict_view(planner, vd.video, q, ep.task_id, view, batch)
+        vd.tracks = np.concatenate([q[:, None], pred], 1).astype(np.float32)
+        vd.vis = np.ones(vd.tracks.shape[:3], bool)
+        vd.points = q
+        vd.point_sets = 1
+        return vd
+
+    return _with_views_replaced(episodes, grid_views, grid_flows)
+
+
+def with_planner_copies(episodes, planner, views=VIEW_ORDER, batch: int = 256):
+    """Copies of `episodes` whose tracks past the query points are the planner's predictions from those points,
+    each query-point set planned on its own (as when acting); visibility all true, as the planner's flows are."""
+
+    def planned_flows(vd, ep, view):
+        tracks = vd.tracks.copy()
+        horizon = tracks.shape[1] - 1
+        for r in range(vd.point_sets):
+            c = vd.point_set(r)
+            tracks[:, 1:, c] = predict_view(planner, vd.video, tracks[:, 0, c], ep.task_id, view, batch)[:, :horizon]
+        vd.tracks = tracks
+        vd.vis = np.ones(tracks.shape[:3], bool)
+        return vd
+
+    return _with_views_replaced(episodes, views, planned_flows)
