@@ -3,8 +3,7 @@ import numpy as np
 import pytest
 import torch
 
-from hinflow.data.datasets import resize
-from hinflow.data.datasets import VIEW_ORDER, load_episodes
+from hinflow.data.datasets import VIEW_ORDER, load_episodes, resize
 from hinflow.errors import HinflowError
 from hinflow.planner.checkpoint import load_planner
 from hinflow.policy.checkpoint import load_policy

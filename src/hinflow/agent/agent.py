@@ -23,7 +23,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file
 
 from hinflow.compute import autocast
-from hinflow.data.datasets import resize
+from hinflow.data.datasets import push_padded, resize
 from hinflow.envs import make_env
 from hinflow.envs.base import VIEWS
 from hinflow.errors import HinflowError
@@ -49,13 +49,6 @@ def make_query_samplers(method, spec, body_names, image_size: int) -> dict:
     if method.third_query == "grid":
         samplers["third"] = GridSampler(image_size)
     return samplers
-
-
-def _push_padded(window: deque, item) -> None:
-    """Append to a fixed-length window; at the start of an episode the first item fills the places before it."""
-    while len(window) < window.maxlen - 1:
-        window.append(item)
-    window.append(item)
 
 
 class HinFlowAgent:
@@ -122,11 +115,11 @@ class HinFlowAgent:
     def _push(self, obs) -> None:
         for v in VIEWS:
             img = resize(obs["rgb"][v], self.cfg.image_size)
-            _push_padded(self.frames[v], img)
+            push_padded(self.frames[v], img)
             if self.planner_frames[v].maxlen > 1:  # a one-frame planner reads only the observation it plans on
                 small = resize(obs["rgb"][v], self.planner.cfg.image_size).transpose(2, 0, 1)
-                _push_padded(self.planner_frames[v], small)
-        _push_padded(self.proprio, obs["proprio"])
+                push_padded(self.planner_frames[v], small)
+        push_padded(self.proprio, obs["proprio"])
 
     @torch.no_grad()
     def plan(self, obs) -> np.ndarray:

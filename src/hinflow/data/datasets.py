@@ -6,6 +6,7 @@ and so do not depend on the resolution. Augmentation is applied per batch on the
 """
 from __future__ import annotations
 
+from collections import deque
 from pathlib import Path
 from typing import Sequence
 
@@ -33,6 +34,14 @@ def random_batch(dataset: Dataset, batch_size: int, rng: np.random.Generator) ->
 def resize(img: np.ndarray, size: int) -> np.ndarray:
     """One square frame at `size` px, area-averaged: how every model input is resized, in training and acting."""
     return img if img.shape[0] == size else cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA)
+
+
+def push_padded(window: deque, item) -> None:
+    """Append to a fixed-length window; at the start of an episode the first item fills the places before it
+    (as stack_frames pads a recorded episode's first frames)."""
+    while len(window) < window.maxlen - 1:
+        window.append(item)
+    window.append(item)
 
 
 def _resize_video(video: np.ndarray, size: int) -> np.ndarray:

@@ -19,7 +19,7 @@ from collections import deque
 import numpy as np
 import torch
 
-from hinflow.data.datasets import resize
+from hinflow.data.datasets import push_padded, resize
 from hinflow.envs.base import VIEWS
 from hinflow.errors import HinflowError
 from hinflow.planner.oracle import OraclePlanner
@@ -116,9 +116,7 @@ class HybridPlanner:
         img = np.stack([resize(obs["rgb"][v], size).transpose(2, 0, 1) for v in VIEWS])
         if self.env.elapsed_steps == 0:
             self.window.clear()
-        while len(self.window) < self.window.maxlen - 1:
-            self.window.append(img)
-        self.window.append(img)
+        push_padded(self.window, img)
 
     def learned_plan(self, obs: dict, points: np.ndarray, oracle_plan: np.ndarray) -> np.ndarray:
         """The learned planner's plan (V, H, N, 2) from the frames seen, cut to the oracle's horizon; its distance
