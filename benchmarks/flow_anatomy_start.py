@@ -46,7 +46,11 @@ def run(args) -> None:
             continue
         plan[label] = (policy, planner)
     (OUT / args.name).mkdir(parents=True, exist_ok=True)
-    (OUT / args.name / "rows.json").write_text(json.dumps([r for r in args.row], indent=2) + "\n")
+    listed = OUT / args.name / "rows.json"
+    # the study's rows: those listed before (in their order, a label given again takes its new row), then new ones
+    rows = {r[0]: r for r in (json.loads(listed.read_text()) if listed.exists() else [])}
+    rows.update({r[0]: list(r) for r in args.row})
+    listed.write_text(json.dumps(list(rows.values()), indent=2) + "\n")
     env = {**os.environ, "OMP_NUM_THREADS": "1"}  # environment-bound rows side by side, a core each
 
     def one(label):

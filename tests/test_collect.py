@@ -71,3 +71,27 @@ def test_parallel_collection_writes_the_same_episodes(tmp_path):
             np.testing.assert_allclose(a.views[view].tracks, b.views[view].tracks, atol=0.01)  # 0.6 px at 64 px
     m1, m2 = (json.loads((tmp_path / f"w{w}" / "collection.json").read_text()) for w in (1, 2))
     assert m1 == m2
+
+
+def test_kicked_videos_leave_the_experts_path_and_still_succeed(tmp_path):
+    """--kick-prob: the same seeds' videos leave the clean expert's path (the TCP centimetres away) and are still
+    successful episodes; the manifest records the kicks, a set is not resumed with others, and demos refuse them."""
+    from hinflow.data.collect import collect
+    from hinflow.errors import HinflowError
+
+    clean = collect("maniskill/place-sphere", 2, "videos", tmp_path / "clean", image_size=64, progress=False)
+    kicked = collect("maniskill/place-sphere", 2, "videos", tmp_path / "kicked", image_size=64, progress=False,
+                     kick_prob=0.5, kick_noise=0.3)
+    assert (clean["kick_prob"], clean["kick_noise"]) == (0.0, 0.0) and (kicked["kick_prob"], kicked["kick_noise"]) == (0.5, 0.3)
+    a, b = ([read_episode(p) for p in episode_files(tmp_path / d)] for d in ("clean", "kicked"))
+    assert [e.seed for e in a] == [e.seed for e in b]
+    for x, y in zip(a, b):
+        assert y.success.any()
+        n = min(len(x.proprio), len(y.proprio), 12)  # the approach, before any grasp
+        assert np.abs(x.proprio[:n, :3] - y.proprio[:n, :3]).max() > 0.01
+    with pytest.raises(HinflowError, match="collected with --kick-prob 0.5, not 0.2"):
+        collect("maniskill/place-sphere", 3, "videos", tmp_path / "kicked", image_size=64, progress=False,
+                resume=True, kick_prob=0.2)
+    with pytest.raises(HinflowError, match="--kick-prob is for videos"):
+        collect("maniskill/place-sphere", 1, "demos", tmp_path / "demos", image_size=64, progress=False, kick_prob=0.5)
+    assert len(episode_files(tmp_path / "kicked")) == 2 and not (tmp_path / "demos").exists()

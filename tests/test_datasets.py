@@ -16,6 +16,16 @@ def test_planner_items():
     assert int(it["view_id"]) == 1
 
 
+def test_planner_items_of_the_first_steps_can_be_listed_more_often():
+    eps = load_episodes([_episode(T=6, N=5, H=32)], image_size=16)
+    ds = PlannerDataset(eps, start_steps=2, start_repeat=3)
+    assert len(ds) == 2 * (6 + 2 * 2)  # per view: steps 0 and 1 three times, the other four once
+    steps = [ds.index[i][1] for i in range(len(ds)) if ds.index[i][2] == 1]
+    assert sorted(steps) == [0, 0, 0, 1, 1, 1, 2, 3, 4, 5]
+    first = [i for i in range(len(ds)) if ds.index[i][1:] == (0, 1)]
+    assert all(np.array_equal(ds[i]["tracks"].numpy(), ds[first[0]]["tracks"].numpy()) for i in first)
+
+
 def test_policy_items_stack_flows_and_chunk_padding():
     ep = _episode(T=6, N=5, H=32)
     ds = PolicyDataset(load_episodes([ep]), frame_stack=2, flow_len=8, chunk=5)

@@ -91,6 +91,7 @@ def test_the_committed_experiment_files_load_with_the_cells_they_promise():
     cells = {p.stem: load_experiment(p).cells for p in sorted((REPO / "experiments").glob("*.toml"))}
     assert len(cells["main-maniskill"]) == len(cells["main-maniskill-paper"]) == 3 * 5 * 3
     assert len(cells["learned-planner-loop"]) == 2 * 3 * 2 and len(cells["oracle-flows"]) == 2 * 3 * 4
+    assert len(cells["learned-planner-first-steps"]) == 2 * 3  # on the planner committed beside the file
     main = cells["main-maniskill"]
     assert {(c.config.preset, c.config.demos) for c in main} == {("cpu", 5)}
     assert {c.config.method for c in main} == {"bc", "atm-grid", "atm-seg", "online-vpt", "hinflow"}

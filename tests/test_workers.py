@@ -53,3 +53,47 @@ def test_in_order_keeps_tasks_ahead_builds_them_when_submitted_and_refuses_skipp
     assert pool.submitted[-1] == 8 and queue.next(7, task) == (7, 0) and queue.next(8, task) == (8, 1)
     with pytest.raises(ValueError, match="episode 12 requested, but episode 9 is next in flight"):
         queue.next(12, task)
+
+
+_ORPHAN_PARENT = """
+import sys, time
+sys.path.insert(0, {tests!r})
+from hinflow.workers import SpawnPool
+from test_workers import _setup, _task
+
+if __name__ == "__main__":
+    pool = SpawnPool(2, _setup, 0)
+    pids = {{pool.submit(_task, i).result()[1] for i in range(8)}}
+    print(" ".join(map(str, sorted(pids))), flush=True)
+    time.sleep(600)
+"""
+
+
+def test_workers_end_when_their_parent_is_killed_outright(tmp_path):
+    """A parent killed with SIGKILL never shuts its pool down; its workers notice within seconds and end, instead of
+    rendering on beside the next job."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    script = tmp_path / "parent.py"
+    script.write_text(_ORPHAN_PARENT.format(tests=str(Path(__file__).parent)))
+    parent = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    workers = [int(p) for p in parent.stdout.readline().split()]
+    assert workers and all(_alive(p) for p in workers)
+    os.kill(parent.pid, signal.SIGKILL)
+    parent.wait()
+    deadline = time.time() + 15
+    while time.time() < deadline and any(_alive(p) for p in workers):
+        time.sleep(0.2)
+    assert not any(_alive(p) for p in workers)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(") ")[1][0] != "Z"  # a zombie has ended
+    except FileNotFoundError:
+        return False

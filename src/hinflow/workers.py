@@ -9,6 +9,9 @@ order, so a run does not depend on which worker picked a task up.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
+import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -18,7 +21,17 @@ import torch
 _STATE: dict = {}  # per worker process: what its setup returned
 
 
-def _init(setup: Callable, setup_args: tuple, threads: int) -> None:
+def _exit_with(parent: int, every_s: float = 1.0) -> None:
+    """End this worker once the process that started it is gone. A parent killed outright (SIGKILL, or SIGTERM,
+    which skips Python's clean-up) never shuts its pool down, and a worker left behind would keep rendering on
+    cores that the next job, a planner's training say, counts on."""
+    while os.getppid() == parent:
+        time.sleep(every_s)
+    os._exit(0)
+
+
+def _init(setup: Callable, setup_args: tuple, threads: int, parent: int) -> None:
+    threading.Thread(target=_exit_with, args=(parent,), daemon=True, name="exit-with-parent").start()
     torch.set_num_threads(threads)  # one core per worker: the learner or the other workers have the rest
     _STATE["state"] = setup(*setup_args)
 
@@ -35,7 +48,7 @@ class SpawnPool:
             raise ValueError(f"SpawnPool needs at least one worker, got {n}")
         self.n = n
         self._pool = ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init,
-                                         initargs=(setup, setup_args, threads))
+                                         initargs=(setup, setup_args, threads, os.getpid()))
 
     def submit(self, fn: Callable, *args) -> Future:
         """Run `fn(state, *args)` in a worker, `state` being what that worker's setup returned."""

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from hinflow.errors import check_at_least
+from hinflow.errors import check_at_least, check_within
 from hinflow.options import MaybeInt, TaskName
 
 
@@ -29,17 +29,23 @@ class Collect:
     # videos: the expert's randomised paths at one speed and without random pauses, so that when the gripper closes
     # or opens is not random given the frame (--no-fixed-timing: with them, as the stock-task experiments' video sets)
     fixed_timing: bool = True
+    # videos: the chance that a step before the first grasp is knocked off course (N(0, --kick-noise) on each
+    # translation action); the expert recovers, so the planner also sees the way back from off its path
+    kick_prob: float = 0.0
+    kick_noise: float = 0.3  # size of a kick, in translation-action units (0.1 m each on ManiSkill)
     progress: bool = True  # progress bar on stderr
 
     def __post_init__(self) -> None:
         check_at_least(self, 1, "episodes", "workers", "point_sets")
-        check_at_least(self, 0, "action_noise")
+        check_at_least(self, 0, "action_noise", "kick_noise")
+        check_within(self, "kick_prob", 0, 1)
 
     def run(self) -> None:
         from hinflow.data.collect import collect
 
         m = collect(self.task, self.episodes, self.kind, self.out, self.seed, self.resume, self.image_size,
                     self.action_noise, self.keep_failures, progress=self.progress, workers=self.workers,
-                    point_sets=self.point_sets, fixed_timing=self.fixed_timing)
+                    point_sets=self.point_sets, fixed_timing=self.fixed_timing,
+                    kick_prob=self.kick_prob, kick_noise=self.kick_noise)
         print(f"{self.out}: {m['written']} {self.kind} episodes of {m['task']}; expert success "
               f"{m['successes']}/{m['attempts']} = {m['expert_success_rate']:.1%}")

@@ -62,11 +62,14 @@ def _write_manifest(out: Path, manifest: dict) -> None:
 
 
 def _attempt(env, spec, kind: str, ep_seed: int, image_size: int, action_noise: float, keep_failures: bool,
-             point_sets: int = 1, fixed_timing: bool = False):
+             point_sets: int = 1, fixed_timing: bool = False, kicks: tuple[float, float] = (0.0, 0.0)):
     """One expert episode from env seed `ep_seed` -> (succeeded, its on-disk record or None). Everything random in it
-    draws from a generator seeded by `ep_seed`, so the result does not depend on which process ran it."""
+    draws from a generator seeded by `ep_seed`, so the result does not depend on which process ran it.
+    `kicks` (chance per step, size): before the expert first closes the gripper, a step may be knocked off course by
+    N(0, size) on each translation action; the expert then recovers from where it was knocked to (collect)."""
     rng = np.random.default_rng(ep_seed)
-    holder = {"done_for": 0}
+    holder = {"done_for": 0, "grasped": False}
+    kick_prob, kick_size = kicks
 
     def on_reset(_obs):
         holder["expert"] = make_expert(spec.name, env, rng, diverse=(kind == "videos"), fixed_timing=fixed_timing)
@@ -75,6 +78,9 @@ def _attempt(env, spec, kind: str, ep_seed: int, image_size: int, action_noise: 
         a = holder["expert"].act()
         if action_noise > 0:
             a[:3] = np.clip(a[:3] + rng.normal(0, action_noise, 3), -1, 1)
+        holder["grasped"] |= bool(a[-1] < 0)  # the gripper closes: from here a kick could knock the object away
+        if kick_prob > 0 and not holder["grasped"] and rng.random() < kick_prob:
+            a[:3] = np.clip(a[:3] + rng.normal(0, kick_size, 3), -1, 1)
         return a
 
     def stop(_ep):
@@ -101,9 +107,10 @@ class _Attempts:
     """Expert attempts for seeds base, base+1, ... returned strictly in seed order. With workers > 1 they run in
     spawned processes (each with its own env), `workers + 1` seeds ahead of the one being written."""
 
-    def __init__(self, spec, kind, image_size, action_noise, keep_failures, point_sets, fixed_timing, workers: int):
+    def __init__(self, spec, kind, image_size, action_noise, keep_failures, point_sets, fixed_timing, kicks,
+                 workers: int):
         self.spec, self.workers = spec, workers
-        self.args = (kind, image_size, action_noise, keep_failures, point_sets, fixed_timing)
+        self.args = (kind, image_size, action_noise, keep_failures, point_sets, fixed_timing, kicks)
         if workers > 1:
             self.pool = SpawnPool(workers, _worker_env, spec.name, image_size)
             self.queue = InOrder(self.pool, workers + 1, "seed")
@@ -158,8 +165,12 @@ def check_task_variant(folder: Path, task: str) -> None:
 
 def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | None = None, resume: bool = False,
             image_size: int = 128, action_noise: float = 0.0, keep_failures: bool = False,
-            progress: bool = True, workers: int = 1, point_sets: int = 1, fixed_timing: bool = True) -> dict:
+            progress: bool = True, workers: int = 1, point_sets: int = 1, fixed_timing: bool = True,
+            kick_prob: float = 0.0, kick_noise: float = 0.3) -> dict:
     """`point_sets` > 1 labels every step with that many independent draws of query points (label_clip).
+    `kick_prob` (videos): the chance that a step before the first grasp is knocked off course by N(0, kick_noise)
+    on each translation action; the expert recovers from there, so the videos also show its way back from states
+    off its own path (where a policy's drift takes it), while every unkicked step is the expert's own.
     `fixed_timing` (videos): the randomised expert's paths without its random speed scale and pauses; False adds
     them (a one-frame planner then cannot tell when the gripper will act: the planner experiment of 2026-12-15).
     `workers` > 1 runs the expert in that many processes. The seeds, their order and the manifest are the same
@@ -167,6 +178,8 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
     poses by ~1e-5 m, so the same seed can differ in a few edge pixels between two env instances)."""
     if kind not in DEFAULT_BASE_SEED:
         raise HinflowError(f"unknown --kind {kind!r}; valid kinds: videos, demos")
+    if kind == "demos" and kick_prob > 0:  # a demo's actions are what the policy imitates
+        raise HinflowError("--kick-prob is for videos: demos with kicks would teach the policy to be knocked off course")
     spec = get_task(task)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -191,7 +204,12 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
                                f"collect {image_size} px into another --out")
     if kind == "videos" and manifest:  # video sets from before the option have the random timing
         manifest.setdefault("fixed_timing", False)
-    for key, value in (("action_noise", action_noise), ("keep_failures", keep_failures), ("fixed_timing", fixed_timing)):
+    if manifest:  # sets from before kicks had none
+        manifest.setdefault("kick_prob", 0.0)
+        manifest.setdefault("kick_noise", 0.0)
+    kick_noise = kick_noise if kick_prob > 0 else 0.0  # no kicks: their size means nothing
+    for key, value in (("action_noise", action_noise), ("keep_failures", keep_failures), ("fixed_timing", fixed_timing),
+                       ("kick_prob", kick_prob), ("kick_noise", kick_noise)):
         if key in manifest and manifest[key] != value:
             raise HinflowError(f"{out} was collected with --{key.replace('_', '-')} {manifest[key]}, not {value}: "
                                f"resume it with the same, or collect into another --out")
@@ -203,14 +221,16 @@ def collect(task: str, episodes: int, kind: str, out: str | Path, seed: int | No
                 "attempts": attempts, "successes": max(manifest.get("successes", 0), len(existing)),
                 "written": len(existing),
                 "image_size": image_size, "action_noise": action_noise, "keep_failures": keep_failures,
-                "point_sets": point_sets, **({"fixed_timing": fixed_timing} if kind == "videos" else {})}
+                "point_sets": point_sets, **({"fixed_timing": fixed_timing} if kind == "videos" else {}),
+                "kick_prob": kick_prob, "kick_noise": kick_noise}
     manifest["expert_success_rate"] = manifest["successes"] / manifest["attempts"] if manifest["attempts"] else 0.0
 
     written = len(existing)
     if written >= episodes:
         return manifest
     manifest["made_by"] = made_by + [provenance()]
-    attempts_runner = _Attempts(spec, kind, image_size, action_noise, keep_failures, point_sets, fixed_timing, workers)
+    attempts_runner = _Attempts(spec, kind, image_size, action_noise, keep_failures, point_sets, fixed_timing,
+                                (kick_prob, kick_noise), workers)
     bar = tqdm(total=episodes, initial=written, desc=f"collect {kind} {spec.name}", unit="ep", disable=not progress)
     try:
         while written < episodes:

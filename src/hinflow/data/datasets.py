@@ -78,15 +78,18 @@ class PlannerDataset(Dataset):
     image (3, H, W) uint8; points (N, 2) query points in [0, 1]; tracks (H_f, N, 2) their next H_f positions;
     vis (H_f, N) bool; task_id () long; view_id () long (0 third, 1 wrist). Of several query-point sets per step
     (ViewData.point_sets) the planner reads the first. With `frames` > 1 (PlannerConfig.frames) the image is
-    (frames, 3, H, W): steps t - frames + 1 .. t, the first frame repeated before the start.
+    (frames, 3, H, W): steps t - frames + 1 .. t, the first frame repeated before the start. `start_steps` and
+    `start_repeat`: the first `start_steps` steps of every episode are listed `start_repeat` times, so uniform
+    sampling draws them that much more often.
     """
 
-    def __init__(self, episodes: list[EpisodeData], views: Sequence[str] = VIEW_ORDER, frames: int = 1):
+    def __init__(self, episodes: list[EpisodeData], views: Sequence[str] = VIEW_ORDER, frames: int = 1,
+                 start_steps: int = 0, start_repeat: int = 1):
         self.episodes = episodes
         self.views = list(views)
         self.frames = frames
         self.index = [(e, t, v) for e, ep in enumerate(episodes) for v in range(len(self.views))
-                      for t in range(ep.num_steps)]
+                      for t in range(ep.num_steps) for _ in range(start_repeat if t < start_steps else 1)]
 
     def __len__(self) -> int:
         return len(self.index)

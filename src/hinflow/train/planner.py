@@ -32,9 +32,11 @@ from hinflow.data.datasets import PlannerDataset, load_episodes
 from hinflow.data.hdf5 import episode_files, open_episode
 from hinflow.errors import HinflowError, check_at_least, check_positive, check_within
 from hinflow.guards import check_loss
-from hinflow.options import MaybeFloat, MaybeInt
+from hinflow.options import MaybeFloat, MaybeInt, MaybePath
+from hinflow.planner.checkpoint import load_planner
 from hinflow.planner.evaluate import evaluate_planner
 from hinflow.planner.events import evaluate_events, has_event_metrics
+from hinflow.planner.folder import ARCHITECTURE
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
 from hinflow.resume import (
     STATE_FILE,
@@ -76,16 +78,45 @@ class TrainPlannerConfig:
     # held-out scripted-expert episodes, simulated after training, for the gripper-event metrics (errors near each
     # grasp and release, event discrimination; hinflow.planner.events); ManiSkill tasks; 0 = none
     event_episodes: int = 0
+    # start from this planner's weights (a planner.pt or planner folder, e.g. a shipped one) instead of random ones:
+    # fine-tuning on more or other videos; its network options must be its own (training-only ones may differ)
+    init: MaybePath = None
+    # The first N steps of every episode drawn --start-repeat times as often. There the arm heads for an object from
+    # where it starts, a motion that depends on where the object is, and a planner fitted to every step alike
+    # predicts that motion worst (benchmarks/planner_first_plan.py); 0 = every step alike (the paper, ATM)
+    start_steps: int = 0
+    start_repeat: int = 4  # how much more often those steps are drawn
     model: PlannerConfig = field(default_factory=PlannerConfig)  # the track transformer
     augment: AugmentConfig = field(default_factory=AugmentConfig)  # image augmentation (tracks move along)
     progress: bool = True  # progress bar on stderr
 
     def __post_init__(self) -> None:
-        check_at_least(self, 1, "steps", "batch_size", "log_every", "checkpoint_every", "max_episodes")
-        check_at_least(self, 0, "warmup", "threads", "loader_workers", "weight_decay", "event_episodes")
+        check_at_least(self, 1, "steps", "batch_size", "log_every", "checkpoint_every", "max_episodes", "start_repeat")
+        check_at_least(self, 0, "warmup", "threads", "loader_workers", "weight_decay", "event_episodes", "start_steps")
         check_at_least(self.model, 1, "frames")
         check_positive(self, "lr", "grad_clip", "minutes")
         check_within(self, "val_fraction", 0, 1, high_open=True)
+
+
+# PlannerConfig fields that only shape training: a planner may be fine-tuned with other values of them
+TRAINING_ONLY = ("dropout", "mask_ratio", "lambda_track", "lambda_image", "invisible_weight")
+
+
+def init_weights(path, model_cfg: PlannerConfig) -> dict:
+    """A trained planner's weights for a network of `model_cfg`; one line naming the difference where its network
+    is another."""
+    try:
+        source = load_planner(path)
+    except (HinflowError, OSError) as e:
+        raise HinflowError(f"--init {path}: {e}") from None
+    if not isinstance(source, TrackTransformer):
+        raise HinflowError(f"--init {path}: not a trained planner (a planner.pt or a planner folder)")
+    differ = [f"--{k.replace('_', '-')} {getattr(model_cfg, k)} (its {getattr(source.cfg, k)})" for k in ARCHITECTURE
+              if k not in TRAINING_ONLY and getattr(model_cfg, k) != getattr(source.cfg, k)]
+    if differ or source.cfg.num_tasks != model_cfg.num_tasks:
+        raise HinflowError(f"--init {path}: its network differs from the one configured: "
+                           f"{', '.join(differ) or 'the number of task embeddings'}; give its own --model options")
+    return source.state_dict()
 
 
 def _augmented(batch: dict, cfg: TrainPlannerConfig, gen) -> dict:
@@ -159,12 +190,18 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
         TrackTransformer(cfg.model)  # its own shape checks, before any data is loaded
     except ValueError as e:
         raise HinflowError(f"planner config: {e}") from None
+    model_cfg = replace(cfg.model, num_tasks=max(cfg.model.num_tasks, len(TASKS)))
+    # resumed, the stage's own checkpoint holds the fine-tuned weights
+    start = init_weights(cfg.init, model_cfg) if cfg.init is not None and not resumed else None
     train_files, val_files = split_episodes(files, cfg.val_fraction, cfg.seed)
     train_eps = load_episodes(train_files, cfg.model.image_size)
     val_eps = load_episodes(val_files, cfg.model.image_size)
-    model_cfg = replace(cfg.model, num_tasks=max(cfg.model.num_tasks, len(TASKS)))
-    model = TrackTransformer(model_cfg).to(device)
-    train_ds = PlannerDataset(train_eps, frames=cfg.model.frames)
+    model = TrackTransformer(model_cfg)
+    if start is not None:
+        model.load_state_dict(start)
+    model = model.to(device)
+    train_ds = PlannerDataset(train_eps, frames=cfg.model.frames, start_steps=cfg.start_steps,
+                              start_repeat=cfg.start_repeat)
     # a batch of training samples to time updates on (--precision auto, --minutes)
     probe = to_device(default_collate([train_ds[i] for i in sample_order(len(train_ds), 1, cfg.batch_size, cfg.seed)]),
                       device)
