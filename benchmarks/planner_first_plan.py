@@ -72,9 +72,11 @@ def by_outcome(row: dict, stages_file: str) -> dict:
         raise SystemExit(f"{stages_file}: not the seeds 0..{len(errors) - 1} of this row")
     won = np.array([e["stage"] == "success" for e in episodes])
     errors = np.array(errors)
+    both = won.any() and not won.all()  # a split needs episodes of either outcome
     return {"stages": stages_file, "successes": int(won.sum()), "episodes": len(won),
-            "wrist_px_at_8_successes": float(errors[won].mean()), "wrist_px_at_8_failures": float(errors[~won].mean()),
-            "mann_whitney_p": float(mannwhitneyu(errors[won], errors[~won]).pvalue),
+            "wrist_px_at_8_successes": float(errors[won].mean()) if won.any() else None,
+            "wrist_px_at_8_failures": float(errors[~won].mean()) if not won.all() else None,
+            "mann_whitney_p": float(mannwhitneyu(errors[won], errors[~won]).pvalue) if both else None,
             "success_below_8px": [int(won[errors < 8].sum()), int((errors < 8).sum())],
             "success_from_8px": [int(won[errors >= 8].sum()), int((errors >= 8).sum())]}
 
