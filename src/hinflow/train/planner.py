@@ -85,7 +85,7 @@ class TrainPlannerConfig:
     # where it starts, a motion that depends on where the object is, and a planner fitted to every step alike
     # predicts that motion worst (benchmarks/planner_first_plan.py); 0 = every step alike (the paper, ATM)
     start_steps: int = 0
-    start_repeat: int = 4  # how much more often those steps are drawn
+    start_repeat: int = 5  # how many times as often those steps are drawn
     model: PlannerConfig = field(default_factory=PlannerConfig)  # the track transformer
     augment: AugmentConfig = field(default_factory=AugmentConfig)  # image augmentation (tracks move along)
     progress: bool = True  # progress bar on stderr
