@@ -1,5 +1,6 @@
-"""A trained planner's held-out accuracy per camera, beside zero motion and constant velocity (hinflow.planner.evaluate):
-on the held-out split `hinflow train-planner` made of the same video folder (same seed and fraction).
+"""A trained planner's held-out accuracy per camera, beside zero motion and constant velocity (hinflow.planner.evaluate),
+over all plans and over plans from each video's first frames: on the held-out split `hinflow train-planner` made of
+the same video folder (same seed and fraction).
 
   python benchmarks/planner_by_view.py --planner models/planners/place-sphere --videos runs/data/place-sphere/videos \
       [--val-fraction 0.1] [--seed 0] [--name place-sphere]   # -> benchmarks/results/planner_by_view.json
@@ -39,11 +40,14 @@ def main() -> None:
     result = evaluate_planner(planner, ds)
     path = RESULTS / "planner_by_view.json"
     table = json.loads(path.read_text()) if path.exists() else {"planners": {}}
-    table["planners"][args.name] = {**stamp(), "planner": args.planner, "sha256": sha256(weights),
+    table["planners"][args.name] = {**stamp(), "planner_path": args.planner, "sha256": sha256(weights),
                                     "videos": args.videos, "val_episodes": len(val), **result}
     save_json(path, table)
     for view, refs in result["by_view"].items():
         print(view, {k: [round(v[f"px_err_at_{s}"], 2) for s in (4, 8, 16)] for k, v in refs.items()})
+    for view, refs in ((v, r) for v, r in result["first_steps"].items() if isinstance(r, dict)):
+        print(f"{view}, plans from the first {result['first_steps']['frames']} frames",
+              {k: [round(v[f"px_err_at_{s}"], 2) for s in (4, 8, 16)] for k, v in refs.items()})
 
 
 if __name__ == "__main__":

@@ -20,7 +20,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from scipy.stats import mannwhitneyu
 
@@ -46,12 +45,9 @@ def first_plans(policy_path: str, planner: str, seeds: int) -> dict:
         obs, _ = env.reset(seed=s)
         agent.reset()
         agent.rng = np.random.default_rng(s)
-        agent._push(obs)  # the frame stack the agent acts on (a two-frame planner sees the first frame twice)
-        points = np.stack([agent.samplers[v].sample(obs["seg"].get(v), agent.rng) for v in ("third", "wrist")])
-        points = (points / agent.env_size).astype(np.float32)
-        views = torch.arange(len(points))
-        learned = agent.planner.predict(agent.planner_input(obs), torch.from_numpy(points),
-                                        torch.full_like(views, agent.task_id), views).numpy()
+        agent.observe(obs)  # the frame stack the agent acts on (a two-frame planner sees the first frame twice)
+        points = agent.query_points(obs).astype(np.float32)
+        learned = agent.predict_flows(obs, points)
         expert = oracle.predict_from_obs(obs, points)
         err8.append(np.linalg.norm((learned[:, 7] - expert[:, 7]) * 128, axis=-1).mean(1))
         err16.append(np.linalg.norm((learned[:, 15] - expert[:, 15]) * 128, axis=-1).mean(1))

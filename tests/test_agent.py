@@ -162,3 +162,31 @@ def test_a_two_frame_planner_is_given_the_frame_the_agent_saw_before():
     agent.reset()  # a new episode starts from its own first frame
     agent({"rgb": frames[2], "seg": {}, "proprio": np.zeros(8, np.float32)})
     np.testing.assert_array_equal(seen[3].numpy(), np.stack([small[2], small[2]], 1))
+
+
+def test_a_plan_is_the_query_points_and_the_first_flow_len_steps_of_the_planner_horizon():
+    import torch
+
+    from hinflow.agent import HinFlowAgent
+    from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
+    from hinflow.policy.configuration import PolicyConfig
+    from hinflow.policy.modeling import FlowPolicy
+    from hinflow.tracking.samplers import GridSampler
+
+    torch.manual_seed(0)
+    cfg = PolicyConfig(image_size=32, dim=32, spatial_depth=1, temporal_depth=1, heads=2, head_hidden=32,
+                       conv_channels=8, flow_len=8)
+    planner = TrackTransformer(PlannerConfig(image_size=32, patch_size=16, dim=32, depth=1, heads=2))
+    agent = HinFlowAgent(FlowPolicy(cfg), planner, {"third": GridSampler(64), "wrist": GridSampler(64)}, 0,
+                         np.random.default_rng(0), env_image_size=64)
+    rng = np.random.default_rng(1)
+    obs = {"rgb": {v: rng.integers(0, 255, (64, 64, 3), dtype=np.uint8) for v in ("third", "wrist")}, "seg": {},
+           "proprio": np.zeros(8, np.float32)}
+    agent.reset()
+    agent.observe(obs)
+    plan = agent.plan(obs)
+    pts = agent.query_points(obs)
+    horizon = agent.predict_flows(obs, pts)
+    assert plan.shape == (2, 9, pts.shape[1], 2) and horizon.shape == (2, 16, pts.shape[1], 2)
+    np.testing.assert_allclose(plan[:, 0], pts, atol=1e-6)
+    np.testing.assert_allclose(plan[:, 1:], horizon[:, :8], atol=1e-6)

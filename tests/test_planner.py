@@ -144,3 +144,27 @@ def test_a_planner_refuses_images_with_the_wrong_number_of_frames():
     with pytest.raises(ValueError, match="takes 2 frame"):
         m.predict(torch.zeros(2, 3, 32, 32, dtype=torch.uint8), pts, ids, ids)
     assert m.predict(torch.zeros(2, 2, 3, 32, 32, dtype=torch.uint8), pts, ids, ids).shape == (2, 16, 6, 2)
+
+
+def test_the_first_steps_errors_are_over_plans_from_each_video_s_first_frames_only():
+    """A square that moves over a video's first frames and stands still after: leaving the points where they are
+    is off by the square's motion on those plans and exact on the others."""
+    from hinflow.planner.evaluate import FIRST_STEPS
+
+    ep = _moving_square_episode(T=FIRST_STEPS + 4)
+    vd = ep.views["third"]
+    vd.tracks[FIRST_STEPS:] = vd.points[FIRST_STEPS:, None]  # still from frame FIRST_STEPS on
+
+    class StandStill:  # a planner that predicts no motion
+        def eval(self):
+            return self
+
+        def predict(self, image, points, task_id, view_id):
+            return points[:, None].expand(-1, 16, -1, -1)
+
+    res = evaluate_planner(StandStill(), PlannerDataset([ep], views=["third"]))
+    moved = 8 * np.hypot(1.0, 0.5) / 32 * 128  # px at 128 px after 8 steps
+    first = res["first_steps"]["third"]["planner"]["px_err_at_8"]
+    assert res["first_steps"]["frames"] == FIRST_STEPS and "wrist" not in res["first_steps"]
+    assert abs(first - moved) < 1e-3 and first == res["first_steps"]["third"]["zero_motion"]["px_err_at_8"]
+    assert abs(res["planner"]["px_err_at_8"] - moved * FIRST_STEPS / (FIRST_STEPS + 4)) < 1e-3

@@ -29,7 +29,7 @@ def test_a_shipped_planner_is_what_its_card_says(folder):
     assert (folder / WEIGHTS_FILE).stat().st_size <= 10 * 2**20
     cfg = json.loads((folder / "config.json").read_text())
     assert cfg["tasks"] == [card["task"]] and cfg["env_ids"][card["task"]] == card["env_id"]
-    assert cfg["steps"] == card["steps"] >= 18_000
+    assert cfg["steps"] == card.get("total_steps", card["steps"]) >= 18_000  # a fine-tune's: its source's and its own
     model = load_planner_folder(folder)
     assert json.loads(json.dumps(cfg["model"])) == card["model"] == {k: getattr(model.cfg, k) for k in card["model"]}
     assert (folder / README_FILE).read_text() == render_readme(card)  # the README is the card, rendered
@@ -52,6 +52,36 @@ def test_a_shipped_planner_plans_for_its_task(folder, tmp_path):
     model = load_planner_folder(folder)
     ev = evaluate_planner(model, PlannerDataset(load_episodes(tmp_path / "v", model.cfg.image_size)))
     assert ev["planner"]["px_err_at_16"] < ev["zero_motion"]["px_err_at_16"]
+
+
+def test_a_fine_tuned_planner_s_card_names_what_it_started_from_and_every_command(tmp_path):
+    from hinflow.planner.shipped import make_card
+
+    source = json.loads((REPO_PLANNERS / "place-sphere" / CARD_FILE).read_text())
+    videos = tmp_path / "videos"
+    videos.mkdir()
+    (videos / "collection.json").write_text(json.dumps({**source["videos"][0], "made_by": [
+        {"command": source["commands"][0]}]}))
+    train = tmp_path / "tuned"
+    train.mkdir()
+    (train / "config.json").write_text(json.dumps({"data": [str(videos)], "batch_size": 32, "lr": 5e-4, "seed": 0,
+                                                   "model": source["model"], "init": "models/planners/place-sphere"}))
+    record = {k: source[k] for k in ("train_episodes", "val_episodes", "threads", "precision", "device", "train_s",
+                                     "s_per_update", "eval")}
+    record.update(steps=3000, git="abc1234", cpu="AMD EPYC", events={source["task"]: source["events"]},
+                  command="hinflow train-planner --init models/planners/place-sphere --steps 3000")
+    (train / "planner_eval.json").write_text(json.dumps(record))
+    with pytest.raises(HinflowError, match="before fine-tunes recorded what they started from"):
+        make_card(train, source["task"])
+    record["init"] = {"path": "models/planners/place-sphere", "sha256": source["sha256"], "card": source}
+    (train / "planner_eval.json").write_text(json.dumps(record))
+    card = make_card(train, source["task"])
+    assert card["steps"] == 3000 and card["total_steps"] == source["steps"] + 3000
+    assert card["init"]["sha256"] == source["sha256"] and card["init"]["git"] == source["git"]
+    # the source's commands, then the fine-tune's; the shared videos' collection named once
+    assert card["commands"] == [*source["commands"], record["command"]]
+    card["sha256"] = "0" * 64
+    assert f"fine-tuned from the planner with sha256 `{source['sha256'][:12]}" in render_readme(card)
 
 
 def _folder(tmp_path, name, tasks, cfg=None):

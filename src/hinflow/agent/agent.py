@@ -112,7 +112,8 @@ class HinFlowAgent:
             s.reset()
         self.policy.reset()
 
-    def _push(self, obs) -> None:
+    def observe(self, obs) -> None:
+        """Add `obs` to the frame stacks the policy and planner read (policy_action does it before acting)."""
         for v in VIEWS:
             img = resize(obs["rgb"][v], self.cfg.image_size)
             push_padded(self.frames[v], img)
@@ -121,20 +122,26 @@ class HinFlowAgent:
                 push_padded(self.planner_frames[v], small)
         push_padded(self.proprio, obs["proprio"])
 
+    def query_points(self, obs) -> np.ndarray:
+        """(V, N, 2) in [0, 1]: this step's query points on every view (task-centric or grid, per the method)."""
+        return np.stack([self.samplers[v].sample(obs["seg"].get(v), self.rng) for v in VIEWS]) / self.env_size
+
     @torch.no_grad()
+    def predict_flows(self, obs, pts: np.ndarray) -> np.ndarray:
+        """(V, H, N, 2) in [0, 1]: the planner's whole horizon for query points `pts`, before any flow noise."""
+        if getattr(self.planner, "is_oracle", False):  # hinflow.planner.oracle: reads the simulator, not pixels
+            return (self.planner.predict_from_obs(obs, pts, rng=self.rng) if getattr(self.planner, "uses_rng", False)
+                    else self.planner.predict_from_obs(obs, pts))
+        return self.planner.predict(self.planner_input(obs), torch.from_numpy(pts).float(),
+                                    torch.full((len(VIEWS),), self.task_id), torch.arange(len(VIEWS))).numpy()
+
     def plan(self, obs) -> np.ndarray:
         """(V, L+1, N, 2) in [0, 1]: query points and the planner's first flow_len predicted positions."""
         L = self.cfg.flow_len
-        pts = np.stack([self.samplers[v].sample(obs["seg"].get(v), self.rng) for v in VIEWS]) / self.env_size
+        pts = self.query_points(obs)
         if not self.cfg.use_flows or self.planner is None:
             return np.zeros((len(VIEWS), L + 1, pts.shape[1], 2), np.float32)  # plain BC sees no flows
-        if getattr(self.planner, "is_oracle", False):  # hinflow.planner.oracle: reads the simulator, not pixels
-            pred = (self.planner.predict_from_obs(obs, pts, rng=self.rng) if getattr(self.planner, "uses_rng", False)
-                    else self.planner.predict_from_obs(obs, pts))
-        else:
-            img = self.planner_input(obs)
-            pred = self.planner.predict(img, torch.from_numpy(pts).float(), torch.full((len(VIEWS),), self.task_id),
-                                        torch.arange(len(VIEWS))).numpy()
+        pred = self.predict_flows(obs, pts)
         if self.flow_noise > 0:
             pred = pred + self.perturbation(pred.shape)
         return np.concatenate([pts[:, None], pred[:, :L]], 1).astype(np.float32)
@@ -169,7 +176,7 @@ class HinFlowAgent:
 
     def policy_action(self, obs) -> np.ndarray:
         """The policy's temporally ensembled action for one observation, before clipping (exploration adds to it)."""
-        self._push(obs)
+        self.observe(obs)
         with autocast(self.policy.action_cls.device, self.precision):
             flows = self.plan(obs)
             self.last_flows = flows

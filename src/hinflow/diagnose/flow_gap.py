@@ -48,7 +48,7 @@ def episode_gap(env, actor, policy, ep) -> dict:
         gt_pred = policy.predict_chunk(batch)[:, 0].numpy()
         plan_pred, plans = [], []
         for a in ep.actions:
-            actor._push(obs)
+            actor.observe(obs)
             flows = actor.plan(obs)
             x = actor.model_inputs(flows)
             plan_pred.append(policy.predict_chunk({k: torch.as_tensor(v)[None] for k, v in x.items()})[0, 0].numpy())

@@ -2,7 +2,10 @@
 
 Errors are in pixels at 128 px (the paper's resolution), over visible positions, at future steps 4, 8, 16:
 mean error and the fraction within 4 px. References: zero motion (every point stays put) and constant velocity
-(each point keeps its last one-step displacement, from where it was at t - 1). `by_view` gives the same per camera.
+(each point keeps its last one-step displacement, from where it was at t - 1). `by_view` gives the same per camera;
+`first_steps` the same per camera over plans from each video's first FIRST_STEPS frames only, where the arm stands as
+at every reset and the approach is decided by where the objects are (a planner can be right on average and wrong
+there: the mean over all steps hides it).
 """
 from __future__ import annotations
 
@@ -14,6 +17,7 @@ from hinflow.data.datasets import VIEW_ORDER
 
 STEPS = (4, 8, 16)
 EVAL_PX = 128
+FIRST_STEPS = 6  # frames 0..5 of every video: the plans a policy commits its approach on
 
 
 def _metrics(pred: np.ndarray, gt: np.ndarray, vis: np.ndarray) -> dict:
@@ -48,7 +52,11 @@ def evaluate_planner(model, dataset, batch_size: int = 256) -> dict:
     # per camera: the wrist camera rides on the arm, so its points move with the arm's own motion
     by_view = {name: {k: _metrics(p[view == i], gt[view == i], vis[view == i]) for k, p in refs.items()}
                for i, name in enumerate(VIEW_ORDER) if (view == i).any()}
-    return {**{k: _metrics(p, gt, vis) for k, p in refs.items()}, "by_view": by_view, "items": int(len(gt)),
+    start = np.array([t < FIRST_STEPS for _, t, _ in dataset.index])
+    first = {name: {k: _metrics(p[sel], gt[sel], vis[sel]) for k, p in refs.items()}
+             for i, name in enumerate(VIEW_ORDER) if (sel := start & (view == i)).any()}
+    return {**{k: _metrics(p, gt, vis) for k, p in refs.items()}, "by_view": by_view,
+            "first_steps": {"frames": FIRST_STEPS, **first}, "items": int(len(gt)),
             "visible_fraction": float(vis.mean())}
 
 

@@ -99,6 +99,7 @@ def render_readme(card: dict) -> str:
                                                                  for h in HORIZONS) + " |"
                      for name in ("planner", "zero_motion", "constant_velocity"))
     disc = _discrimination(card)
+    starts = ev.get("first_steps")
     near = events.get("near_events", {}).get("planner", {})
     first_key = next((k for k in events if k.startswith("first_") and k.endswith("_steps")), "first_8_steps")
     first_n = first_key.split("_")[1]
@@ -113,7 +114,10 @@ def render_readme(card: dict) -> str:
         "## How it was made",
         "",
         f"{card['train_episodes']} training and {card['val_episodes']} held-out videos of the scripted expert; "
-        f"{card['steps']:,} updates at batch {card['batch_size']}, lr {card['lr']:g}, "
+        + (f"fine-tuned from the planner with sha256 `{card['init']['sha256'][:12]}…` "
+           f"({_fmt(card['init'].get('total_steps') or card['init'].get('steps'), ',')} updates, git "
+           f"{card['init'].get('git')}), {card['total_steps']:,} updates in all, the last " if card.get("init") else "")
+        + f"{card['steps']:,} updates at batch {card['batch_size']}, lr {card['lr']:g}, "
         + (f"in {card['wall_s'] / 60:.1f} min (loading the videos included)" if not card.get("resumed_at") else
            f"resumed from its checkpoint at update {card['resumed_at']:,}, the last "
            f"{card['steps'] - card['resumed_at']:,} in {card['wall_s'] / 60:.1f} min (loading the videos included)")
@@ -130,6 +134,13 @@ def render_readme(card: dict) -> str:
         "| | " + " | ".join(f"@{h}" for h in HORIZONS) + " |",
         "|---|" + "---|" * len(HORIZONS),
         rows,
+        *([] if not starts else [
+            "",
+            f"Over plans from each held-out video's first {starts['frames']} frames only (the arm where every "
+            f"episode starts, the approach decided by where the objects are), @8: third-person camera "
+            f"{_fmt(starts['third']['planner']['px_err_at_8'])} px, wrist camera "
+            f"{_fmt(starts['wrist']['planner']['px_err_at_8'])} px (zero motion "
+            f"{_fmt(starts['third']['zero_motion']['px_err_at_8'])} / {_fmt(starts['wrist']['zero_motion']['px_err_at_8'])})."]),
         "",
         "## Gripper events",
         "",
@@ -144,11 +155,19 @@ def render_readme(card: dict) -> str:
     return "\n".join(lines)
 
 
-def _score(card: dict) -> tuple[float, float]:
+def _start_error(card: dict) -> float | None:
+    """The wrist camera's error @8 over plans from the held-out videos' first frames (hinflow.planner.evaluate)."""
+    return card["eval"].get("first_steps", {}).get("wrist", {}).get("planner", {}).get("px_err_at_8")
+
+
+def _score(card: dict, starts: bool = False) -> tuple[float, ...]:
     """What "better" means between two planners of one task: higher mean event discrimination (grasps and releases,
-    what the policy's success turns on), then lower held-out error at the last horizon."""
+    what the policy's success turns on), then, where both cards have it (`starts`), lower wrist error on plans from
+    the videos' first frames (what decides the approach: docs/experiments/2026-12-24-place-sphere-planner-first-
+    plan.md), then lower held-out error at the last horizon."""
     disc = [d for d in _discrimination(card).values() if d is not None]
-    return (sum(disc) / len(disc) if disc else 0.0), -card["eval"]["planner"][f"px_err_at_{HORIZONS[-1]}"]
+    return ((sum(disc) / len(disc) if disc else 0.0), -_start_error(card) if starts else 0.0,
+            -card["eval"]["planner"][f"px_err_at_{HORIZONS[-1]}"])
 
 
 def make_card(train_dir, task: str, commands: list[str] | None = None) -> dict:
@@ -172,10 +191,19 @@ def make_card(train_dir, task: str, commands: list[str] | None = None) -> dict:
         videos.append(json.loads(manifest.read_text()) if manifest.exists() else {"folder": folder})
     recorded = [m["command"] for v in videos for m in v.get("made_by", [])] + ([res["command"]] if "command" in res
                                                                               else [])
-    commands = list(commands or recorded)
+    init = res.get("init")
+    if cfg.get("init") and not init:
+        raise HinflowError(f"{train_dir}: fine-tuned from {cfg['init']} before fine-tunes recorded what they started "
+                           f"from: train it again to ship it")
+    source = (init or {}).get("card") or {}
+    # a fine-tune is made by its source's commands, then its own (the same videos' collection named once)
+    commands = list(dict.fromkeys([*source.get("commands", []), *(commands or recorded)]))
     if not commands:
         raise HinflowError(f"{train_dir}: its records name no commands (made before they were recorded): give them")
-    return {"task": spec.name, "env_id": spec.env_id, "steps": res["steps"], "batch_size": cfg["batch_size"],
+    fine_tuned = {"init": {"path": init["path"], "sha256": init["sha256"],
+                           **{k: source.get(k) for k in ("steps", "total_steps", "git", "cpu", "wall_s")}},
+                  "total_steps": (source.get("total_steps") or source.get("steps") or 0) + res["steps"]} if init else {}
+    return {"task": spec.name, "env_id": spec.env_id, "steps": res["steps"], **fine_tuned, "batch_size": cfg["batch_size"],
             "lr": cfg["lr"], "seed": cfg["seed"], "model": cfg["model"],
             "train_episodes": res["train_episodes"], "val_episodes": res["val_episodes"],
             "videos": [{k: v.get(k) for k in ("task", "env_id", "base_seed", "written", "attempts", "fixed_timing",
@@ -215,16 +243,18 @@ def ship_planner(train_dir, task: str, commands: list[str] | None = None, git: s
         old = read_card(dest)
         if not replace:
             raise HinflowError(f"{dest} already holds a shipped planner: pass --replace to replace it with a better one")
-        if _score(card) <= _score(old):
-            raise HinflowError(f"{train_dir} is not better than the shipped {dest} (event discrimination, error @"
-                               f"{HORIZONS[-1]}: {_score(card)} vs {_score(old)}): kept the shipped one")
+        starts = _start_error(card) is not None and _start_error(old) is not None
+        if _score(card, starts) <= _score(old, starts):
+            raise HinflowError(f"{train_dir} is not better than the shipped {dest} (event discrimination, "
+                               f"{'first-frames wrist error @8, ' * starts}error @{HORIZONS[-1]}: "
+                               f"{_score(card, starts)} vs {_score(old, starts)}): kept the shipped one")
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", dir=dest.parent))
     try:
         os.chmod(tmp, 0o755)  # mkdtemp's 0700 would otherwise be the shipped folder's
         model = load_planner(Path(train_dir) / "planner.pt")
         card["model"] = asdict(model.cfg)  # as built (the task embedding sized to the registry), not as asked
-        staged = save_planner_folder(model, tasks, tmp / "planner", steps=card["steps"])
+        staged = save_planner_folder(model, tasks, tmp / "planner", steps=card.get("total_steps", card["steps"]))
         card["sha256"] = sha256(staged / WEIGHTS_FILE)
         (staged / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
         (staged / README_FILE).write_text(render_readme(card))

@@ -36,7 +36,7 @@ from hinflow.options import MaybeFloat, MaybeInt, MaybePath
 from hinflow.planner.checkpoint import load_planner
 from hinflow.planner.evaluate import evaluate_planner
 from hinflow.planner.events import evaluate_events, has_event_metrics
-from hinflow.planner.folder import ARCHITECTURE
+from hinflow.planner.folder import ARCHITECTURE, WEIGHTS_FILE, is_planner_folder, sha256
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
 from hinflow.resume import (
     STATE_FILE,
@@ -119,6 +119,17 @@ def init_weights(path, model_cfg: PlannerConfig) -> dict:
     return source.state_dict()
 
 
+def init_record(path) -> dict:
+    """What a fine-tune started from, kept in its records: the path, the weights' sha256 and, for a shipped planner,
+    its card (how it was made), so the provenance survives that folder being replaced later."""
+    from hinflow.planner.shipped import CARD_FILE, read_card
+
+    path = Path(path)
+    weights = path / WEIGHTS_FILE if is_planner_folder(path) else path
+    card = read_card(path) if (path / CARD_FILE).is_file() else None
+    return {"path": str(path), "sha256": sha256(weights), "card": card}
+
+
 def _augmented(batch: dict, cfg: TrainPlannerConfig, gen) -> dict:
     """The planner's training input: images to [0, 1], shifted and colour-jittered with the tracks moved along."""
     img, (pts, trk) = augment(batch["image"].float() / 255.0, [batch["points"], batch["tracks"]],
@@ -193,6 +204,7 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
     model_cfg = replace(cfg.model, num_tasks=max(cfg.model.num_tasks, len(TASKS)))
     # resumed, the stage's own checkpoint holds the fine-tuned weights
     start = init_weights(cfg.init, model_cfg) if cfg.init is not None and not resumed else None
+    init = init_record(cfg.init) if cfg.init is not None else None
     train_files, val_files = split_episodes(files, cfg.val_fraction, cfg.seed)
     train_eps = load_episodes(train_files, cfg.model.image_size)
     val_eps = load_episodes(val_files, cfg.model.image_size)
@@ -275,14 +287,14 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
               "resumed_at": step0 if cfg.resume else None, "sized": sizing,
               "device": device.type, "precision": precision, "threads": torch.get_num_threads(),
               "train_episodes": len(train_files), "val_episodes": len(val_files), "checkpoint": str(ckpt),
-              "cpu": cpu_name(), "cores_busy_at_start": busy, **made}
+              "cpu": cpu_name(), "cores_busy_at_start": busy, **({"init": init} if init else {}), **made}
     if val_eps:
         result["eval"] = evaluate_planner(model, PlannerDataset(val_eps, frames=cfg.model.frames))
         for name, m in result["eval"].items():
-            if name == "by_view":
-                for view, refs in m.items():
+            if name in ("by_view", "first_steps"):
+                for view, refs in ((v, r) for v, r in m.items() if isinstance(r, dict)):
                     for ref, metrics in refs.items():
-                        log.scalars(metrics, cfg.steps, f"eval/{view}/{ref}/")
+                        log.scalars(metrics, cfg.steps, f"eval/{'first_steps/' * (name == 'first_steps')}{view}/{ref}/")
             elif isinstance(m, dict):
                 log.scalars(m, cfg.steps, f"eval/{name}/")
     if cfg.event_episodes:
