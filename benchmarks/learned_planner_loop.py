@@ -89,7 +89,8 @@ def figure(rs: list[dict]) -> None:
             horizon = max(s for h in r["curves"] for s, _ in h)
             x, y = aligned(r["curves"], horizon)
             key = (r["planner"], r["variant"])
-            name = ("shipped " * (r["planner_source"] == "shipped") + r["planner"]
+            sha = [x for x in r["planner_sha256"] if len(x) == 64]  # the oracle has no weights
+            name = ("shipped " * (r["planner_source"] == "shipped") + r["planner"] + (f" {sha[0][:8]}" if sha else "")
                     + (f" [{r['variant']}]" if r["variant"] else ""))
             ax.plot(x, 100 * y.mean(0), "o-", ms=3, color=colour[key],
                     label=f"{name}: {100 * r['pooled']['success_before']:.0f} → "

@@ -1,0 +1,121 @@
+"""Which errors of a plan can the online loop not absorb? HinFlow from 1 demo on Place Sphere on oracle flows bent
+the ways a learned planner errs (hinflow.planner.perturbed: a plan K steps late, one bias shared by every point of a
+plan, noise accumulated along each track), success after the online phase against each perturbation's size, beside
+the unbent oracle's cells of the same seeds.
+
+The cells are experiments/flow-anatomy.toml's `oracle-*` cells and experiments/oracle-flows.toml's noise-0 1-demo
+cells, run by `hinflow sweep --experiment` (each resumes where it stopped):
+
+  hinflow sweep --experiment experiments/flow-anatomy.toml --only 'place-sphere_hinflow_oracle-*'
+  python benchmarks/flow_anatomy_online.py   # -> flow_anatomy/online_perturbed.json, docs/images/flow_anatomy_online.png
+"""
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from _common import REPO, RESULTS, save_json, stamp
+
+from hinflow.diagnose.paired import compare
+from hinflow.pipeline.experiment import load_experiment
+from hinflow.pipeline.experiment_report import read_cells
+from hinflow.planner.perturbed import is_perturbed, parse_perturbed
+
+STUDY, ORACLE = "experiments/flow-anatomy.toml", "experiments/oracle-flows.toml"
+OUT = RESULTS / "flow_anatomy" / "online_perturbed.json"
+FIGURE = REPO / "docs" / "images" / "flow_anatomy_online.png"
+STEP = 8  # the flow steps the CPU policy reads: sizes are given where its plan ends
+HORIZON = 16
+UNITS = {"lag": "steps late", "bias": f"px at step {STEP} (mean)", "walk": f"px at step {STEP} (mean)"}
+
+
+def size_at_step(kind: str, size: float) -> float:
+    """How far a perturbation moves a point at flow step STEP, on average (px at 128 px; steps for lag): a 2-D
+    normal offset of sigma per axis has mean length sigma * sqrt(pi / 2)."""
+    if kind == "lag":
+        return size
+    sigma = size * STEP / HORIZON if kind == "bias" else size * math.sqrt(STEP)  # walk: STEP independent steps
+    return sigma * math.sqrt(math.pi / 2)
+
+
+def _cells(experiment: str) -> list[dict]:
+    results = REPO / load_experiment(REPO / experiment).results
+    return read_cells(results) if results.is_dir() and any(results.glob("*.json")) else []
+
+
+def _outcomes(c: dict, key: str) -> dict:
+    return {(c["seed"], int(k)): v for k, v in c[key].items()}
+
+
+def rows() -> tuple[list[dict], list[dict]]:
+    bent = [c for c in _cells(STUDY) if is_perturbed((c.get("fields") or {}).get("planner"))]
+    if not bent:
+        raise SystemExit(f"no perturbed cells in {STUDY}'s results yet: run `hinflow sweep --experiment {STUDY} "
+                         f"--only 'place-sphere_hinflow_oracle-*'` first")
+    oracle = {c["seed"]: c for c in _cells(ORACLE)
+              if (c.get("fields") or {}).get("demos") == 1 and not (c.get("fields") or {}).get("flow_noise")}
+    out = []
+    for c in sorted(bent, key=lambda c: (parse_perturbed(c["fields"]["planner"])[:2], c["seed"])):
+        kind, size, _ = parse_perturbed(c["fields"]["planner"])
+        o = oracle.get(c["seed"])
+        out.append({"kind": kind, "size": size, "at_step_8": size_at_step(kind, size), "seed": c["seed"],
+                    "cell": c["cell"], "success_start": c["success_start"], "success_end": c["success_end"],
+                    "paired": c["paired"],  # its own start against its end
+                    # its end against the unbent oracle's end, same training seed and env seeds
+                    "against_oracle": compare(_outcomes(o, "outcomes_end"), _outcomes(c, "outcomes_end")) if o else None,
+                    "git": c["git"], "cpu": (c.get("machine") or {}).get("cpu"), "wall_s": round(c["wall_s"])})
+    base = [{"seed": s, "success_start": o["success_start"], "success_end": o["success_end"], "cell": o["cell"],
+             "git": o["git"]} for s, o in sorted(oracle.items())]
+    return out, base
+
+
+def figure(rs: list[dict], base: list[dict]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kinds = [k for k in UNITS if any(r["kind"] == k for r in rs)]
+    fig, axes = plt.subplots(1, len(kinds), figsize=(3.8 * len(kinds), 3.4), dpi=130, squeeze=False, sharey=True)
+    seeds = sorted({r["seed"] for r in rs})
+    b = [x for x in base if x["seed"] in seeds]
+    for ax, kind in zip(axes[0], kinds):
+        mine = sorted((r for r in rs if r["kind"] == kind), key=lambda r: r["at_step_8"])
+        x = [0.0] + [r["at_step_8"] for r in mine]
+        start = [np.mean([y["success_start"] for y in b]) if b else np.nan] + [r["success_start"] for r in mine]
+        end = [np.mean([y["success_end"] for y in b]) if b else np.nan] + [r["success_end"] for r in mine]
+        ax.plot(x, 100 * np.array(start), "s--", color="grey", ms=4, label="pretrained (start)")
+        ax.plot(x, 100 * np.array(end), "o-", color="C0", ms=5, label="after 20k online steps")
+        for r in mine:
+            ax.annotate(f"{kind} {r['size']:g}", (r["at_step_8"], 100 * r["success_end"]), fontsize=6,
+                        xytext=(2, 4), textcoords="offset points")
+        ax.set(xlabel=UNITS[kind], title={"lag": "plan late", "bias": "one bias per plan",
+                                          "walk": "noise along each track"}[kind], ylim=(-2, 104))
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("success, 50 episodes (%)")
+    axes[0][0].legend(fontsize=7, loc="lower left")
+    fig.suptitle(f"Place Sphere, HinFlow from 1 demo on oracle flows bent (training seed{'s' * (len(seeds) > 1)} "
+                 f"{', '.join(map(str, seeds))}; size 0: the unbent oracle's cell)", fontsize=8.5)
+    fig.tight_layout()
+    FIGURE.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(FIGURE)
+    plt.close(fig)
+    print(f"wrote {FIGURE}")
+
+
+def main() -> None:
+    argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter).parse_args()
+    rs, base = rows()
+    save_json(OUT, {**stamp(), "task": "maniskill/place-sphere", "demos": 1,
+                    "budget": "hinflow run preset cpu (20,000 online env steps)",
+                    "evaluation": "50 episodes, env seeds 0..49, start and end paired; end against the oracle's end",
+                    "sizes": "at_step_8: the mean displacement at flow step 8 (px at 128 px; steps for lag)",
+                    "rows": rs, "oracle": base, "experiments": [STUDY, ORACLE], "figure": str(FIGURE.relative_to(REPO))})
+    print(f"wrote {OUT}")
+    figure(rs, base)
+
+
+if __name__ == "__main__":
+    main()
