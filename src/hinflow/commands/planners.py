@@ -17,8 +17,9 @@ def _px(x) -> str:
 
 @dataclass
 class Planners:
-    """List the shipped planners: task, updates, held-out error @16 beside zero motion and constant velocity,
-    grasp and release discrimination, training time and CPU, and the weights' sha256."""
+    """List the shipped planners: task, updates (in all, for a fine-tune), held-out error @16 beside zero motion and
+    constant velocity, the wrist camera's error @8 on plans from the videos' first frames, grasp and release
+    discrimination, training time and CPU, and the weights' sha256."""
 
     def run(self) -> None:
         from hinflow.planner.shipped import list_shipped, models_root
@@ -27,14 +28,15 @@ class Planners:
         if not rows:
             print(f"no shipped planners in {models_root() / 'planners'}")
             return
-        print(f"{'name':<16} {'task (env)':<42} {'updates':>8} {'err@16 px (zero / const)':>26} {'grasp':>6} "
-              f"{'release':>8}  {'trained':<8} sha256")
+        print(f"{'name':<16} {'task (env)':<42} {'updates':>8} {'err@16 px (zero / const)':>26} {'start wrist@8':>13} "
+              f"{'grasp':>6} {'release':>8}  {'trained':<8} sha256")
         for r in rows:
             err = r["px_err_at_16"]
             ref = f"{_px(err['planner'])} ({_px(err['zero_motion'])} / {_px(err['constant_velocity'])})"
             disc = r["event_discrimination"]
             print(f"{r['name']:<16} {(r['task'] + ' (' + str(r['env_id']) + ')'):<42} {r['steps']:>8,} {ref:>26} "
-                  f"{_pct(disc['grasp']):>6} {_pct(disc['release']):>8}  {r['wall_s'] / 60:>5.1f} min "
+                  f"{_px(r['start_wrist_px_at_8']):>13} {_pct(disc['grasp']):>6} {_pct(disc['release']):>8}  "
+                  f"{r['wall_s'] / 60:>5.1f} min "
                   f"{r['sha256'][:12]}  [{r['cpu']}]")
 
 
@@ -55,4 +57,5 @@ class ShipPlanner:
 
         dest = ship_planner(self.train_dir, self.task, list(self.commands) or None, self.git, self.replace)
         card = read_card(dest)
-        print(f"{dest}: shipped planner of {card['task']} ({card['steps']:,} updates, sha256 {card['sha256'][:12]})")
+        print(f"{dest}: shipped planner of {card['task']} ({card.get('total_steps', card['steps']):,} updates, "
+              f"sha256 {card['sha256'][:12]})")

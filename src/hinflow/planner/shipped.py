@@ -75,7 +75,8 @@ def list_shipped() -> list[dict]:
         card = read_card(folder)
         ev = card.get("eval", {})
         rows.append({"name": folder.name, "folder": str(folder), "task": card.get("task"),
-                     "env_id": card.get("env_id"), "steps": card.get("steps"), "wall_s": card.get("wall_s"),
+                     "env_id": card.get("env_id"), "steps": card.get("total_steps") or card.get("steps"),
+                     "wall_s": card.get("wall_s"), "start_wrist_px_at_8": _start_error(card) if "eval" in card else None,
                      "cpu": card.get("cpu"), "sha256": card.get("sha256"),
                      "px_err_at_16": {k: ev.get(k, {}).get("px_err_at_16") for k in
                                       ("planner", "zero_motion", "constant_velocity")},
