@@ -58,7 +58,10 @@ def _row(cs: list[dict]) -> dict:
             "before_mean": float(np.mean([c["success_start"] for c in cs])),
             "after_mean": float(np.mean([c["success_end"] for c in cs])),
             "after_std": float(np.std([c["success_end"] for c in cs])),
-            "pooled": pooled, "room_points": 100 * (1 - pooled["success_before"]),  # 0: no test can show a gain
+            "pooled": pooled, "room_points": 100 * (1 - pooled["success_before"]),
+            # the sign test's p had every episode failed at the start been gained: a start near 100 % cannot show
+            # a significant gain however well the online phase does
+            "best_possible_p": min(1.0, 2 * 0.5 ** round(pooled["episodes"] * (1 - pooled["success_before"]))),
             "meets_target": bool(len(cs) >= 3 and pooled["success_after"] >= TARGET),
             "above_start": bool(pooled["success_after"] > pooled["success_before"] and pooled["sign_test_p"] < ALPHA),
             "curves": [curve(c) for c in cs], "wall_s": [round(c["wall_s"]) for c in cs],
