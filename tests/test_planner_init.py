@@ -8,6 +8,7 @@ import torch
 from hinflow.errors import HinflowError
 from hinflow.planner.checkpoint import load_planner
 from hinflow.planner.folder import sha256
+from hinflow.runlog import load_checkpoint
 from hinflow.planner.track_transformer import PlannerConfig
 from hinflow.train.planner import TrainPlannerConfig, train_planner
 
@@ -29,8 +30,9 @@ def test_a_planner_fine_tuned_from_another_starts_from_its_weights(tiny_pipeline
     source = _weights(tiny_pipeline["planner"])
     res = _train(tiny_pipeline["demos"], tmp_path / "tuned", model=replace(TINY, mask_ratio=0.0, dropout=0.2),
                  init=tiny_pipeline["planner"], seed=7)
+    steps = load_checkpoint(tiny_pipeline["planner"], "planner")["step"]
     assert res["init"] == {"path": str(tiny_pipeline["planner"]), "sha256": sha256(tiny_pipeline["planner"]),
-                           "card": None}  # what it started from, kept in planner_eval.json
+                           "steps": steps, "card": None}  # what it started from, kept in planner_eval.json
     _train(tiny_pipeline["demos"], tmp_path / "fresh", model=TINY, seed=7)
     tuned, fresh = _weights(tmp_path / "tuned" / "planner.pt"), _weights(tmp_path / "fresh" / "planner.pt")
     assert all(torch.allclose(tuned[k], source[k], atol=1e-6) for k in source)  # one update at lr 1e-12 moves nothing

@@ -73,13 +73,16 @@ def test_a_fine_tuned_planner_s_card_names_what_it_started_from_and_every_comman
     (train / "planner_eval.json").write_text(json.dumps(record))
     with pytest.raises(HinflowError, match="before fine-tunes recorded what they started from"):
         make_card(train, source["task"])
-    record["init"] = {"path": "models/planners/place-sphere", "sha256": source["sha256"], "card": source}
+    record["init"] = {"path": "models/planners/place-sphere", "sha256": source["sha256"], "steps": None,
+                      "card": source}  # its updates read from its card
     (train / "planner_eval.json").write_text(json.dumps(record))
     card = make_card(train, source["task"])
-    assert card["steps"] == 3000 and card["total_steps"] == source["steps"] + 3000
+    source_steps = source.get("total_steps") or source["steps"]
+    assert card["steps"] == 3000 and card["total_steps"] == source_steps + 3000
     assert card["init"]["sha256"] == source["sha256"] and card["init"]["git"] == source["git"]
+    assert card["init"]["total_steps"] == source_steps
     # the source's commands, then the fine-tune's; the shared videos' collection named once
-    assert card["commands"] == [*source["commands"], record["command"]]
+    assert card["commands"] == [*dict.fromkeys([*source["commands"], record["command"]])]
     card["sha256"] = "0" * 64
     assert f"fine-tuned from the planner with sha256 `{source['sha256'][:12]}" in render_readme(card)
 

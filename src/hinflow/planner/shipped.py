@@ -117,7 +117,8 @@ def render_readme(card: dict) -> str:
         f"{card['train_episodes']} training and {card['val_episodes']} held-out videos of the scripted expert; "
         + (f"fine-tuned from the planner with sha256 `{card['init']['sha256'][:12]}…` "
            f"({_fmt(card['init'].get('total_steps') or card['init'].get('steps'), ',')} updates, git "
-           f"{card['init'].get('git')}), {card['total_steps']:,} updates in all, the last " if card.get("init") else "")
+           f"{card['init'].get('git') or '—'}), "
+           f"{_fmt(card.get('total_steps'), ',')} updates in all, the last " if card.get("init") else "")
         + f"{card['steps']:,} updates at batch {card['batch_size']}, lr {card['lr']:g}, "
         + (f"in {card['wall_s'] / 60:.1f} min (loading the videos included)" if not card.get("resumed_at") else
            f"resumed from its checkpoint at update {card['resumed_at']:,}, the last "
@@ -201,9 +202,13 @@ def make_card(train_dir, task: str, commands: list[str] | None = None) -> dict:
     commands = list(dict.fromkeys([*source.get("commands", []), *(commands or recorded)]))
     if not commands:
         raise HinflowError(f"{train_dir}: its records name no commands (made before they were recorded): give them")
-    fine_tuned = {"init": {"path": init["path"], "sha256": init["sha256"],
-                           **{k: source.get(k) for k in ("steps", "total_steps", "git", "cpu", "wall_s")}},
-                  "total_steps": (source.get("total_steps") or source.get("steps") or 0) + res["steps"]} if init else {}
+    if init:
+        before = init.get("steps") or source.get("total_steps") or source.get("steps")  # None: not recorded
+        fine_tuned = {"init": {"path": init["path"], "sha256": init["sha256"], "total_steps": before,
+                               **{k: source.get(k) for k in ("steps", "git", "cpu", "wall_s")}},
+                      "total_steps": before + res["steps"] if before else None}
+    else:
+        fine_tuned = {}
     return {"task": spec.name, "env_id": spec.env_id, "steps": res["steps"], **fine_tuned, "batch_size": cfg["batch_size"],
             "lr": cfg["lr"], "seed": cfg["seed"], "model": cfg["model"],
             "train_episodes": res["train_episodes"], "val_episodes": res["val_episodes"],
@@ -255,7 +260,7 @@ def ship_planner(train_dir, task: str, commands: list[str] | None = None, git: s
         os.chmod(tmp, 0o755)  # mkdtemp's 0700 would otherwise be the shipped folder's
         model = load_planner(Path(train_dir) / "planner.pt")
         card["model"] = asdict(model.cfg)  # as built (the task embedding sized to the registry), not as asked
-        staged = save_planner_folder(model, tasks, tmp / "planner", steps=card.get("total_steps", card["steps"]))
+        staged = save_planner_folder(model, tasks, tmp / "planner", steps=card.get("total_steps") or card["steps"])
         card["sha256"] = sha256(staged / WEIGHTS_FILE)
         (staged / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
         (staged / README_FILE).write_text(render_readme(card))

@@ -124,10 +124,16 @@ def init_record(path) -> dict:
     its card (how it was made), so the provenance survives that folder being replaced later."""
     from hinflow.planner.shipped import CARD_FILE, read_card
 
+    from hinflow.runlog import load_checkpoint
+
     path = Path(path)
-    weights = path / WEIGHTS_FILE if is_planner_folder(path) else path
+    folder = is_planner_folder(path)
+    weights = path / WEIGHTS_FILE if folder else path
     card = read_card(path) if (path / CARD_FILE).is_file() else None
-    return {"path": str(path), "sha256": sha256(weights), "card": card}
+    # the updates behind those weights, as the planner itself records them
+    steps = (json.loads((path / "config.json").read_text()).get("steps") if folder
+             else load_checkpoint(path, "planner").get("step"))
+    return {"path": str(path), "sha256": sha256(weights), "steps": steps, "card": card}
 
 
 def _augmented(batch: dict, cfg: TrainPlannerConfig, gen) -> dict:
