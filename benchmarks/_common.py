@@ -55,3 +55,15 @@ def write(name: str, payload: dict) -> Path:
     path = save_json(RESULTS / f"{name}.json", payload)
     print(json.dumps(payload, indent=2))
     return path
+
+
+def save_figure(fig, path: Path) -> Path:
+    """Lay out, write and close a matplotlib figure, saying where it went."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    print(f"wrote {path}")
+    return path

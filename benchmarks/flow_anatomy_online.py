@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from _common import REPO, RESULTS, save_json, stamp
+from _common import REPO, RESULTS, save_figure, save_json, stamp
 
 from hinflow.diagnose.paired import compare
 from hinflow.pipeline.experiment import load_experiment
@@ -98,11 +98,7 @@ def figure(rs: list[dict], base: list[dict]) -> None:
     axes[0][0].legend(fontsize=7, loc="lower left")
     fig.suptitle(f"Place Sphere, HinFlow from 1 demo on oracle flows bent (training seed{'s' * (len(seeds) > 1)} "
                  f"{', '.join(map(str, seeds))}; size 0: the unbent oracle's cell)", fontsize=8.5)
-    fig.tight_layout()
-    FIGURE.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(FIGURE)
-    plt.close(fig)
-    print(f"wrote {FIGURE}")
+    save_figure(fig, FIGURE)
 
 
 def main() -> None:

@@ -16,7 +16,7 @@ from collections import defaultdict
 
 import numpy as np
 
-from _common import REPO, write
+from _common import REPO, save_figure, write
 
 from hinflow.pipeline.experiment import load_experiment
 from hinflow.pipeline.experiment_report import curve, groups, label, read_cells
@@ -106,11 +106,7 @@ def figure(rs: list[dict]) -> None:
     axes[0][0].set_ylabel("success (%), mean and range over seeds")
     fig.suptitle("Place Sphere (paper variant), HinFlow at the CPU default budget: flows of the oracle and of "
                  "learned planners\n(start and end: 50 paired episodes; between: the online phase's 10-episode evaluations)", fontsize=8.5)
-    fig.tight_layout()
-    FIGURE.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(FIGURE)
-    plt.close(fig)
-    print(f"wrote {FIGURE}")
+    save_figure(fig, FIGURE)
 
 
 def main() -> None:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _common import REPO, RESULTS, git_rev, save_json, stamp, write
+from _common import REPO, RESULTS, git_rev, save_figure, save_json, stamp, write
 
 TASK = "maniskill/place-sphere"
 CELLS = RESULTS / "oracle_flows"  # what is not a cell of the experiment: the oracle's cost, pretrained policies alone
@@ -227,11 +227,7 @@ def _figure(online_rows: list[dict], start_rows: list[dict], planner: dict, plan
     ax.title.set_fontsize(8.5)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=6.5, loc="center right", bbox_to_anchor=(1.0, 0.38))
-    fig.tight_layout()
-    FIGURE.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(FIGURE)
-    plt.close(fig)
-    print(f"wrote {FIGURE}")
+    save_figure(fig, FIGURE)
 
 
 def main() -> None:
