@@ -123,6 +123,10 @@ def test_a_shipped_planner_of_another_variant_or_with_changed_weights_is_not_tak
     found, why = shipped_for("maniskill/place-sphere", PlannerConfig())
     assert found is None and "image_size 64 where this run's planner has 128" in why
     cfg = json.loads((folder / "config.json").read_text())
+    # a fine-tune trained without masking or dropout still has the run's network: it is taken
+    (folder / "config.json").write_text(json.dumps({**cfg, "model": {**cfg["model"], "mask_ratio": 0.0,
+                                                                     "dropout": 0.3}}))
+    assert shipped_for("maniskill/place-sphere", PlannerConfig.small()) == (folder, "")
     (folder / "config.json").write_text(json.dumps({**cfg, "env_ids": {"maniskill/place-sphere": "PlaceSphere-v1"}}))
     found, why = shipped_for("maniskill/place-sphere", PlannerConfig.small())
     assert found is None and "was trained on PlaceSphere-v1 videos" in why

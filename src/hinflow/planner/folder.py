@@ -22,6 +22,9 @@ FORMAT, FORMAT_VERSION = "hinflow-planner", 1
 CONFIG_FILE, WEIGHTS_FILE = "config.json", "model.safetensors"
 # Fields of PlannerConfig that change what the planner sees or predicts; num_tasks only sizes the task embedding.
 ARCHITECTURE = tuple(f.name for f in fields(PlannerConfig) if f.name != "num_tasks")
+# ...of which these only shape training: a trained planner (a fine-tune, say) fits a run that has other values of them
+TRAINING_ONLY = ("dropout", "mask_ratio", "lambda_track", "lambda_image", "invisible_weight")
+NETWORK = tuple(k for k in ARCHITECTURE if k not in TRAINING_ONLY)
 
 
 def is_planner_folder(path) -> bool:
@@ -85,7 +88,7 @@ def load_planner_folder(folder) -> TrackTransformer:
 
 
 def fit_problems(cfg: dict, task: str, model: PlannerConfig | None = None,
-                 fields_checked: tuple[str, ...] = ARCHITECTURE) -> list[str]:
+                 fields_checked: tuple[str, ...] = NETWORK) -> list[str]:
     """Why a planner folder's config (read_planner_config) does not fit a run on `task` whose planner settings
     are `model`: another task, another variant of it (env id), other `fields_checked`. Empty if it fits."""
     problems = []

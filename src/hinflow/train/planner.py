@@ -36,7 +36,7 @@ from hinflow.options import MaybeFloat, MaybeInt, MaybePath
 from hinflow.planner.checkpoint import load_planner
 from hinflow.planner.evaluate import evaluate_planner
 from hinflow.planner.events import evaluate_events, has_event_metrics
-from hinflow.planner.folder import ARCHITECTURE, WEIGHTS_FILE, is_planner_folder, sha256
+from hinflow.planner.folder import NETWORK, WEIGHTS_FILE, is_planner_folder, sha256
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
 from hinflow.resume import (
     STATE_FILE,
@@ -98,10 +98,6 @@ class TrainPlannerConfig:
         check_within(self, "val_fraction", 0, 1, high_open=True)
 
 
-# PlannerConfig fields that only shape training: a planner may be fine-tuned with other values of them
-TRAINING_ONLY = ("dropout", "mask_ratio", "lambda_track", "lambda_image", "invisible_weight")
-
-
 def init_weights(path, model_cfg: PlannerConfig) -> dict:
     """A trained planner's weights for a network of `model_cfg`; one line naming the difference where its network
     is another."""
@@ -111,8 +107,8 @@ def init_weights(path, model_cfg: PlannerConfig) -> dict:
         raise HinflowError(f"--init {path}: {e}") from None
     if not isinstance(source, TrackTransformer):
         raise HinflowError(f"--init {path}: not a trained planner (a planner.pt or a planner folder)")
-    differ = [f"--{k.replace('_', '-')} {getattr(model_cfg, k)} (its {getattr(source.cfg, k)})" for k in ARCHITECTURE
-              if k not in TRAINING_ONLY and getattr(model_cfg, k) != getattr(source.cfg, k)]
+    differ = [f"--{k.replace('_', '-')} {getattr(model_cfg, k)} (its {getattr(source.cfg, k)})" for k in NETWORK
+              if getattr(model_cfg, k) != getattr(source.cfg, k)]
     if differ or source.cfg.num_tasks != model_cfg.num_tasks:
         raise HinflowError(f"--init {path}: its network differs from the one configured: "
                            f"{', '.join(differ) or 'the number of task embeddings'}; give its own --model options")
