@@ -46,6 +46,13 @@ flow_len = 16
     assert [x.name for x in exp.select(("*seed0__plain_demos=1_*",))] == [
         "place-sphere_hinflow_oracle_seed0__plain_demos=1_flow_noise=0",
         "place-sphere_hinflow_oracle_seed0__plain_demos=1_flow_noise=8"]
+    # the patterns' order is the run order; a cell two patterns match comes once, where the first put it
+    assert [x.name for x in exp.select(("*seed1__plain_demos=1_flow_noise=8", "*seed0__plain_demos=1_*",
+                                        "*seed1__plain_demos=1_*"))] == [
+        "place-sphere_hinflow_oracle_seed1__plain_demos=1_flow_noise=8",
+        "place-sphere_hinflow_oracle_seed0__plain_demos=1_flow_noise=0",
+        "place-sphere_hinflow_oracle_seed0__plain_demos=1_flow_noise=8",
+        "place-sphere_hinflow_oracle_seed1__plain_demos=1_flow_noise=0"]
     # cells that differ only after pretraining share one; other demos, seeds or flow lengths do not
     key = {x.name: pretrain_key(x.config) for x in exp.cells}
     assert key["place-sphere_hinflow_oracle_seed0__plain_demos=1_flow_noise=0"] == \

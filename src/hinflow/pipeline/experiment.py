@@ -82,10 +82,13 @@ class Experiment:
         raise HinflowError(f"{self.path}: no cell {name!r}; its cells: {', '.join(c.name for c in self.cells)}")
 
     def select(self, patterns: tuple[str, ...] = ()) -> list[Cell]:
-        """The cells whose names match any of the shell patterns (all cells without patterns)."""
+        """The cells whose names match any of the shell patterns (all cells without patterns), in the patterns' order:
+        the first pattern's cells first, so a long grid can be run in the order its results are wanted."""
         if not patterns:
             return list(self.cells)
-        chosen = [c for c in self.cells if any(fnmatch.fnmatchcase(c.name, p) for p in patterns)]
+        chosen = []
+        for p in patterns:
+            chosen += [c for c in self.cells if fnmatch.fnmatchcase(c.name, p) and c not in chosen]
         if not chosen:
             raise HinflowError(f"--only {' '.join(patterns)} matches no cell of {self.path}")
         return chosen

@@ -45,7 +45,7 @@ class SweepConfig:
     # An experiment file (experiments/*.toml) instead of the grid above: its cells, --workers at a time (default:
     # the file's jobs), each in its own process; finished cells skipped, unfinished ones resumed
     experiment: MaybePath = None
-    only: tuple[str, ...] = ()  # with --experiment: only the cells whose names match these shell patterns
+    only: tuple[str, ...] = ()  # with --experiment: only the cells whose names match these shell patterns, run in their order
     cell: MaybeStr = None  # with --experiment: run this one cell here, in this process (what the runner starts)
     list: bool = False  # with --experiment: list its cells (those --only picks) and where each stands; run nothing
 
