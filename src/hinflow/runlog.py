@@ -70,10 +70,23 @@ def write_folder(folder: str | Path, fill) -> Path:
     return folder
 
 
+def canonical_safetensors(data: bytes) -> bytes:
+    """A safetensors file's bytes with its header's keys in sorted order. safetensors writes its metadata from a
+    hash map, whose order changes from process to process: the same weights would get another sha256 each save,
+    and a shipped model's sha256 would not name its weights. Reordering keeps the header's length."""
+    n = int.from_bytes(data[:8], "little")
+    header = json.loads(data[8:8 + n])
+    header = {k: dict(sorted(v.items())) if k == "__metadata__" else v for k, v in sorted(header.items())}
+    text = json.dumps(header, separators=(",", ":")).encode()
+    if len(text) > n:  # cannot happen for a reordering; never corrupt a file for the sake of its checksum
+        return data
+    return data[:8] + text.ljust(n) + data[8 + n:]
+
+
 def save_model_folder(folder: str | Path, config: dict, tensors: dict, what: str) -> Path:
     """config.json + model.safetensors (the Hugging Face layout: data, no pickle) in a new folder, all at once;
     refused before anything is written if a weight is not finite. The safetensors metadata names the format."""
-    from safetensors.torch import save_file
+    from safetensors.torch import save
 
     tensors = {k: v.detach().cpu().contiguous().clone() for k, v in tensors.items()}
     bad = first_non_finite(tensors)
@@ -82,8 +95,8 @@ def save_model_folder(folder: str | Path, config: dict, tensors: dict, what: str
 
     def fill(tmp: Path) -> None:
         (tmp / "config.json").write_text(json.dumps(config, indent=2) + "\n")
-        save_file(tensors, str(tmp / "model.safetensors"),
-                  metadata={"format": str(config["format"]), "version": str(config["version"])})
+        data = save(tensors, metadata={"format": str(config["format"]), "version": str(config["version"])})
+        (tmp / "model.safetensors").write_bytes(canonical_safetensors(data))
 
     return write_folder(folder, fill)
 
