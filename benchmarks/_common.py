@@ -67,3 +67,15 @@ def save_figure(fig, path: Path) -> Path:
     plt.close(fig)
     print(f"wrote {path}")
     return path
+
+
+def experiment_cells(experiment: str) -> list[dict]:
+    """The finished cells of an experiment file (its path from the repository root, which each cell is tagged
+    with as `experiment_file`); none where it has no results yet."""
+    from hinflow.pipeline.experiment import load_experiment
+    from hinflow.pipeline.experiment_report import read_cells
+
+    results = REPO / load_experiment(REPO / experiment).results
+    if not (results.is_dir() and any(results.glob("*.json"))):
+        return []
+    return [{**c, "experiment_file": experiment} for c in read_cells(results)]

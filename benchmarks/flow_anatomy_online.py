@@ -16,11 +16,9 @@ import math
 
 import numpy as np
 
-from _common import REPO, RESULTS, save_figure, save_json, stamp
+from _common import REPO, RESULTS, experiment_cells, save_figure, save_json, stamp
 
 from hinflow.diagnose.paired import compare
-from hinflow.pipeline.experiment import load_experiment
-from hinflow.pipeline.experiment_report import read_cells
 from hinflow.planner.perturbed import is_perturbed, parse_perturbed
 
 STUDY, ORACLE = "experiments/flow-anatomy.toml", "experiments/oracle-flows.toml"
@@ -40,21 +38,16 @@ def size_at_step(kind: str, size: float) -> float:
     return sigma * math.sqrt(math.pi / 2)
 
 
-def _cells(experiment: str) -> list[dict]:
-    results = REPO / load_experiment(REPO / experiment).results
-    return read_cells(results) if results.is_dir() and any(results.glob("*.json")) else []
-
-
 def _outcomes(c: dict, key: str) -> dict:
     return {(c["seed"], int(k)): v for k, v in c[key].items()}
 
 
 def rows() -> tuple[list[dict], list[dict]]:
-    bent = [c for c in _cells(STUDY) if is_perturbed((c.get("fields") or {}).get("planner"))]
+    bent = [c for c in experiment_cells(STUDY) if is_perturbed((c.get("fields") or {}).get("planner"))]
     if not bent:
         raise SystemExit(f"no perturbed cells in {STUDY}'s results yet: run `hinflow sweep --experiment {STUDY} "
                          f"--only 'place-sphere_hinflow_oracle-*'` first")
-    oracle = {c["seed"]: c for c in _cells(ORACLE)
+    oracle = {c["seed"]: c for c in experiment_cells(ORACLE)
               if (c.get("fields") or {}).get("demos") == 1 and not (c.get("fields") or {}).get("flow_noise")}
     out = []
     for c in sorted(bent, key=lambda c: (parse_perturbed(c["fields"]["planner"])[:2], c["seed"])):

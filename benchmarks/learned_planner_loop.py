@@ -16,10 +16,9 @@ from collections import defaultdict
 
 import numpy as np
 
-from _common import REPO, save_figure, write
+from _common import REPO, experiment_cells, save_figure, write
 
-from hinflow.pipeline.experiment import load_experiment
-from hinflow.pipeline.experiment_report import curve, groups, label, read_cells
+from hinflow.pipeline.experiment_report import curve, groups, label
 from hinflow.pipeline.report import aligned
 
 LEARNED = ("experiments/learned-planner-loop.toml", "experiments/learned-planner-first-steps.toml")
@@ -27,11 +26,6 @@ ORACLE = "experiments/oracle-flows.toml"
 FIGURE = REPO / "docs" / "images" / "learned_planner_loop.png"
 TARGET = 0.9  # success after the online phase, pooled over seeds, from 1 and from 5 demos
 ALPHA = 0.01  # the pooled sign test against the row's own start
-
-
-def _cells(experiment: str) -> list[dict]:
-    exp = load_experiment(REPO / experiment)
-    return [{**c, "experiment_file": experiment} for c in read_cells(REPO / exp.results)]  # the file names it from the repository root
 
 
 def _planner_name(c: dict) -> str:
@@ -69,8 +63,8 @@ def _row(cs: list[dict]) -> dict:
 
 
 def rows() -> list[dict]:
-    cells = [c for f in LEARNED for c in _cells(f)]
-    cells += [c for c in _cells(ORACLE) if not (c.get("fields") or {}).get("flow_noise")]
+    cells = [c for f in LEARNED for c in experiment_cells(f)]
+    cells += [c for c in experiment_cells(ORACLE) if not (c.get("fields") or {}).get("flow_noise")]
     by: dict[tuple, list[dict]] = defaultdict(list)
     for c in cells:
         by[(c["experiment_file"], label(c), _planner_name(c))].append(c)
