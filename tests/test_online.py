@@ -143,6 +143,10 @@ def test_sigkill_then_resume_restores_checkpoint_state(tiny_pipeline, tmp_path):
         if len(files) >= 3 and len(files) % 2 == 1 and (out / "checkpoint.pt").exists():
             break
         time.sleep(0.05)
+    else:
+        proc.kill()
+        pytest.fail("the online run wrote no checkpoint and 3 episodes within 300 s (a machine this busy cannot "
+                    "time the kill)")
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     ck = torch.load(out / "checkpoint.pt", weights_only=False)
