@@ -31,6 +31,32 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.unit)
 
 
+_BUILDER = None  # the background process making the shared tiny root, if this process started one
+
+
+def pytest_collection_finish(session):
+    """Under pytest-xdist, the first worker starts making the shared tiny root (`tiny_run_root`) in the background as
+    soon as it has collected (and deselected), beside the first tests, so that no worker sits idle for the minute it
+    takes when its first end-to-end test needs it."""
+    global _BUILDER
+    config = session.config
+    worker = getattr(config, "workerinput", {}).get("workerid")
+    if worker != "gw0" or not any("tiny_run_root" in item.fixturenames for item in session.items):
+        return
+    import subprocess
+    import sys
+
+    root = config._tmp_path_factory.getbasetemp().parent / "tiny_root"
+    _BUILDER = subprocess.Popen([sys.executable, "-c", f"import conftest; conftest.shared_tiny_root({str(root)!r})"],
+                                cwd=os.path.dirname(__file__), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def pytest_unconfigure(config):
+    if _BUILDER is not None and _BUILDER.poll() is None:  # the run ended (or was stopped) before it finished
+        _BUILDER.kill()
+        _BUILDER.wait()
+
+
 @pytest.fixture(autouse=True)
 def _unit_tests_build_no_env(request, monkeypatch):
     """A test in the `unit` tier that builds an env is in the wrong tier: it fails, naming the mark it needs."""
@@ -109,14 +135,22 @@ def tiny_run_root(tmp_path_factory, worker_id):
     """A root made by `hinflow run --preset tiny --method hinflow` on PlaceSphere, once per pytest run: every stage
     from an empty folder through the CLI (2 videos and 2 demos collected, a planner trained, the policy pretrained,
     40 online steps, an evaluation, the agent saved). End-to-end tests copy it (`copy_root`) instead of collecting
-    and training their own; under pytest-xdist the first process to need it makes it and the others wait for it."""
-    from filelock import FileLock
-
+    and training their own; under pytest-xdist it is made once for all the processes."""
     if worker_id == "master":  # no xdist
         root = tmp_path_factory.mktemp("tiny_root")
         _make_tiny_run(root)
         return root
-    root = tmp_path_factory.getbasetemp().parent / "tiny_root"  # shared by the xdist processes of this run
+    return shared_tiny_root(tmp_path_factory.getbasetemp().parent / "tiny_root")  # shared by this run's processes
+
+
+def shared_tiny_root(root):
+    """The tiny root at `root`, made by whichever process of the run comes first (a worker, or the one
+    `pytest_collection_finish` started); the others wait for it. A failed attempt is made again by the next."""
+    from pathlib import Path
+
+    from filelock import FileLock
+
+    root = Path(root)
     with FileLock(str(root) + ".lock"):
         if not (root / "DONE").exists():
             shutil.rmtree(root, ignore_errors=True)  # what a failed attempt left
