@@ -174,10 +174,12 @@ def write_figure(cells: list[dict], out: Path, title: str) -> None:
     tasks = sorted({c["task"] for c in cells})
     labels = sorted({label(c) for c in cells}, key=lambda s: (s.startswith("HinFlow"), s))  # HinFlow drawn last
     colour = {lab: f"C{i}" for i, lab in enumerate(labels)}
-    fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.5), dpi=120, squeeze=False)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.8), dpi=120, squeeze=False)
+    # one x range for every panel: the experiment's online budget, also where a task has only offline cells so far
+    horizon = max([s for c in cells for s, _ in curve(c)] +
+                  [float((c.get("budget") or {}).get("online_steps") or 0) for c in cells] + [1.0])
     for ax, task in zip(axes[0], tasks):
         mine = [c for c in cells if c["task"] == task]
-        horizon = max([s for c in mine for s, _ in curve(c)] + [1.0])
         for lab in labels:
             cs = [c for c in mine if label(c) == lab]
             if not cs:
@@ -193,9 +195,15 @@ def write_figure(cells: list[dict], out: Path, title: str) -> None:
                title=f"{get_task(task).name.split('/')[-1].replace('-', ' ').title()} ({get_task(task).env_id})")
         ax.title.set_fontsize(9)
         ax.grid(alpha=0.3)
-    axes[0][-1].legend(fontsize=7, loc="best")
+    handles = {}  # one legend for the figure: a method may be in some panels only
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab.rsplit(" (n=", 1)[0], h)
+    ordered = [lab for lab in labels if lab in handles]
+    fig.legend([handles[lab] for lab in ordered], ordered, fontsize=7, loc="lower center", ncol=len(ordered),
+               frameon=False)
     fig.suptitle(textwrap.fill(title, 60 * len(tasks)), fontsize=9)  # a one-panel figure cut a long title off
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     for ext in ("png", "svg"):
         fig.savefig(out / f"figure.{ext}")
     plt.close(fig)
