@@ -34,21 +34,28 @@ def pytest_collection_modifyitems(config, items):
 _BUILDER = None  # the background process making the shared tiny root, if this process started one
 
 
-def pytest_collection_finish(session):
+class _SharedTinyRootStarter:
     """Under pytest-xdist, the first worker starts making the shared tiny root (`tiny_run_root`) in the background as
-    soon as it has collected (and deselected), beside the first tests, so that no worker sits idle for the minute it
-    takes when its first end-to-end test needs it."""
-    global _BUILDER
-    config = session.config
-    worker = getattr(config, "workerinput", {}).get("workerid")
-    if worker != "gw0" or not any("tiny_run_root" in item.fixturenames for item in session.items):
-        return
-    import subprocess
-    import sys
+    soon as it has collected (after deselection: hence last), beside the first tests, so that no worker sits idle
+    for the minute it takes when its first end-to-end test needs it."""
 
-    root = config._tmp_path_factory.getbasetemp().parent / "tiny_root"
-    _BUILDER = subprocess.Popen([sys.executable, "-c", f"import conftest; conftest.shared_tiny_root({str(root)!r})"],
-                                cwd=os.path.dirname(__file__), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    @pytest.hookimpl(trylast=True)
+    def pytest_collection_modifyitems(self, config, items):
+        global _BUILDER
+        worker = getattr(config, "workerinput", {}).get("workerid")
+        if worker != "gw0" or not any("tiny_run_root" in item.fixturenames for item in items):
+            return
+        import subprocess
+        import sys
+
+        root = config._tmp_path_factory.getbasetemp().parent / "tiny_root"
+        _BUILDER = subprocess.Popen([sys.executable, "-c", f"import conftest; conftest.shared_tiny_root({str(root)!r})"],
+                                    cwd=os.path.dirname(__file__), stdout=subprocess.DEVNULL,
+                                    stderr=subprocess.DEVNULL)
+
+
+def pytest_configure(config):
+    config.pluginmanager.register(_SharedTinyRootStarter())
 
 
 def pytest_unconfigure(config):
@@ -145,7 +152,7 @@ def tiny_run_root(tmp_path_factory, worker_id):
 
 def shared_tiny_root(root):
     """The tiny root at `root`, made by whichever process of the run comes first (a worker, or the one
-    `pytest_collection_finish` started); the others wait for it. A failed attempt is made again by the next."""
+    `_SharedTinyRootStarter` started); the others wait for it. A failed attempt is made again by the next."""
     from pathlib import Path
 
     from filelock import FileLock
