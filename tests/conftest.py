@@ -31,17 +31,15 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.unit)
 
 
-_BUILDER = None  # the background process making the shared tiny root, if this process started one
-
-
 class _SharedTinyRootStarter:
     """Under pytest-xdist, the first worker starts making the shared tiny root (`tiny_run_root`) in the background as
     soon as it has collected (after deselection: hence last), beside the first tests, so that no worker sits idle
     for the minute it takes when its first end-to-end test needs it."""
 
+    builder = None  # the background process, where this worker started one
+
     @pytest.hookimpl(trylast=True)
     def pytest_collection_modifyitems(self, config, items):
-        global _BUILDER
         worker = getattr(config, "workerinput", {}).get("workerid")
         if worker != "gw0" or not any("tiny_run_root" in item.fixturenames for item in items):
             return
@@ -49,19 +47,18 @@ class _SharedTinyRootStarter:
         import sys
 
         root = config._tmp_path_factory.getbasetemp().parent / "tiny_root"
-        _BUILDER = subprocess.Popen([sys.executable, "-c", f"import conftest; conftest.shared_tiny_root({str(root)!r})"],
-                                    cwd=os.path.dirname(__file__), stdout=subprocess.DEVNULL,
-                                    stderr=subprocess.DEVNULL)
+        make = f"import conftest; conftest.shared_tiny_root({str(root)!r})"
+        self.builder = subprocess.Popen([sys.executable, "-c", make], cwd=os.path.dirname(__file__),
+                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def pytest_unconfigure(self, config):
+        if self.builder is not None and self.builder.poll() is None:  # the run ended (or was stopped) first
+            self.builder.kill()
+            self.builder.wait()
 
 
 def pytest_configure(config):
     config.pluginmanager.register(_SharedTinyRootStarter())
-
-
-def pytest_unconfigure(config):
-    if _BUILDER is not None and _BUILDER.poll() is None:  # the run ended (or was stopped) before it finished
-        _BUILDER.kill()
-        _BUILDER.wait()
 
 
 @pytest.fixture(autouse=True)

@@ -8,8 +8,8 @@ import torch
 from hinflow.errors import HinflowError
 from hinflow.planner.checkpoint import load_planner
 from hinflow.planner.folder import sha256
-from hinflow.runlog import load_checkpoint
 from hinflow.planner.track_transformer import PlannerConfig
+from hinflow.runlog import load_checkpoint
 from hinflow.train.planner import TrainPlannerConfig, train_planner
 
 TINY = PlannerConfig(image_size=32, patch_size=16, dim=32, depth=1, heads=2)  # tiny_pipeline's planner

@@ -36,7 +36,7 @@ from hinflow.options import MaybeFloat, MaybeInt, MaybePath
 from hinflow.planner.checkpoint import load_planner
 from hinflow.planner.evaluate import evaluate_planner
 from hinflow.planner.events import evaluate_events, has_event_metrics
-from hinflow.planner.folder import NETWORK, WEIGHTS_FILE, is_planner_folder, sha256
+from hinflow.planner.folder import NETWORK, WEIGHTS_FILE, is_planner_folder, read_planner_config, sha256
 from hinflow.planner.track_transformer import PlannerConfig, TrackTransformer
 from hinflow.resume import (
     STATE_FILE,
@@ -119,7 +119,6 @@ def init_record(path) -> dict:
     """What a fine-tune started from, kept in its records: the path, the weights' sha256 and, for a shipped planner,
     its card (how it was made), so the provenance survives that folder being replaced later."""
     from hinflow.planner.shipped import CARD_FILE, read_card
-
     from hinflow.runlog import load_checkpoint
 
     path = Path(path)
@@ -127,8 +126,7 @@ def init_record(path) -> dict:
     weights = path / WEIGHTS_FILE if folder else path
     card = read_card(path) if (path / CARD_FILE).is_file() else None
     # the updates behind those weights, as the planner itself records them
-    steps = (json.loads((path / "config.json").read_text()).get("steps") if folder
-             else load_checkpoint(path, "planner").get("step"))
+    steps = read_planner_config(path).get("steps") if folder else load_checkpoint(path, "planner").get("step")
     return {"path": str(path), "sha256": sha256(weights), "steps": steps, "card": card}
 
 
