@@ -254,6 +254,24 @@ def test_the_report_tabulates_aggregates_and_checks_the_papers_targets_from_the_
     assert np.isfinite(uneven["ci95"]).all()
 
 
+def test_the_aggregate_interval_is_the_same_in_every_report_of_the_same_cells():
+    """rliable's stratified bootstrap resamples from numpy's global generator whatever random_state it is given; the
+    report seeds that generator for the call and leaves it as it found it."""
+    import numpy as np
+
+    from hinflow.pipeline.experiment_report import iqm_with_ci
+
+    scores = {"BC": {"a": [0.16, 0.18, 0.16], "b": [0.10, 0.28, 0.18], "c": [0.12, 0.14, 0.14]}}
+    np.random.seed(1)
+    first = iqm_with_ci(scores, reps=500)["BC"]["ci95"]
+    after_first = np.random.random()
+    np.random.seed(2)
+    assert iqm_with_ci(scores, reps=500)["BC"]["ci95"] == first
+    np.random.seed(1)
+    iqm_with_ci(scores, reps=500)
+    assert np.random.random() == after_first  # the caller's generator untouched
+
+
 def test_the_report_refuses_a_results_folder_without_cells(tmp_path):
     from hinflow.pipeline.experiment_report import experiment_report
 

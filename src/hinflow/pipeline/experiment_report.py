@@ -97,10 +97,19 @@ def iqm_with_ci(scores: dict[str, dict[str, list[float]]], reps: int = BOOTSTRAP
             from rliable import metrics
 
             matrix = np.array([by_task[t] for t in tasks], float).T  # (runs, tasks)
-            with warnings.catch_warnings():  # rliable 1.2 hands arch a RandomState, which arch 7 warns of
-                warnings.simplefilter("ignore", FutureWarning)
-                point, ci = rly.get_interval_estimates({lab: matrix}, lambda x: np.array([metrics.aggregate_iqm(x)]),
-                                                       reps=reps, random_state=np.random.RandomState(seed))
+            # rliable 1.2's StratifiedBootstrap draws its resamples from numpy's global generator, whatever
+            # random_state it is given: seed that one for the call (and put it back), or the interval changes
+            # from one report of the same cells to the next.
+            global_state = np.random.get_state()
+            np.random.seed(seed)
+            try:
+                with warnings.catch_warnings():  # rliable 1.2 hands arch a RandomState, which arch 7 warns of
+                    warnings.simplefilter("ignore", FutureWarning)
+                    point, ci = rly.get_interval_estimates(
+                        {lab: matrix}, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps,
+                        random_state=np.random.RandomState(seed))
+            finally:
+                np.random.set_state(global_state)
             iqm, low, high, how = float(point[lab][0]), float(ci[lab][0, 0]), float(ci[lab][1, 0]), "rliable"
         else:
             samples = [np.asarray(by_task[t], float) for t in tasks]
