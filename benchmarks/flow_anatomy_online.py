@@ -1,7 +1,7 @@
 """Which errors of a plan can the online loop not absorb? HinFlow from 1 demo on Place Sphere on oracle flows bent
 the ways a learned planner errs (hinflow.planner.perturbed: a plan K steps late, one bias shared by every point of a
-plan, noise accumulated along each track), success after the online phase against each perturbation's size, beside
-the unbent oracle's cells of the same seeds.
+plan or held over an episode, noise accumulated along each track, grasps and releases blurred), success after the
+online phase against each perturbation's size, beside the unbent oracle's cells of the same seeds.
 
 The cells are experiments/flow-anatomy.toml's `oracle-*` cells and experiments/oracle-flows.toml's noise-0 1-demo
 cells, run by `hinflow sweep --experiment` (each resumes where it stopped):
@@ -26,15 +26,18 @@ OUT = RESULTS / "flow_anatomy" / "online_perturbed.json"
 FIGURE = REPO / "docs" / "images" / "flow_anatomy_online.png"
 STEP = 8  # the flow steps the CPU policy reads: sizes are given where its plan ends
 HORIZON = 16
-UNITS = {"lag": "steps late", "bias": f"px at step {STEP} (mean)", "walk": f"px at step {STEP} (mean)"}
+UNITS = {"lag": "steps late", "bias": f"px at step {STEP} (mean)", "held": f"px at step {STEP} (mean)",
+         "walk": f"px at step {STEP} (mean)", "blur": "weight of the hold continuation"}
+TITLES = {"lag": "plan late", "bias": "one bias per plan", "held": "one bias per episode",
+          "walk": "noise along each track", "blur": "grasp and release blurred"}
 
 
 def size_at_step(kind: str, size: float) -> float:
     """How far a perturbation moves a point at flow step STEP, on average (px at 128 px; steps for lag): a 2-D
-    normal offset of sigma per axis has mean length sigma * sqrt(pi / 2)."""
-    if kind == "lag":
+    normal offset of sigma per axis has mean length sigma * sqrt(pi / 2). Blur's size is its weight."""
+    if kind in ("lag", "blur"):
         return size
-    sigma = size * STEP / HORIZON if kind == "bias" else size * math.sqrt(STEP)  # walk: STEP independent steps
+    sigma = size * STEP / HORIZON if kind in ("bias", "held") else size * math.sqrt(STEP)  # walk: STEP steps
     return sigma * math.sqrt(math.pi / 2)
 
 
@@ -84,8 +87,7 @@ def figure(rs: list[dict], base: list[dict]) -> None:
         for r in mine:
             ax.annotate(f"{kind} {r['size']:g}", (r["at_step_8"], 100 * r["success_end"]), fontsize=6,
                         xytext=(2, 4), textcoords="offset points")
-        ax.set(xlabel=UNITS[kind], title={"lag": "plan late", "bias": "one bias per plan",
-                                          "walk": "noise along each track"}[kind], ylim=(-2, 104))
+        ax.set(xlabel=UNITS[kind], title=TITLES[kind], ylim=(-2, 104))
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("success, 50 episodes (%)")
     axes[0][0].legend(fontsize=7, loc="lower left")
@@ -100,7 +102,8 @@ def main() -> None:
     save_json(OUT, {**stamp(), "task": "maniskill/place-sphere", "demos": 1,
                     "budget": "hinflow run preset cpu (20,000 online env steps)",
                     "evaluation": "50 episodes, env seeds 0..49, start and end paired; end against the oracle's end",
-                    "sizes": "at_step_8: the mean displacement at flow step 8 (px at 128 px; steps for lag)",
+                    "sizes": "at_step_8: the mean displacement at flow step 8 (px at 128 px; steps for lag; the "
+                             "hold continuation's weight for blur)",
                     "rows": rs, "oracle": base, "experiments": [STUDY, ORACLE], "figure": str(FIGURE.relative_to(REPO))})
     print(f"wrote {OUT}")
     figure(rs, base)

@@ -192,6 +192,8 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
                 summary["oracle"]["learned_vs_oracle_px_at_8"] = {
                     k[len("oracle_err8_"):]: sum(r[k] for r in rows) / compared
                     for k in rows[0] if k.startswith("oracle_err8_")}
+        if "oracle_blurred" in rows[0]:  # hinflow.planner.perturbed's blur: plans with a gripper event ahead
+            summary["oracle"]["blurred"] = sum(r["oracle_blurred"] for r in rows)
     if out is not None:
         with open(out / "episodes.csv", "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))

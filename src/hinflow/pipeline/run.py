@@ -83,7 +83,7 @@ class RunConfig:
     # steps of the expert's gripper events, where the learned planner's are used (KIND learned-at-events), or the
     # converse (oracle-at-events); the learned part is PATH or the task's shipped planner (hinflow.planner.hybrid;
     # runs go to <method>_<KIND><K>_seed<k>); "perturbed:KIND:SIZE:PLANNER", the oracle or a hybrid bent the ways
-    # learned planners err (KIND lag, bias or walk: hinflow.planner.perturbed; runs go to
+    # learned planners err (KIND lag, bias, walk, held or blur: hinflow.planner.perturbed; runs go to
     # <method>_<planner's>-<KIND><SIZE>_seed<k>); or a planner folder or planner.pt of this task
     planner: str = "shipped"
     tracker: TrackerName = "gt"  # relabels online rollouts (the planner's videos are labelled in simulation)

@@ -52,26 +52,41 @@ class OraclePlanner:
     def predict_from_obs(self, obs: dict, points: np.ndarray) -> np.ndarray:
         """Query points (V, N, 2) in [0, 1] of the observation `obs` just returned by the env -> their positions
         over the next `horizon` expert steps, (V, horizon, N, 2) in [0, 1]."""
-        start = time.perf_counter()
         self.stats["plans"] += 1
+        out, gripper = self.rollout(obs, points, hold_gripper=False)
+        self.stats["no_expert"] += gripper is None
+        self.last_gripper = gripper
+        return out
+
+    def plan_holding(self, obs: dict, points: np.ndarray) -> np.ndarray:
+        """The plan had the expert held its gripper command of the first step for the whole horizon: where a grasp
+        or release lies ahead, the continuation without it (hinflow.planner.perturbed's `blur`). Not counted
+        as a plan; `last_gripper` stays the acting plan's."""
+        return self.rollout(obs, points, hold_gripper=True)[0]
+
+    def rollout(self, obs: dict, points: np.ndarray, hold_gripper: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """The expert played on from the env's state: (plan (V, horizon, N, 2) in [0, 1], its gripper command at
+        each step, or None where no expert goes on from this state and the plan is zero motion)."""
+        start = time.perf_counter()
         self.physics.copy_from(self.env)
         expert = expert_from_state(self.env.spec_.name, self.physics.sim, self.rng)
         if expert is None:
-            self.stats["no_expert"] += 1
-            self.last_gripper = None
-            out = np.repeat(points[:, None], self.horizon, 1).astype(np.float32)
+            out, gripper = np.repeat(points[:, None], self.horizon, 1).astype(np.float32), None
         else:
             actions = []
 
             def act():  # the expert's action, kept: its gripper commands tell where the plan's events are
-                actions.append(expert.act())
-                return actions[-1]
+                action = np.array(expert.act(), copy=True)
+                if hold_gripper and actions:
+                    action[-1] = actions[0][-1]
+                actions.append(action)
+                return action
 
             poses = self.physics.play(act, self.horizon)
-            self.last_gripper = np.array([a[-1] for a in actions], np.float32)
+            gripper = np.array([a[-1] for a in actions], np.float32)
             out = np.stack([carry_points(obs, view, points[v], poses, self.mounts[view]) for v, view in enumerate(VIEWS)])
         self.stats["seconds"] += time.perf_counter() - start
-        return out
+        return out, gripper
 
     # what the agent calls on any planner
     def to(self, device) -> "OraclePlanner":
