@@ -68,8 +68,30 @@ def test_one_root_when_no_data_field_varies(tmp_path):
     assert {c.config.root for c in exp.cells} == {Path("runs/t")}
 
 
+def test_several_grids_give_the_union_of_their_cells_in_file_order(tmp_path):
+    exp = load_experiment(_write(tmp_path, HEAD + """
+[run]
+task = "maniskill/place-sphere"
+[[grid]]
+seed = [0]
+planner = ["oracle", "perturbed:lag:2:oracle", "perturbed:lag:4:oracle"]
+[[grid]]
+seed = [1, 2]
+planner = ["perturbed:lag:4:oracle"]
+"""))
+    assert [c.name for c in exp.cells] == [
+        "place-sphere_hinflow_oracle_seed0", "place-sphere_hinflow_oracle-lag2_seed0",
+        "place-sphere_hinflow_oracle-lag4_seed0", "place-sphere_hinflow_oracle-lag4_seed1",
+        "place-sphere_hinflow_oracle-lag4_seed2"]
+    assert {c.config.root for c in exp.cells} == {Path("runs/t")}
+    assert len({pretrain_key(c.config) for c in exp.cells}) == 3  # one pretraining per seed
+
+
 @pytest.mark.parametrize("body, match", [
     ("[grid]\nseed = []\n", r"\[grid\] seed must be a non-empty list"),
+    ("grid = [1]\n", r"\[\[grid\]\] a list of tables"),
+    ("[[grid]]\nseed = [0]\n[[grid]]\nseed = [0, 1]\n", "two cells would share a name"),
+    ("[run]\nseed = 1\n[[grid]]\ndemos = [1]\n[[grid]]\nseed = [0]\n", "seed in both"),
     ("[grid]\nnope = [1]\n", "unknown config field 'nope'"),
     ("[run]\nseed = 1\n[grid]\nseed = [0]\n", "seed in both"),
     ("[run]\nroot = 'x'\n", "root and tag follow from the file"),
@@ -104,9 +126,10 @@ def test_the_committed_experiment_files_load_with_the_cells_they_promise():
     assert {c.config.method for c in main} == {"bc", "atm-grid", "atm-seg", "online-vpt", "hinflow"}
     assert {c.config.preset for c in cells["main-maniskill-paper"]} == {"paper"}
     anatomy = cells["flow-anatomy"]  # hybrid and perturbed flows: named by them, pretrained once
-    assert len(anatomy) == 17 and len({pretrain_key(c.config) for c in anatomy}) == 1
+    assert len(anatomy) == 21 + 3 * 2  # one seed on every row, three on the rows that bite
+    assert len({pretrain_key(c.config) for c in anatomy if c.config.seed == 0}) == 1
     assert "place-sphere_hinflow_learned-at-events4_seed0" in {c.name for c in anatomy}
-    assert "place-sphere_hinflow_oracle-lag8_seed0" in {c.name for c in anatomy}
+    assert {"place-sphere_hinflow_oracle-lag8_seed0", "place-sphere_hinflow_oracle-held8_seed2"} <= {c.name for c in anatomy}
 
 
 def test_cells_side_by_side_wait_for_a_twins_pretraining_and_never_exceed_jobs(tmp_path):

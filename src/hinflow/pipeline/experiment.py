@@ -16,6 +16,9 @@ FILE` runs them, a few at a time, each in its own process, writing one JSON summ
     name = "flow16"
     flow_len = 16
 
+Several grids, written `[[grid]]` instead of `[grid]`, give the union of their cells (e.g. one seed on every row,
+three seeds on a few): a cell is named by its grid's fields, so grids over the same fields name alike.
+
 Resuming: a finished cell (its JSON present) is skipped; an unfinished one is started again and `hinflow run`
 continues each stage from its checkpoint. Cells that differ only after pretraining (flow noise, the online phase's
 settings) pretrain once: the first one started pretrains, the others wait for it and copy its folder. Cells whose
@@ -144,16 +147,19 @@ def load_experiment(path: str | Path) -> Experiment:
     jobs = spec.get("jobs")
     if jobs is not None and (not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1):
         raise HinflowError(f"{path}: `jobs` must be a whole number >= 1, got {jobs!r}")
-    shared, grid = spec.get("run", {}), spec.get("grid", {})
-    if not isinstance(shared, dict) or not isinstance(grid, dict):
-        raise HinflowError(f"{path}: [run] and [grid] must be tables")
-    for key, values in grid.items():
-        if not isinstance(values, list) or not values:
-            raise HinflowError(f"{path}: [grid] {key} must be a non-empty list of values")
-    both = sorted(set(shared) & set(grid))
-    if both:
-        raise HinflowError(f"{path}: {', '.join(both)} in both [run] and [grid]")
-    if "root" in shared or "tag" in shared or "root" in grid or "tag" in grid:
+    shared, grids = spec.get("run", {}), spec.get("grid", {})
+    grids = [grids] if isinstance(grids, dict) else grids  # [[grid]]: several grids, their cells in file order
+    if not isinstance(shared, dict) or not isinstance(grids, list) or not grids \
+            or not all(isinstance(g, dict) for g in grids):
+        raise HinflowError(f"{path}: [run] must be a table and [grid] a table or [[grid]] a list of tables")
+    for grid in grids:
+        for key, values in grid.items():
+            if not isinstance(values, list) or not values:
+                raise HinflowError(f"{path}: [grid] {key} must be a non-empty list of values")
+        both = sorted(set(shared) & set(grid))
+        if both:
+            raise HinflowError(f"{path}: {', '.join(both)} in both [run] and [grid]")
+    if "root" in shared or "tag" in shared or any("root" in g or "tag" in g for g in grids):
         raise HinflowError(f"{path}: a cell's root and tag follow from the file: set neither in [run] or [grid]")
     variants = spec.get("variant", [{"name": ""}])
     if not isinstance(variants, list) or not all(isinstance(v, dict) for v in variants):
@@ -165,13 +171,12 @@ def load_experiment(path: str | Path) -> Experiment:
             raise HinflowError(f"{path}: every [[variant]] needs a unique name of lower-case letters, digits and "
                                f"dashes (got {names})")
     base = _apply(RunConfig(), shared, f"{path} [run]")
-    keys = list(grid)
-    combos = [dict(zip(keys, values)) for values in itertools.product(*grid.values())]
+    combos = [dict(zip(grid, values)) for grid in grids for values in itertools.product(*grid.values())]
     planned = []
     for combo in combos:
         for variant in variants:
             extra = {k: v for k, v in variant.items() if k != "name"}
-            clash = sorted(set(extra) & (set(grid) | {"root", "tag"}))
+            clash = sorted(set(extra) & (set(combo) | {"root", "tag"}))
             if clash:
                 raise HinflowError(f"{path}: variant {variant['name']!r} sets {', '.join(clash)}, which the grid or "
                                    f"the file decides")
