@@ -45,23 +45,43 @@ def _outcomes(c: dict, key: str) -> dict:
     return {(c["seed"], int(k)): v for k, v in c[key].items()}
 
 
+def _pooled(cells: list[dict], before, after) -> dict:
+    """One sign test over every (training seed, env seed) pair of the cells."""
+    b, a = {}, {}
+    for c in cells:
+        b.update(before(c)), a.update(after(c))
+    return compare(b, a)
+
+
 def rows() -> tuple[list[dict], list[dict]]:
+    """One row per perturbation (kind, size), shaped like oracle_flows.json's online rows: its seeds, per-seed and
+    pooled start and end, the pooled paired test of end against start, and of end against the unbent oracle's end
+    on the seeds that have an oracle cell."""
     bent = [c for c in experiment_cells(STUDY) if is_perturbed((c.get("fields") or {}).get("planner"))]
     if not bent:
         raise SystemExit(f"no perturbed cells in {STUDY}'s results yet: run `hinflow sweep --experiment {STUDY} "
                          f"--only 'place-sphere_hinflow_oracle-*'` first")
     oracle = {c["seed"]: c for c in experiment_cells(ORACLE)
               if (c.get("fields") or {}).get("demos") == 1 and not (c.get("fields") or {}).get("flow_noise")}
+    groups: dict[tuple, list[dict]] = {}
+    for c in bent:
+        groups.setdefault(parse_perturbed(c["fields"]["planner"])[:2], []).append(c)
     out = []
-    for c in sorted(bent, key=lambda c: (parse_perturbed(c["fields"]["planner"])[:2], c["seed"])):
-        kind, size, _ = parse_perturbed(c["fields"]["planner"])
-        o = oracle.get(c["seed"])
-        out.append({"kind": kind, "size": size, "at_step_8": size_at_step(kind, size), "seed": c["seed"],
-                    "cell": c["cell"], "success_start": c["success_start"], "success_end": c["success_end"],
-                    "paired": c["paired"],  # its own start against its end
-                    # its end against the unbent oracle's end, same training seed and env seeds
-                    "against_oracle": compare(_outcomes(o, "outcomes_end"), _outcomes(c, "outcomes_end")) if o else None,
-                    "git": c["git"], "cpu": (c.get("machine") or {}).get("cpu"), "wall_s": round(c["wall_s"])})
+    for (kind, size), cs in sorted(groups.items()):
+        cs = sorted(cs, key=lambda c: c["seed"])
+        start, end = np.array([c["success_start"] for c in cs]), np.array([c["success_end"] for c in cs])
+        paired = [c for c in cs if c["seed"] in oracle]
+        out.append({"kind": kind, "size": size, "at_step_8": size_at_step(kind, size),
+                    "seeds": [c["seed"] for c in cs], "cells": [c["cell"] for c in cs],
+                    "success_start": start.tolist(), "success_end": end.tolist(),
+                    "start_mean": float(start.mean()), "end_mean": float(end.mean()), "end_std": float(end.std()),
+                    "pooled": _pooled(cs, lambda c: _outcomes(c, "outcomes_start"), lambda c: _outcomes(c, "outcomes_end")),
+                    "per_seed_p": [c["paired"]["sign_test_p"] for c in cs],
+                    # its ends against the unbent oracle's ends, same training seeds and env seeds
+                    "against_oracle": _pooled(paired, lambda c: _outcomes(oracle[c["seed"]], "outcomes_end"),
+                                              lambda c: _outcomes(c, "outcomes_end")) if paired else None,
+                    "git": [c["git"] for c in cs], "cpu": [(c.get("machine") or {}).get("cpu") for c in cs],
+                    "wall_s": [round(c["wall_s"]) for c in cs]})
     base = [{"seed": s, "success_start": o["success_start"], "success_end": o["success_end"], "cell": o["cell"],
              "git": o["git"]} for s, o in sorted(oracle.items())]
     return out, base
@@ -75,24 +95,28 @@ def figure(rs: list[dict], base: list[dict]) -> None:
 
     kinds = [k for k in UNITS if any(r["kind"] == k for r in rs)]
     fig, axes = plt.subplots(1, len(kinds), figsize=(3.8 * len(kinds), 3.4), dpi=130, squeeze=False, sharey=True)
-    seeds = sorted({r["seed"] for r in rs})
-    b = [x for x in base if x["seed"] in seeds]
+    seeds = sorted({s for r in rs for s in r["seeds"]})
     for ax, kind in zip(axes[0], kinds):
         mine = sorted((r for r in rs if r["kind"] == kind), key=lambda r: r["at_step_8"])
+        # size 0 is the unbent oracle over the seeds this kind's rows were run on
+        b = [y for y in base if y["seed"] in {s for r in mine for s in r["seeds"]}]
         x = [0.0] + [r["at_step_8"] for r in mine]
-        start = [np.mean([y["success_start"] for y in b]) if b else np.nan] + [r["success_start"] for r in mine]
-        end = [np.mean([y["success_end"] for y in b]) if b else np.nan] + [r["success_end"] for r in mine]
-        ax.plot(x, 100 * np.array(start), "s--", color="grey", ms=4, label="pretrained (start)")
-        ax.plot(x, 100 * np.array(end), "o-", color="C0", ms=5, label="after 20k online steps")
+        start = [np.mean([y["success_start"] for y in b]) if b else np.nan] + [r["start_mean"] for r in mine]
+        end = [np.mean([y["success_end"] for y in b]) if b else np.nan] + [r["end_mean"] for r in mine]
+        ax.plot(x, 100 * np.array(start), "s--", color="grey", ms=4, label="pretrained (start), mean")
+        ax.plot(x, 100 * np.array(end), "o-", color="C0", ms=5, label="after 20k online steps, mean")
         for r in mine:
-            ax.annotate(f"{kind} {r['size']:g}", (r["at_step_8"], 100 * r["success_end"]), fontsize=6,
-                        xytext=(2, 4), textcoords="offset points")
+            if len(r["seeds"]) > 1:  # every seed's end where a row has several
+                ax.plot([r["at_step_8"]] * len(r["seeds"]), 100 * np.array(r["success_end"]), "x", color="C0",
+                        ms=4, alpha=0.7)
+            ax.annotate(f"{kind} {r['size']:g}" + (f" ({len(r['seeds'])} seeds)" if len(r["seeds"]) > 1 else ""),
+                        (r["at_step_8"], 100 * r["end_mean"]), fontsize=6, xytext=(2, 4), textcoords="offset points")
         ax.set(xlabel=UNITS[kind], title=TITLES[kind], ylim=(-2, 104))
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("success, 50 episodes (%)")
     axes[0][0].legend(fontsize=7, loc="lower left")
     fig.suptitle(f"Place Sphere, HinFlow from 1 demo on oracle flows bent (training seed{'s' * (len(seeds) > 1)} "
-                 f"{', '.join(map(str, seeds))}; size 0: the unbent oracle's cell)", fontsize=8.5)
+                 f"{', '.join(map(str, seeds))}; x: each seed's end; size 0: the unbent oracle)", fontsize=8.5)
     save_figure(fig, FIGURE)
 
 
