@@ -49,7 +49,8 @@ def _pooled(cells: list[dict], before, after) -> dict:
     """One sign test over every (training seed, env seed) pair of the cells."""
     b, a = {}, {}
     for c in cells:
-        b.update(before(c)), a.update(after(c))
+        b.update(before(c))
+        a.update(after(c))
     return compare(b, a)
 
 

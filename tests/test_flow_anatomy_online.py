@@ -1,7 +1,6 @@
 """The perturbed-oracle online summary (benchmarks/flow_anatomy_online.py): one row per perturbation, its seeds
 pooled into one paired test against its own start and one against the unbent oracle's end on the same seeds."""
 import importlib.util
-import sys
 from pathlib import Path
 
 import pytest
@@ -11,7 +10,7 @@ BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
 
 @pytest.fixture()
 def study(monkeypatch):
-    sys.path.insert(0, str(BENCH))  # the script imports its neighbour _common
+    monkeypatch.syspath_prepend(str(BENCH))  # the script imports its neighbour _common
     spec = importlib.util.spec_from_file_location("flow_anatomy_online", BENCH / "flow_anatomy_online.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
