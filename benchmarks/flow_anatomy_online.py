@@ -16,9 +16,8 @@ import math
 
 import numpy as np
 
-from _common import REPO, RESULTS, experiment_cells, save_figure, save_json, stamp
+from _common import REPO, RESULTS, experiment_cells, pooled_sign_test, save_figure, save_json, stamp
 
-from hinflow.diagnose.paired import compare
 from hinflow.planner.perturbed import is_perturbed, parse_perturbed
 
 STUDY, ORACLE = "experiments/flow-anatomy.toml", "experiments/oracle-flows.toml"
@@ -39,19 +38,6 @@ def size_at_step(kind: str, size: float) -> float:
         return size
     sigma = size * STEP / HORIZON if kind in ("bias", "held") else size * math.sqrt(STEP)  # walk: STEP steps
     return sigma * math.sqrt(math.pi / 2)
-
-
-def _outcomes(c: dict, key: str) -> dict:
-    return {(c["seed"], int(k)): v for k, v in c[key].items()}
-
-
-def _pooled(cells: list[dict], before, after) -> dict:
-    """One sign test over every (training seed, env seed) pair of the cells."""
-    b, a = {}, {}
-    for c in cells:
-        b.update(before(c))
-        a.update(after(c))
-    return compare(b, a)
 
 
 def rows() -> tuple[list[dict], list[dict]]:
@@ -76,11 +62,11 @@ def rows() -> tuple[list[dict], list[dict]]:
                     "seeds": [c["seed"] for c in cs], "cells": [c["cell"] for c in cs],
                     "success_start": start.tolist(), "success_end": end.tolist(),
                     "start_mean": float(start.mean()), "end_mean": float(end.mean()), "end_std": float(end.std()),
-                    "pooled": _pooled(cs, lambda c: _outcomes(c, "outcomes_start"), lambda c: _outcomes(c, "outcomes_end")),
+                    "pooled": pooled_sign_test((c["seed"], c["outcomes_start"], c["outcomes_end"]) for c in cs),
                     "per_seed_p": [c["paired"]["sign_test_p"] for c in cs],
                     # its ends against the unbent oracle's ends, same training seeds and env seeds
-                    "against_oracle": _pooled(paired, lambda c: _outcomes(oracle[c["seed"]], "outcomes_end"),
-                                              lambda c: _outcomes(c, "outcomes_end")) if paired else None,
+                    "against_oracle": pooled_sign_test((c["seed"], oracle[c["seed"]]["outcomes_end"], c["outcomes_end"])
+                                                       for c in paired) if paired else None,
                     "git": [c["git"] for c in cs], "cpu": [(c.get("machine") or {}).get("cpu") for c in cs],
                     "wall_s": [round(c["wall_s"]) for c in cs]})
     base = [{"seed": s, "success_start": o["success_start"], "success_end": o["success_end"], "cell": o["cell"],
