@@ -125,10 +125,10 @@ def test_the_committed_experiment_files_load_with_the_cells_they_promise():
     assert {(c.config.preset, c.config.demos) for c in main} == {("cpu", 5)}
     assert {c.config.method for c in main} == {"bc", "atm-grid", "atm-seg", "online-vpt", "hinflow"}
     assert {c.config.preset for c in cells["main-maniskill-paper"]} == {"paper"}
-    anatomy = cells["flow-anatomy"]  # hybrid and perturbed flows: named by them, pretrained once per seed
-    assert len(anatomy) == 18 + 3 * 2  # one seed on every row, three on the rows that bite
+    anatomy = cells["flow-anatomy"]  # perturbed flows: named by them, pretrained once per seed
+    assert len(anatomy) == 10 + 3 * 2  # one seed on every row, three on the rows that bite
     assert len({pretrain_key(c.config) for c in anatomy if c.config.seed == 0}) == 1
-    assert "place-sphere_hinflow_learned-at-events4_seed0" in {c.name for c in anatomy}
+    assert "place-sphere_hinflow_oracle-bias32_seed2" in {c.name for c in anatomy}
     assert {"place-sphere_hinflow_oracle-lag8_seed0", "place-sphere_hinflow_oracle-held8_seed2"} <= {c.name for c in anatomy}
 
 
