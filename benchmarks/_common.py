@@ -80,15 +80,3 @@ def experiment_cells(experiment: str) -> list[dict]:
         return []
     return [{**c, "experiment_file": experiment} for c in read_cells(results)]
 
-
-def pooled_sign_test(per_seed) -> dict:
-    """One paired sign test over every (training seed, env seed) pair: `per_seed` yields (training seed, outcomes
-    before, outcomes after), each outcome map keyed by env seed as the cells write it. Pooling keys by both seeds
-    so that one env seed evaluated under two training seeds counts twice, as the two episodes it was."""
-    from hinflow.diagnose.paired import compare
-
-    before, after = {}, {}
-    for seed, b, a in per_seed:
-        before.update({(seed, int(k)): v for k, v in b.items()})
-        after.update({(seed, int(k)): v for k, v in a.items()})
-    return compare(before, after)

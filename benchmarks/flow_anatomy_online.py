@@ -16,8 +16,9 @@ import math
 
 import numpy as np
 
-from _common import REPO, RESULTS, experiment_cells, pooled_sign_test, save_figure, save_json, stamp
+from _common import REPO, RESULTS, experiment_cells, save_figure, save_json, stamp
 
+from hinflow.diagnose.paired import pooled_compare
 from hinflow.planner.perturbed import is_perturbed, parse_perturbed
 
 STUDY, ORACLE = "experiments/flow-anatomy.toml", "experiments/oracle-flows.toml"
@@ -62,10 +63,10 @@ def rows() -> tuple[list[dict], list[dict]]:
                     "seeds": [c["seed"] for c in cs], "cells": [c["cell"] for c in cs],
                     "success_start": start.tolist(), "success_end": end.tolist(),
                     "start_mean": float(start.mean()), "end_mean": float(end.mean()), "end_std": float(end.std()),
-                    "pooled": pooled_sign_test((c["seed"], c["outcomes_start"], c["outcomes_end"]) for c in cs),
+                    "pooled": pooled_compare((c["seed"], c["outcomes_start"], c["outcomes_end"]) for c in cs),
                     "per_seed_p": [c["paired"]["sign_test_p"] for c in cs],
                     # its ends against the unbent oracle's ends, same training seeds and env seeds
-                    "against_oracle": pooled_sign_test((c["seed"], oracle[c["seed"]]["outcomes_end"], c["outcomes_end"])
+                    "against_oracle": pooled_compare((c["seed"], oracle[c["seed"]]["outcomes_end"], c["outcomes_end"])
                                                        for c in paired) if paired else None,
                     "git": [c["git"] for c in cs], "cpu": [(c.get("machine") or {}).get("cpu") for c in cs],
                     "wall_s": [round(c["wall_s"]) for c in cs]})

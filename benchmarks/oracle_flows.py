@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _common import REPO, RESULTS, git_rev, pooled_sign_test, save_figure, save_json, stamp, write
+from _common import REPO, RESULTS, git_rev, save_figure, save_json, stamp, write
 
 TASK = "maniskill/place-sphere"
 CELLS = RESULTS / "oracle_flows"  # what is not a cell of the experiment: the oracle's cost, pretrained policies alone
@@ -138,6 +138,7 @@ def _as_row(c: dict) -> dict:
 
 
 def summary() -> None:
+    from hinflow.diagnose.paired import pooled_compare
     from hinflow.pipeline.experiment import load_experiment
 
     exp = load_experiment(EXPERIMENT)
@@ -151,7 +152,7 @@ def summary() -> None:
     online_rows = []
     for (demos, noise), cs in sorted(groups.items()):
         cs = sorted(cs, key=lambda c: c["seed"])
-        pooled = pooled_sign_test((c["seed"], c["outcomes_pretrained"], c["outcomes_online"]) for c in cs)
+        pooled = pooled_compare((c["seed"], c["outcomes_pretrained"], c["outcomes_online"]) for c in cs)
         pre, onl = np.array([c["success_pretrained"] for c in cs]), np.array([c["success_online"] for c in cs])
         online_rows.append({"demos": demos, "flow_noise_px": noise, "seeds": [c["seed"] for c in cs],
                             "success_pretrained": pre.tolist(), "success_online": onl.tolist(),

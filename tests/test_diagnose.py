@@ -125,3 +125,13 @@ def test_planner_asks_counts_the_steps_whose_flows_are_nearer_release():
     assert out["release+0"]["nearer_release"] == "1/2" and out["release+0"]["to_release_px"] == 2.0
     assert out["grasp+2"]["nearer_release"] == "1/1"  # the nearer event names the row; third/bin does not count
     assert out["all"]["nearer_release"] == "1/1"
+
+
+def test_pooling_counts_one_env_seed_under_two_training_seeds_as_two_episodes():
+    from hinflow.diagnose.paired import pooled_compare
+
+    # env seed 7 fails before and succeeds after under both training seeds; env seed 8 is lost under seed 1 only
+    pooled = pooled_compare([(0, {"7": False, "8": True}, {"7": True, "8": True}),
+                             (1, {"7": False, "8": True}, {"7": True, "8": False})])
+    assert (pooled["episodes"], pooled["gained"], pooled["lost"]) == (4, 2, 1)
+    assert pooled["success_before"] == 0.5 and pooled["success_after"] == 0.75

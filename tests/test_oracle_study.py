@@ -36,13 +36,3 @@ def test_the_summary_reads_every_cell_of_the_experiment_in_the_studys_terms():
         assert r["success_pretrained"] == sum(r["outcomes_pretrained"].values()) / len(r["outcomes_pretrained"])
         assert r["success_online"] == sum(r["outcomes_online"].values()) / len(r["outcomes_online"])
 
-
-def test_pooling_counts_one_env_seed_under_two_training_seeds_as_two_episodes():
-    _study()
-    import _common
-
-    # env seed 7 fails before and succeeds after under both training seeds; env seed 8 is lost under seed 1 only
-    pooled = _common.pooled_sign_test([(0, {"7": False, "8": True}, {"7": True, "8": True}),
-                                       (1, {"7": False, "8": True}, {"7": True, "8": False})])
-    assert (pooled["episodes"], pooled["gained"], pooled["lost"]) == (4, 2, 1)
-    assert pooled["success_before"] == 0.5 and pooled["success_after"] == 0.75

@@ -56,14 +56,24 @@ def compare(before: dict, after: dict) -> dict:
             "sign_test_p": sign_test(gained, lost)}
 
 
+def pooled_compare(pairs) -> dict:
+    """`compare` over several pairs at once: `pairs` yields (pair key, outcomes before, outcomes after), each
+    outcome map keyed by evaluation seed. One paired sample per (pair key, seed), so one seed evaluated under two
+    pairs (training seeds) counts twice, as the two episodes it was."""
+    before, after = {}, {}
+    for key, b, a in pairs:
+        before.update({(key, int(s)): v for s, v in b.items()})
+        after.update({(key, int(s)): v for s, v in a.items()})
+    return compare(before, after)
+
+
 def paired(cfg: PairedConfig) -> dict:
     if not cfg.before or len(cfg.before) != len(cfg.after):
         raise HinflowError("--before and --after need one folder per training seed each, in the same order")
     check_out(cfg.out)
-    per_pair, pooled_b, pooled_a = [], {}, {}
+    per_pair, both = [], []
     for i, (b, a) in enumerate(zip(cfg.before, cfg.after)):
         ob, oa = outcomes(b), outcomes(a)
         per_pair.append({"before": str(b), "after": str(a), **compare(ob, oa)})
-        pooled_b.update({(i, s): v for s, v in ob.items()})  # pooled: one paired sample per (pair, evaluation seed)
-        pooled_a.update({(i, s): v for s, v in oa.items()})
-    return write_result(cfg.out, "paired", {"label": cfg.label, "per_pair": per_pair, "pooled": compare(pooled_b, pooled_a)})
+        both.append((i, ob, oa))
+    return write_result(cfg.out, "paired", {"label": cfg.label, "per_pair": per_pair, "pooled": pooled_compare(both)})
