@@ -58,3 +58,8 @@ def test_run_hinflow_end_to_end_then_reuse_for_bc_and_online_vpt(tmp_path, place
     assert set(s["stage_s"]) == {"online-vpt", "evaluate"}
     assert s["online"]["env_steps"] == 60 and [h["env_steps"] for h in s["online"]["history"]] == [0, 60]
     assert (run_dir / "online" / "idm.pt").exists() and (run_dir / "eval" / "episodes.csv").exists()
+    # an Online VPT stage stopped after its last iteration's checkpoint is continued, not started again
+    (run_dir / "online" / "summary.json").unlink()
+    r = _run(tmp_path, "online-vpt")
+    assert r.returncode == 0 and "[online-vpt] resumed at 60 env steps" in r.stdout, r.stderr[-3000:]
+    assert json.loads((run_dir / "summary.json").read_text())["online"]["history"] == s["online"]["history"]

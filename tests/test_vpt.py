@@ -97,3 +97,52 @@ def test_no_success_signal_reaches_online_vpt(tiny_pipeline, tmp_path, monkeypat
         for k, v in weights[False][name].items():
             torch.testing.assert_close(v, weights[True][name][k], rtol=0, atol=0)
     assert set(hist[False]) == {0.0} and set(hist[True]) == {1.0}
+
+
+@pytest.mark.sim
+def test_online_vpt_stopped_and_resumed_ends_as_an_uninterrupted_run(tiny_pipeline, tmp_path, monkeypatch):
+    """Stopped in its second iteration, after a rollout the checkpoint does not list: `resume` drops that rollout,
+    redoes it from the same seed and ends with the uninterrupted run's weights, history and log rows."""
+    import torch
+
+    from hinflow.errors import HinflowError
+    from hinflow.runlog import load_checkpoint
+    from hinflow.train import online_vpt as vpt
+
+    def config(out, **kw):
+        return OnlineVPTConfig(demos=tiny_pipeline["demos"], videos=tiny_pipeline["demos"], out=out, env_steps=24,
+                               iteration_steps=12, idm_steps=3, idm_finetune_steps=2, policy_steps=3,
+                               policy_finetune_steps=2, batch_size=4, episode_steps=6, eval_episodes=1, threads=1,
+                               policy=TINY, progress=False, **kw)
+
+    whole = online_vpt(config(tmp_path / "whole"))
+    real, calls = vpt.run_episode, []
+
+    def stop_at_the_fourth(*args, **kwargs):  # episodes 0-1 make the first iteration; 2 is written, 3 is cut
+        calls.append(1)
+        if len(calls) == 4:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    cut = tmp_path / "cut"
+    monkeypatch.setattr(vpt, "run_episode", stop_at_the_fourth)
+    with pytest.raises(KeyboardInterrupt, match="online-vpt interrupted at env step 18 of 24; .*checkpoint.pt holds "
+                                                "env step 12: run the same command with --resume"):
+        online_vpt(config(cut))
+    monkeypatch.setattr(vpt, "run_episode", real)
+    assert sorted(p.name for p in (cut / vpt.ROLLOUTS).iterdir()) == [f"rollout_00000{i}.h5" for i in range(3)]
+    assert load_checkpoint(cut / "checkpoint.pt", "online-vpt")["state"]["env_steps"] == 12
+    with pytest.raises(HinflowError, match="pass --resume to continue it"):  # a stopped run is not overwritten
+        online_vpt(config(cut))
+    with pytest.raises(HinflowError, match="other settings"):  # nor continued with other learning settings
+        online_vpt(config(cut, resume=True, finetune_lr=1e-3))
+    resumed = online_vpt(config(cut, resume=True))
+
+    for key in ("history", "idm_loss", "policy_loss", "env_steps", "episodes"):
+        assert resumed[key] == whole[key], key
+    for name, kind in (("policy.pt", "policy"), ("idm.pt", "idm"), (vpt.START_POLICY, "policy")):
+        a, b = load_checkpoint(tmp_path / "whole" / name, kind), load_checkpoint(cut / name, kind)
+        for k, v in a["state_dict"].items():
+            torch.testing.assert_close(v, b["state_dict"][k], rtol=0, atol=0)
+    rows = lambda run: (run / "metrics.csv").read_text().splitlines()  # noqa: E731
+    assert rows(cut) == rows(tmp_path / "whole")  # the redone steps are logged once

@@ -473,6 +473,8 @@ def run(cfg: RunConfig) -> dict:
             check_reuse(out / "online", "online", vcfg, ("max_videos", "env_steps", "iteration_steps", "idm_steps",
                                                          "policy_steps", "batch_size", "seed", "policy"))
             res = json.loads(vpt_summary.read_text())
+        elif (out / "online" / STATE_FILE).exists():  # stopped after an iteration: continue from there
+            res = stage("online-vpt", lambda: online_vpt(replace(vcfg, resume=True)))
         else:
             clear_stage(out / "online")
             res = stage("online-vpt", lambda: online_vpt(vcfg))
