@@ -275,6 +275,10 @@ def test_the_report_tabulates_aggregates_and_checks_the_papers_targets_from_the_
     assert uneven["how"] == "scipy" and uneven["iqm"] == pytest.approx(stats.trim_mean([0.1, 0.2, 0.3, 0.9, 0.8], 0.25))
     assert uneven["ci95"][0] <= uneven["iqm"] <= uneven["ci95"][1]
     assert np.isfinite(uneven["ci95"]).all()
+    # a task with a single run is in every resample as it is
+    one = iqm_with_ci({"m": {"a": [0.1, 0.2, 0.3], "b": [0.9]}}, reps=500)["m"]
+    assert one["iqm"] == pytest.approx(stats.trim_mean([0.1, 0.2, 0.3, 0.9], 0.25)) and one["runs"] == 4
+    assert 0.1 - 1e-9 <= one["ci95"][0] <= one["iqm"] <= one["ci95"][1] <= 0.3 + 1e-9  # IQM of [.1,.1,.1,.9] to [.3,.3,.3,.9]
 
 
 def test_the_aggregate_interval_is_the_same_in_every_report_of_the_same_cells():

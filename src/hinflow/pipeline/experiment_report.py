@@ -112,10 +112,15 @@ def iqm_with_ci(scores: dict[str, dict[str, list[float]]], reps: int = BOOTSTRAP
                 np.random.set_state(global_state)
             iqm, low, high, how = float(point[lab][0]), float(ci[lab][0, 0]), float(ci[lab][1, 0]), "rliable"
         else:
-            samples = [np.asarray(by_task[t], float) for t in tasks]
-            res = stats.bootstrap(samples, lambda *xs, axis=-1: stats.trim_mean(np.concatenate(xs, axis=axis), 0.25,
-                                                                               axis=axis),
-                                  n_resamples=reps, method="percentile", random_state=seed)
+            # a task with one run resamples to itself: it joins every resample as it is (scipy needs two or more)
+            samples = [np.asarray(by_task[t], float) for t in tasks if len(by_task[t]) > 1]
+            single = np.array([by_task[t][0] for t in tasks if len(by_task[t]) == 1], float)
+
+            def resampled_iqm(*xs, axis=-1):
+                held = np.broadcast_to(single, xs[0].shape[:-1] + single.shape)
+                return stats.trim_mean(np.concatenate([*xs, held], axis=-1), 0.25, axis=-1)
+
+            res = stats.bootstrap(samples, resampled_iqm, n_resamples=reps, method="percentile", random_state=seed)
             iqm, how = float(stats.trim_mean(values, 0.25)), "scipy"
             low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
         out[lab] = {"iqm": iqm, "ci95": [low, high], "tasks": tasks, "runs": int(values.size), "how": how}
