@@ -175,7 +175,6 @@ def online_vpt(cfg: OnlineVPTConfig) -> dict:
     pol_opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     rollout_dir = out / ROLLOUTS
     rollout_dir.mkdir(parents=True, exist_ok=True)
-    rollouts: list = []
     state = {"env_steps": 0, "episodes": 0, "history": [], "idm_loss": [], "policy_loss": [], "rollout_files": []}
     timing = {"idm_s": 0.0, "label_s": 0.0, "policy_s": 0.0, "act_env_s": 0.0, "eval_s": 0.0}
     precision = {"IDM": cfg.precision, "policy": cfg.precision}  # auto: measured at a model's first fit, then kept
