@@ -130,7 +130,7 @@ def iqm_with_ci(scores: dict[str, dict[str, list[float]]], reps: int = BOOTSTRAP
 def groups(cells: list[dict]) -> list[dict]:
     """One row per (task, method and flows): its seeds, start and end per seed, and the start/end comparison pooled
     over every seed's episodes (gained, lost, sign test), naming the planners (sha256) its cells acted on."""
-    from hinflow.diagnose.paired import compare
+    from hinflow.diagnose.paired import pooled_compare
 
     by: dict[tuple, list[dict]] = defaultdict(list)
     for c in cells:
@@ -143,9 +143,7 @@ def groups(cells: list[dict]) -> list[dict]:
                "planners": sorted({(c.get("planner") or {}).get("sha256") or (c.get("planner") or {}).get("spec")
                                    or "none" for c in cs})}
         if all(c.get("outcomes_start") and c.get("outcomes_end") for c in cs):
-            before = {(c["seed"], int(k)): v for c in cs for k, v in c["outcomes_start"].items()}
-            after = {(c["seed"], int(k)): v for c in cs for k, v in c["outcomes_end"].items()}
-            row["pooled"] = compare(before, after)
+            row["pooled"] = pooled_compare((c["seed"], c["outcomes_start"], c["outcomes_end"]) for c in cs)
         rows.append(row)
     return rows
 
