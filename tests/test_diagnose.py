@@ -28,6 +28,26 @@ def test_paired_counts_gained_and_lost_and_pools_pairs(tmp_path):
     assert r["pooled"]["sign_test_p"] == pytest.approx(2 * 8 / 128)  # P(X <= 1 | n=7, p=1/2), two-sided
     assert sign_test(0, 6) == pytest.approx(2 / 64) and sign_test(0, 0) == 1.0
     assert json.loads((tmp_path / "p.json").read_text())["pooled"] == r["pooled"]
+    assert (r["per_pair"][0]["gained_seeds"], r["per_pair"][0]["lost_seeds"]) == ([0, 1, 2], [5])
+    assert "steps_solved_by_both" not in r["per_pair"][0]  # these episodes.csv record no steps
+
+
+def test_paired_names_the_changed_episodes_and_their_steps_to_success(tmp_path):
+    from hinflow.diagnose.paired import PairedConfig, paired
+
+    def folder(name, rows):  # (success, steps, first_success_step) per seed, as `hinflow eval` writes them
+        path = tmp_path / name
+        path.mkdir()
+        body = "\n".join(f"{s},{o},{n},{f}" for s, (o, n, f) in enumerate(rows))
+        (path / "episodes.csv").write_text("seed,success,steps,first_success_step\n" + body + "\n")
+        return path
+
+    b = folder("b", [(1, 80, 80), (1, 60, 60), (1, 190, 190), (0, 200, "")])
+    a = folder("a", [(1, 50, 50), (1, 40, 40), (0, 200, ""), (1, 120, 120)])
+    pair = paired(PairedConfig(before=(b,), after=(a,)))["per_pair"][0]
+    assert (pair["gained_seeds"], pair["lost_seeds"]) == ([3], [2])
+    assert pair["steps_solved_by_both"] == {"episodes": 2, "mean_before": 70.0, "mean_after": 45.0}
+    assert pair["steps_before_of_lost"] == [190]
 
 
 def test_paired_refuses_an_existing_out_and_unequal_lists(tmp_path):

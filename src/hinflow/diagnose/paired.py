@@ -3,7 +3,9 @@
 Each folder holds `episodes.csv` (one row per evaluation seed). Both policies of a pair were evaluated on the
 same seeds, so the comparison is paired: per pair and pooled over pairs, the success rates, how many episodes
 went fail -> success and success -> fail, and an exact two-sided sign test on those discordant episodes
-(McNemar's exact test: the chance of a split at least this uneven if nothing changed).
+(McNemar's exact test: the chance of a split at least this uneven if nothing changed). Per pair it also names
+the episodes that changed and, where `episodes.csv` records steps, how many steps the successes took: whether the
+episodes solved by both got faster, and whether the ones lost were the slow successes before.
 """
 from __future__ import annotations
 
@@ -34,6 +36,31 @@ def outcomes(eval_dir: Path) -> dict[int, int]:
             return {int(r["seed"]): int(r["success"]) for r in csv.DictReader(fh)}
     except (KeyError, ValueError) as e:
         raise HinflowError(f"{f} is not an episodes.csv of `hinflow eval` ({e})") from None
+
+
+def success_steps(eval_dir: Path) -> dict[int, int]:
+    """Steps to the first success of each solved episode (the episode length where no first step is recorded);
+    empty when `episodes.csv` records no steps."""
+    with open(Path(eval_dir) / "episodes.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    try:
+        return {int(r["seed"]): int(r.get("first_success_step") or r["steps"]) for r in rows if int(r["success"])}
+    except (KeyError, ValueError):
+        return {}
+
+
+def changes(before: dict, after: dict, steps_before: dict, steps_after: dict) -> dict:
+    """Which episodes went fail -> success and success -> fail, and the steps to success around them."""
+    seeds = sorted(set(before) & set(after))
+    out = {"gained_seeds": [s for s in seeds if not before[s] and after[s]],
+           "lost_seeds": [s for s in seeds if before[s] and not after[s]]}
+    both = [s for s in seeds if before[s] and after[s] and s in steps_before and s in steps_after]
+    if both:
+        out["steps_solved_by_both"] = {"episodes": len(both),
+                                       "mean_before": sum(steps_before[s] for s in both) / len(both),
+                                       "mean_after": sum(steps_after[s] for s in both) / len(both)}
+        out["steps_before_of_lost"] = [steps_before[s] for s in out["lost_seeds"] if s in steps_before]
+    return out
 
 
 def sign_test(gained: int, lost: int) -> float:
@@ -74,6 +101,7 @@ def paired(cfg: PairedConfig) -> dict:
     per_pair, both = [], []
     for i, (b, a) in enumerate(zip(cfg.before, cfg.after)):
         ob, oa = outcomes(b), outcomes(a)
-        per_pair.append({"before": str(b), "after": str(a), **compare(ob, oa)})
+        per_pair.append({"before": str(b), "after": str(a), **compare(ob, oa),
+                         **changes(ob, oa, success_steps(b), success_steps(a))})
         both.append((i, ob, oa))
     return write_result(cfg.out, "paired", {"label": cfg.label, "per_pair": per_pair, "pooled": pooled_compare(both)})
