@@ -257,7 +257,14 @@ def test_the_report_tabulates_aggregates_and_checks_the_papers_targets_from_the_
     goal = rep["targets"]["maniskill/place-sphere"]
     assert goal["strongest_baseline"] == "BC" and goal["baseline_end"] == pytest.approx(0.22)
     assert goal["over_start"] == pytest.approx(3.0) and goal["meets_2x_start"] and goal["meets_1_45x_baseline"]
-    assert goal["above_start_every_seed"]
+    assert goal["above_start_every_seed"] and goal["above_every_baseline"]
+    # HinFlow's end against BC's on the same env seeds, training seed by training seed; both succeed on a prefix
+    # of the env seeds, so HinFlow gains the difference of their counts and loses none
+    versus = goal["vs_strongest_baseline"]
+    ends = {m: [sum(json.loads((tmp_path / "cells" / f"place-sphere_{m}_seed{s}.json").read_text())["outcomes_end"]
+                    .values()) for s in range(3)] for m in ("bc", "hinflow")}
+    assert versus["seeds"] == [0, 1, 2] and versus["episodes"] == 150 and versus["lost"] == 0
+    assert versus["gained"] == sum(ends["hinflow"]) - sum(ends["bc"]) > 40 and versus["sign_test_p"] < 1e-9
     row = next(g for g in rep["groups"] if g["task"] == "maniskill/place-sphere" and g["label"] == "HinFlow")
     assert row["seeds"] == [0, 1, 2] and row["success_end"] == pytest.approx([0.5, 0.6, 0.7])
     assert row["pooled"]["episodes"] == 150 and row["pooled"]["success_before"] == pytest.approx(0.2)
@@ -265,7 +272,8 @@ def test_the_report_tabulates_aggregates_and_checks_the_papers_targets_from_the_
     assert "outcomes_start" not in rep["cells"][0]
     table = (tmp_path / "out" / "table.md").read_text()
     assert "| HinFlow | 60 ± 8 % (n=3) | 70 ± 8 % (n=3) |" in table
-    assert sum(line.startswith("| maniskill/") for line in table.splitlines()) == 6  # paired rows: online cells
+    assert sum(line.startswith("| maniskill/") for line in table.splitlines()) == 6 + 2  # online cells, then targets
+    assert "| maniskill/place-sphere | 20 → 60 % | BC 22 % | yes |" in table
     assert (tmp_path / "out" / "figure.svg").exists()
     # the curve runs from the paired start to the final evaluation, the online phase's own checks between
     cell = json.loads((tmp_path / "cells" / "place-sphere_hinflow_seed0.json").read_text())

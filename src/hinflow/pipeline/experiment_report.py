@@ -149,8 +149,12 @@ def groups(cells: list[dict]) -> list[dict]:
 
 
 def targets(cells: list[dict]) -> dict:
-    """The paper's claims per task, for HinFlow: final >= 2x its own start and >= 1.45x the strongest baseline
-    (mean over seeds), and above its start on every seed (paired)."""
+    """The paper's claims per task, for HinFlow: above every baseline, final >= 2x its own start and >= 1.45x the
+    strongest baseline (mean over seeds), and above its start on every seed (paired). Every cell is evaluated on
+    the same env seeds, so HinFlow's end is also compared with the strongest baseline's episode by episode, each
+    training seed with the baseline's same training seed, pooled (sign test)."""
+    from hinflow.diagnose.paired import pooled_compare
+
     out = {}
     for task in sorted({c["task"] for c in cells}):
         mine = [c for c in cells if c["task"] == task and c["method"] == "hinflow" and not c.get("variant")
@@ -158,19 +162,24 @@ def targets(cells: list[dict]) -> dict:
         others = defaultdict(list)
         for c in cells:
             if c["task"] == task and c["method"] != "hinflow" and not c.get("variant"):
-                others[label(c)].append(c["success_end"])
+                others[label(c)].append(c)
         if not mine:
             continue
         end, start = np.mean([c["success_end"] for c in mine]), np.mean([c["success_start"] for c in mine])
-        best = max(others.items(), key=lambda kv: np.mean(kv[1])) if others else None
+        best = max(others.items(), key=lambda kv: np.mean([c["success_end"] for c in kv[1]])) if others else None
         row = {"hinflow_end": float(end), "hinflow_start": float(start), "seeds": sorted(c["seed"] for c in mine),
                "over_start": float(end / start) if start else None, "meets_2x_start": bool(end >= 2 * start),
                "above_start_every_seed": all(c["success_end"] > c["success_start"] for c in mine),
                "per_seed_p": {c["seed"]: c["paired"]["sign_test_p"] for c in mine}}
         if best is not None:
-            b = float(np.mean(best[1]))
+            b = float(np.mean([c["success_end"] for c in best[1]]))
             row.update(strongest_baseline=best[0], baseline_end=b, over_baseline=float(end / b) if b else None,
-                       meets_1_45x_baseline=bool(end >= 1.45 * b))
+                       above_every_baseline=bool(end > b), meets_1_45x_baseline=bool(end >= 1.45 * b))
+            theirs = {c["seed"]: c for c in best[1]}
+            pairs = [(c["seed"], theirs[c["seed"]]["outcomes_end"], c["outcomes_end"]) for c in mine
+                     if c["seed"] in theirs and c.get("outcomes_end") and theirs[c["seed"]].get("outcomes_end")]
+            if pairs:  # before = the strongest baseline, after = HinFlow's end
+                row["vs_strongest_baseline"] = {"seeds": [k for k, _, _ in pairs], **pooled_compare(pairs)}
         out[task] = row
     return out
 
@@ -247,13 +256,30 @@ def experiment_report(exp: Experiment, out: Path | None = None) -> Path:
             paired_rows.append(f"| {c['task']} | {label(c)} | {c['seed']} | {pct(c['success_start'])} % | "
                                f"{pct(c['success_end'])} % | {p['gained']} | {p['lost']} | {p['sign_test_p']:.3g} |")
     goal = targets(cells)
+    yes = lambda ok: "yes" if ok else "no"  # noqa: E731
+    times = lambda r: "–" if r is None else f"{r:.2f}x"  # noqa: E731  (None: a start or a baseline at 0 %)
+    goal_rows = ["| task | HinFlow start → end | strongest baseline | above every baseline | "
+                 "HinFlow vs it, episode by episode (gained, lost, p) | ≥ 2x start | ≥ 1.45x baseline | "
+                 "above start on every seed |", "|---" * 8 + "|"]
+    for task, g in goal.items():
+        if "strongest_baseline" not in g:
+            continue
+        v = g.get("vs_strongest_baseline")
+        versus = f"{v['gained']}, {v['lost']}, {v['sign_test_p']:.3g}" if v else "–"
+        goal_rows.append(f"| {task} | {pct(g['hinflow_start'])} → {pct(g['hinflow_end'])} % | "
+                         f"{g['strongest_baseline']} {pct(g['baseline_end'])} % | {yes(g['above_every_baseline'])} | "
+                         f"{versus} | {yes(g['meets_2x_start'])} ({times(g['over_start'])}) | "
+                         f"{yes(g['meets_1_45x_baseline'])} ({times(g['over_baseline'])}) | "
+                         f"{yes(g['above_start_every_seed'])} |")
     episodes = sorted({(c["paired"] or {}).get("episodes") for c in cells})
     text = [f"# {exp.name}", "", exp.description, "",
             f"{len(cells)} cells from `{exp.results}`, built by `hinflow report {exp.path}`. Final success: each "
             f"cell's final evaluation ({', '.join(map(str, episodes))} episodes, env seeds from 0), mean ± std over "
             "seeds; the aggregate is the interquartile mean over every task's seeds with a stratified-bootstrap 95 % "
             "interval.", "", *rows, "", "Online methods, start against end on the same env seeds:", "", *paired_rows,
-            "", "![figure](figure.png) ([svg](figure.svg))", ""]
+            "", "HinFlow against the paper's targets (means over seeds; episode by episode against the strongest "
+            "baseline on the same env seeds, each training seed with the baseline's same seed, pooled):", "",
+            *goal_rows, "", "![figure](figure.png) ([svg](figure.svg))", ""]
     (out / "table.md").write_text("\n".join(text))
     write_figure(cells, out, f"{exp.name}: success vs online env steps, mean ± std over seeds")
     machines = sorted({(c.get("machine") or {}).get("cpu", "?") for c in cells})
