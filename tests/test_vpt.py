@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hinflow.train.online_vpt import OnlineVPTConfig, TransitionDataset, _as_transitions, idm_config, online_vpt, pseudo_label
-from hinflow.data.hdf5 import EpisodeData, ViewData
+from hinflow.data.hdf5 import EpisodeData, ViewData, read_episode
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.policy.modeling import FlowPolicy
 
@@ -65,6 +65,13 @@ def test_tiny_online_vpt_run(tiny_pipeline, tmp_path):
 
     policy, ck = load_policy(out / "policy.pt")
     assert ck["method"] == "online-vpt" and not policy.cfg.use_flows
+    # `hinflow diagnose rollout-stats` reads its rollouts as it reads HinFlow's buffer; they track no target points
+    from hinflow.diagnose.rollout_stats import RolloutStatsConfig, rollout_stats
+
+    stats = rollout_stats(RolloutStatsConfig(runs=(out,)))["runs"][str(out)]
+    eps = [read_episode(f) for f in sorted((out / "rollouts").glob("rollout_*.h5"))]
+    assert stats["episodes"] == len(eps) == 2 and stats["episodes_target_moved_5px"] is None
+    assert stats["closed_gripper_share"] == pytest.approx(np.mean([(e.actions[:, -1] < 0).mean() for e in eps]))
 
 
 @pytest.mark.sim
