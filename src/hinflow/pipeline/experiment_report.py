@@ -166,13 +166,14 @@ def targets(cells: list[dict]) -> dict:
         if not mine:
             continue
         end, start = np.mean([c["success_end"] for c in mine]), np.mean([c["success_start"] for c in mine])
-        best = max(others.items(), key=lambda kv: np.mean([c["success_end"] for c in kv[1]])) if others else None
+        ends = {lab: float(np.mean([c["success_end"] for c in cs])) for lab, cs in others.items()}
+        best = max(others.items(), key=lambda kv: ends[kv[0]]) if others else None
         row = {"hinflow_end": float(end), "hinflow_start": float(start), "seeds": sorted(c["seed"] for c in mine),
                "over_start": float(end / start) if start else None, "meets_2x_start": bool(end >= 2 * start),
                "above_start_every_seed": all(c["success_end"] > c["success_start"] for c in mine),
                "per_seed_p": {c["seed"]: c["paired"]["sign_test_p"] for c in mine}}
         if best is not None:
-            b = float(np.mean([c["success_end"] for c in best[1]]))
+            b = ends[best[0]]
             row.update(strongest_baseline=best[0], baseline_end=b, over_baseline=float(end / b) if b else None,
                        above_every_baseline=bool(end > b), meets_1_45x_baseline=bool(end >= 1.45 * b))
             theirs = {c["seed"]: c for c in best[1]}
