@@ -155,3 +155,45 @@ def test_pooling_counts_one_env_seed_under_two_training_seeds_as_two_episodes():
                              (1, {"7": False, "8": True}, {"7": True, "8": False})])
     assert (pooled["episodes"], pooled["gained"], pooled["lost"]) == (4, 2, 1)
     assert pooled["success_before"] == 0.5 and pooled["success_after"] == 0.75
+
+
+def test_idm_error_scores_labels_against_the_expert_and_the_best_constant():
+    from hinflow.diagnose.idm_error import label_errors
+
+    true = np.array([[0.2, -1.0], [0.4, -1.0], [0.0, 1.0], [0.2, 1.0]], np.float32)
+    exact = label_errors(true.copy(), true)
+    assert exact["mse"] == 0 and exact["gripper_sign_agreement"] == 1 and exact["transitions"] == 4
+    # the best constant is the mean action (0.2, 0): squared errors 0.02 / 4 * 2 in dim 0, 1 in the gripper
+    assert exact["mse_best_constant_per_dim"] == pytest.approx([0.02, 1.0])
+    assert exact["mse_best_constant"] == pytest.approx(0.51)
+    wrong = label_errors(np.array([[0.2, 1.0], [0.4, 1.0], [0.0, 1.0], [0.2, -1.0]], np.float32), true)
+    assert wrong["gripper_sign_agreement"] == 0.25 and wrong["mse_per_dim"] == pytest.approx([0.0, 3.0])
+    assert (wrong["gripper_close_share_expert"], wrong["gripper_close_share_idm"]) == (0.5, 0.25)
+
+
+def test_idm_error_refuses_a_folder_without_an_idm_and_demos_without_actions(tiny_pipeline, tmp_path):
+    from hinflow.diagnose.idm_error import IdmErrorConfig, idm_error
+    from hinflow.errors import HinflowError
+    from hinflow.runlog import save_checkpoint
+
+    with pytest.raises(HinflowError, match="no idm.pt"):
+        idm_error(IdmErrorConfig(idm=tmp_path, demos=(tiny_pipeline["demos"],)))
+    from dataclasses import asdict
+
+    from hinflow.data.hdf5 import read_episode, write_episode
+    from hinflow.policy.configuration import PolicyConfig
+    from hinflow.policy.modeling import FlowPolicy
+    from hinflow.train.online_vpt import idm_config
+
+    cfg = idm_config(PolicyConfig(image_size=32, dim=32, spatial_depth=1, temporal_depth=1, heads=2, head_hidden=64,
+                                  conv_channels=8))
+    save_checkpoint(tmp_path / "idm.pt", {"kind": "idm", "config": asdict(cfg), "state_dict": FlowPolicy(cfg).state_dict()})
+    videos = tmp_path / "videos"
+    videos.mkdir()
+    for f in sorted(tiny_pipeline["demos"].glob("episode_*.h5")):
+        ep = read_episode(f)
+        ep.actions, ep.kind = None, "videos"
+        write_episode(videos / f.name, ep)
+    with pytest.raises(HinflowError, match="no action-labelled demos"):
+        idm_error(IdmErrorConfig(idm=tmp_path, demos=(videos,), out=tmp_path / "e.json"))
+    assert not (tmp_path / "e.json").exists()

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from hinflow.train.online_vpt import OnlineVPTConfig, TransitionDataset, _as_transitions, idm_config, online_vpt, pseudo_label
+from hinflow.data.datasets import load_episodes
 from hinflow.data.hdf5 import EpisodeData, ViewData, read_episode
 from hinflow.policy.configuration import PolicyConfig
 from hinflow.policy.modeling import FlowPolicy
@@ -72,6 +73,15 @@ def test_tiny_online_vpt_run(tiny_pipeline, tmp_path):
     eps = [read_episode(f) for f in sorted((out / "rollouts").glob("rollout_*.h5"))]
     assert stats["episodes"] == len(eps) == 2 and stats["episodes_target_moved_5px"] is None
     assert stats["closed_gripper_share"] == pytest.approx(np.mean([(e.actions[:, -1] < 0).mean() for e in eps]))
+    # `hinflow diagnose idm-error` scores its IDM on the demos' every step, with the labels the videos would get
+    from hinflow.diagnose.idm_error import IdmErrorConfig, idm_error, load_idm
+
+    err = idm_error(IdmErrorConfig(idm=out, demos=(tiny_pipeline["demos"],)))["folders"][str(tiny_pipeline["demos"])]
+    demos = [read_episode(f) for f in sorted(tiny_pipeline["demos"].glob("episode_*.h5"))]
+    assert err["transitions"] == sum(d.num_steps for d in demos) and err["seeds"] == sorted(d.seed for d in demos)
+    labels = np.concatenate([e.actions for e in pseudo_label(load_idm(out), load_episodes(tiny_pipeline["demos"], 32))])
+    truth = np.concatenate([d.actions for d in demos])
+    assert err["mse"] == pytest.approx(float(((labels - truth) ** 2).mean()), rel=1e-5)
 
 
 @pytest.mark.sim

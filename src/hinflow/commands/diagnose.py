@@ -9,6 +9,7 @@ import tyro
 
 from hinflow.diagnose.flow_following import FlowFollowingConfig
 from hinflow.diagnose.flow_gap import FlowGapConfig
+from hinflow.diagnose.idm_error import IdmErrorConfig
 from hinflow.diagnose.paired import PairedConfig
 from hinflow.diagnose.release_probe import ReleaseProbeConfig
 from hinflow.diagnose.rollout_stats import RolloutStatsConfig
@@ -20,11 +21,12 @@ Probe = Union[
     Annotated[ReleaseProbeConfig, tyro.conf.subcommand("release-probe", description="PlaceSphere: counterfactual release/hold/lower flows at chosen steps; what the policy does with each.")],
     Annotated[StagesConfig, tyro.conf.subcommand("stages", description="PlaceSphere: the furthest stage each evaluation episode reached.")],
     Annotated[RolloutStatsConfig, tyro.conf.subcommand("rollout-stats", description="Gripper use, lowest TCP and target motion of an online run's rollouts (no simulator).")],
+    Annotated[IdmErrorConfig, tyro.conf.subcommand("idm-error", description="Online VPT: its IDM's actions against the expert's on demos it was trained on and held-out ones.")],
     Annotated[PairedConfig, tyro.conf.subcommand("paired", description="Paired comparison of two `hinflow eval` outputs on the same seeds (sign test).")],
 ]
 
 
-PROBES = ("flow-gap", "flow-following", "release-probe", "stages", "rollout-stats", "paired")
+PROBES = ("flow-gap", "flow-following", "release-probe", "stages", "rollout-stats", "idm-error", "paired")
 
 
 @dataclass
@@ -34,13 +36,18 @@ class Diagnose:
     probe: tyro.conf.OmitSubcommandPrefixes[Probe]
 
     def run(self) -> None:
-        from hinflow.diagnose import flow_following, flow_gap, paired, release_probe, rollout_stats, stages
+        from hinflow.diagnose import flow_following, flow_gap, idm_error, paired, release_probe, rollout_stats, stages
 
         fn = {FlowGapConfig: flow_gap.flow_gap, FlowFollowingConfig: flow_following.flow_following,
               ReleaseProbeConfig: release_probe.release_probe, StagesConfig: stages.stages,
-              RolloutStatsConfig: rollout_stats.rollout_stats, PairedConfig: paired.paired}[type(self.probe)]
+              RolloutStatsConfig: rollout_stats.rollout_stats, IdmErrorConfig: idm_error.idm_error,
+              PairedConfig: paired.paired}[type(self.probe)]
         result = fn(self.probe)
-        summary = {k: v for k, v in result.items() if k not in ("episodes", "rows", "per_episode", "results", "runs")}
+        summary = {k: v for k, v in result.items()
+                   if k not in ("episodes", "rows", "per_episode", "results", "runs", "folders")}
         if "results" in result:  # stages: the counts per policy
             summary["counts"] = {r["policy"]: r["counts"] for r in result["results"]}
+        if "folders" in result:  # idm-error: the headline errors per demo folder
+            summary["errors"] = {f: {k: r[k] for k in ("mse", "mse_best_constant", "gripper_sign_agreement")}
+                                 for f, r in result["folders"].items()}
         print(json.dumps(summary, indent=2))
