@@ -177,7 +177,7 @@ def test_idm_error_refuses_a_folder_without_an_idm_and_demos_without_actions(tin
     from hinflow.runlog import save_checkpoint
 
     with pytest.raises(HinflowError, match="no idm.pt"):
-        idm_error(IdmErrorConfig(idm=tmp_path, demos=(tiny_pipeline["demos"],)))
+        idm_error(IdmErrorConfig(idms=(tmp_path,), demos=(tiny_pipeline["demos"],)))
     from dataclasses import asdict
 
     from hinflow.data.hdf5 import read_episode, write_episode
@@ -195,5 +195,5 @@ def test_idm_error_refuses_a_folder_without_an_idm_and_demos_without_actions(tin
         ep.actions, ep.kind = None, "videos"
         write_episode(videos / f.name, ep)
     with pytest.raises(HinflowError, match="no action-labelled demos"):
-        idm_error(IdmErrorConfig(idm=tmp_path, demos=(videos,), out=tmp_path / "e.json"))
+        idm_error(IdmErrorConfig(idms=(tmp_path,), demos=(videos,), out=tmp_path / "e.json"))
     assert not (tmp_path / "e.json").exists()

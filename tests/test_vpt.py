@@ -76,7 +76,8 @@ def test_tiny_online_vpt_run(tiny_pipeline, tmp_path):
     # `hinflow diagnose idm-error` scores its IDM on the demos' every step, with the labels the videos would get
     from hinflow.diagnose.idm_error import IdmErrorConfig, idm_error, load_idm
 
-    err = idm_error(IdmErrorConfig(idm=out, demos=(tiny_pipeline["demos"],)))["folders"][str(tiny_pipeline["demos"])]
+    (err,) = idm_error(IdmErrorConfig(idms=(out,), demos=(tiny_pipeline["demos"],)))["idms"].values()
+    err = err[str(tiny_pipeline["demos"])]
     demos = [read_episode(f) for f in sorted(tiny_pipeline["demos"].glob("episode_*.h5"))]
     assert err["transitions"] == sum(d.num_steps for d in demos) and err["seeds"] == sorted(d.seed for d in demos)
     labels = np.concatenate([e.actions for e in pseudo_label(load_idm(out), load_episodes(tiny_pipeline["demos"], 32))])

@@ -44,10 +44,10 @@ class Diagnose:
               PairedConfig: paired.paired}[type(self.probe)]
         result = fn(self.probe)
         summary = {k: v for k, v in result.items()
-                   if k not in ("episodes", "rows", "per_episode", "results", "runs", "folders")}
+                   if k not in ("episodes", "rows", "per_episode", "results", "runs", "idms")}
         if "results" in result:  # stages: the counts per policy
             summary["counts"] = {r["policy"]: r["counts"] for r in result["results"]}
-        if "folders" in result:  # idm-error: the headline errors per demo folder
-            summary["errors"] = {f: {k: r[k] for k in ("mse", "mse_best_constant", "gripper_sign_agreement")}
-                                 for f, r in result["folders"].items()}
+        if "idms" in result:  # idm-error: the headline errors per IDM and demo folder
+            summary["errors"] = {i: {f: {k: r[k] for k in ("mse", "mse_best_constant", "gripper_sign_agreement")}
+                                     for f, r in per.items()} for i, per in result["idms"].items()}
         print(json.dumps(summary, indent=2))

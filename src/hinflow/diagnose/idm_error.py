@@ -22,7 +22,7 @@ from hinflow.options import MaybePath
 
 @dataclass
 class IdmErrorConfig:
-    idm: Path  # an Online VPT run folder (holding idm.pt, or online/idm.pt) or its idm.pt
+    idms: tuple[Path, ...]  # Online VPT run folders (holding idm.pt, or online/idm.pt) or their idm.pt
     demos: tuple[Path, ...]  # action-labelled demo folders (e.g. the IDM's own demos and held-out ones)
     out: MaybePath = None  # JSON file to write (default: print only)
 
@@ -60,20 +60,25 @@ def label_errors(pred: np.ndarray, true: np.ndarray) -> dict:
 
 
 def idm_error(cfg: IdmErrorConfig) -> dict:
-    if not cfg.demos:
-        raise HinflowError("give at least one demo folder (--demos)")
+    if not cfg.idms or not cfg.demos:
+        raise HinflowError("give at least one IDM (--idms) and one demo folder (--demos)")
     check_out(cfg.out)
     from hinflow.train.online_vpt import pseudo_label
 
-    idm = load_idm(cfg.idm)
-    results = {}
+    idms = {str(idm_file(p)): load_idm(p) for p in cfg.idms}  # every path checked before any work
+    truth = {}  # each folder's expert actions, checked before any IDM runs
     for folder in cfg.demos:
-        demos = load_episodes(folder, idm.cfg.image_size)
+        demos = load_episodes(folder, None)
         if not demos or any(ep.actions is None for ep in demos):
             raise HinflowError(f"{folder}: no action-labelled demos (the probe compares against the expert's actions)")
-        labelled = pseudo_label(idm, demos)  # clipped to the action range, as the videos' labels are
-        pred = np.concatenate([ep.actions for ep in labelled])
-        true = np.concatenate([ep.actions for ep in demos]).astype(np.float32)
-        results[str(folder)] = {"episodes": len(demos), "seeds": sorted(int(ep.seed) for ep in demos),
-                                **label_errors(pred, true)}
-    return write_result(cfg.out, "idm_error", {"idm": str(idm_file(cfg.idm)), "folders": results})
+        truth[folder] = (sorted(int(ep.seed) for ep in demos), np.concatenate([ep.actions for ep in demos]))
+    results = {}
+    for name, idm in idms.items():
+        results[name] = {}
+        for folder, (seeds, true) in truth.items():
+            # labelled as the videos are: read at the IDM's input size, clipped to the action range
+            labelled = pseudo_label(idm, load_episodes(folder, idm.cfg.image_size))
+            pred = np.concatenate([ep.actions for ep in labelled])
+            results[name][str(folder)] = {"episodes": len(seeds), "seeds": seeds,
+                                          **label_errors(pred, true.astype(np.float32))}
+    return write_result(cfg.out, "idm_error", {"idms": results})
