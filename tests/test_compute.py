@@ -1,4 +1,5 @@
 """Device and precision: bf16 trains like fp32, checkpoints do not depend on what trained them, auto decides once."""
+import json
 import subprocess
 import sys
 from dataclasses import replace
@@ -107,6 +108,26 @@ def test_checkpoints_do_not_depend_on_what_trained_them(tmp_path):
     obs = {k: batch[k][0] for k in ("images", "proprio", "flows")}
     model.eval(), back.eval()
     np.testing.assert_array_equal(model.select_action(obs), back.select_action(obs))
+
+
+def _remember_many(args):
+    worker, n = args
+    return [compute._remember(f"key-{worker}-{i}", {"precision": "fp32", "by": worker}) for i in range(n)]
+
+
+def test_processes_sharing_the_precision_cache_keep_every_entry_and_agree_on_each(tmp_path, monkeypatch):
+    """Cells side by side and test workers share one cache: writers take turns, none drops another's entry, and the
+    first to store a key decides it for all."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    monkeypatch.setenv("HINFLOW_CACHE", str(tmp_path))
+    with ProcessPoolExecutor(4, mp_context=multiprocessing.get_context("fork")) as pool:
+        list(pool.map(_remember_many, [(w, 25) for w in range(4)]))
+    cache = json.loads((tmp_path / "precision.json").read_text())
+    assert sorted(cache) == sorted(f"key-{w}-{i}" for w in range(4) for i in range(25))
+    assert compute._remember("key-0-0", {"precision": "bf16", "by": "late"}) == {"precision": "fp32", "by": 0}
+    assert json.loads((tmp_path / "precision.json").read_text())["key-0-0"]["by"] == 0
 
 
 def test_auto_measures_once_and_caches(tmp_path, monkeypatch):

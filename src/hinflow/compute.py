@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import fcntl
 import hashlib
 import json
 import os
@@ -112,15 +113,25 @@ def _read_cache() -> dict:
         return {}
 
 
-def _write_cache(cache: dict) -> None:
+def _remember(key: str, entry: dict) -> dict:
+    """Store `entry` under `key` and return what the cache holds for it. Processes sharing the cache (cells side
+    by side, test workers) take turns under a lock and re-read before writing, so none drops another's entries;
+    if another stored `key` first, its entry wins, so one model and batch get one precision in every process."""
     path = _cache_path()
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(cache, indent=2, sort_keys=True) + "\n")
-        tmp.replace(path)
+        with open(path.with_suffix(".lock"), "a") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+            cache = _read_cache()
+            if key in cache:
+                return cache[key]
+            cache[key] = entry
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(json.dumps(cache, indent=2, sort_keys=True) + "\n")
+            tmp.replace(path)
     except OSError:
         pass  # a read-only cache only costs a re-measurement next time
+    return entry
 
 
 def _update_timer(model: torch.nn.Module, loss_fn: Callable, batch: dict, device: torch.device):
@@ -202,16 +213,15 @@ def choose_precision(name: str, device: torch.device, model: torch.nn.Module | N
     if device.type == "cuda" or model is None or batch is None or loss_fn is None:
         return "bf16" if device.type == "cuda" else "fp32"
     key = _cache_key(model, batch, device)
-    cache = _read_cache()
-    if key not in cache:
+    known = _read_cache().get(key)
+    if known is None:
         t = measure_update(model, loss_fn, batch, device)
-        cache[key] = {"fp32_s": t["fp32"], "bf16_s": t["bf16"], "model": type(model).__name__,
-                      "threads": torch.get_num_threads(), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-                      "precision": "bf16" if t["bf16"] < BF16_MUST_WIN * t["fp32"] else "fp32"}
-        _write_cache(cache)
+        known = _remember(key, {"fp32_s": t["fp32"], "bf16_s": t["bf16"], "model": type(model).__name__,
+                                "threads": torch.get_num_threads(), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+                                "precision": "bf16" if t["bf16"] < BF16_MUST_WIN * t["fp32"] else "fp32"})
         log(f"[hinflow] precision auto: {type(model).__name__} update fp32 {t['fp32']:.3f} s, bf16 {t['bf16']:.3f} s "
-            f"-> {cache[key]['precision']} (cached in {_cache_path()})")
-    return cache[key]["precision"]
+            f"-> {known['precision']} (cached in {_cache_path()})")
+    return known["precision"]
 
 
 def acting_precision(name: str, device: torch.device) -> str:
