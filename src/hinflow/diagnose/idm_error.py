@@ -36,14 +36,9 @@ def idm_file(path: Path) -> Path:
 
 
 def load_idm(path: Path):
-    from hinflow.policy.configuration import PolicyConfig
-    from hinflow.policy.modeling import FlowPolicy
-    from hinflow.runlog import load_checkpoint
+    from hinflow.policy.checkpoint import load_policy
 
-    ck = load_checkpoint(idm_file(path), "idm")
-    idm = FlowPolicy(PolicyConfig(**ck["config"]))
-    idm.load_state_dict(ck["state_dict"])
-    return idm.eval()
+    return load_policy(idm_file(path), "idm")[0]
 
 
 def label_errors(pred: np.ndarray, true: np.ndarray) -> dict:
@@ -66,19 +61,26 @@ def idm_error(cfg: IdmErrorConfig) -> dict:
     from hinflow.train.online_vpt import pseudo_label
 
     idms = {str(idm_file(p)): load_idm(p) for p in cfg.idms}  # every path checked before any work
-    truth = {}  # each folder's expert actions, checked before any IDM runs
-    for folder in cfg.demos:
-        demos = load_episodes(folder, None)
+    loaded = {}  # (folder, image size) -> episodes; each folder is read once per input size the IDMs take
+
+    def demos_at(folder: Path, size: int) -> list:
+        if (folder, size) not in loaded:
+            loaded[folder, size] = load_episodes(folder, size)
+        return loaded[folder, size]
+
+    first_size = next(iter(idms.values())).cfg.image_size
+    for folder in cfg.demos:  # every folder checked before any IDM runs
+        demos = demos_at(folder, first_size)
         if not demos or any(ep.actions is None for ep in demos):
             raise HinflowError(f"{folder}: no action-labelled demos (the probe compares against the expert's actions)")
-        truth[folder] = (sorted(int(ep.seed) for ep in demos), np.concatenate([ep.actions for ep in demos]))
     results = {}
     for name, idm in idms.items():
         results[name] = {}
-        for folder, (seeds, true) in truth.items():
-            # labelled as the videos are: read at the IDM's input size, clipped to the action range
-            labelled = pseudo_label(idm, load_episodes(folder, idm.cfg.image_size))
-            pred = np.concatenate([ep.actions for ep in labelled])
-            results[name][str(folder)] = {"episodes": len(seeds), "seeds": seeds,
-                                          **label_errors(pred, true.astype(np.float32))}
+        for folder in cfg.demos:
+            demos = demos_at(folder, idm.cfg.image_size)
+            # labelled as the videos are: at the IDM's input size, clipped to the action range
+            pred = np.concatenate([ep.actions for ep in pseudo_label(idm, demos)])
+            true = np.concatenate([ep.actions for ep in demos]).astype(np.float32)
+            results[name][str(folder)] = {"episodes": len(demos), "seeds": sorted(int(ep.seed) for ep in demos),
+                                          **label_errors(pred, true)}
     return write_result(cfg.out, "idm_error", {"idms": results})

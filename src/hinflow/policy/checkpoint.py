@@ -19,9 +19,10 @@ def policy_record(config: PolicyConfig | dict, state_dict: dict, method: str, ta
             "body_names": list(body_names) if body_names else None, **extra}
 
 
-def load_policy(path) -> tuple[FlowPolicy, dict]:
-    """The policy (in eval mode) and the checkpoint's record (method, task, planner path, ...)."""
-    ckpt = load_checkpoint(path, "policy")
+def load_policy(path, kind: str = "policy") -> tuple[FlowPolicy, dict]:
+    """The policy (in eval mode) and the checkpoint's record (method, task, planner path, ...). `kind` "idm" reads
+    Online VPT's inverse dynamics model, the same network saved with its config and weights only."""
+    ckpt = load_checkpoint(path, kind)
     # Checkpoints older than PolicyConfig.flow_encoding read raw positions.
     policy = FlowPolicy(PolicyConfig(**{"flow_encoding": "positions", **ckpt["config"]}))
     policy.load_state_dict(ckpt["state_dict"])
