@@ -23,6 +23,7 @@ import numpy as np
 from hinflow.envs.base import check_image_size
 from hinflow.envs.libero_setup import prepare
 from hinflow.envs.mujoco_decimate import decimate_visual_meshes
+from hinflow.envs.mujoco_render import SceneCamera
 from hinflow.runlog import load_data
 from hinflow.tasks import TaskSpec
 
@@ -43,8 +44,10 @@ class LiberoEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, spec: TaskSpec, image_size: int = 128, record_poses: bool = True, msaa: bool = False,
-                 mesh_keep: float | None = 0.25):
-        """mesh_keep: fraction of faces kept in heavy visual-only meshes (None = the original meshes)."""
+                 mesh_keep: float | None = 0.25, exact_culling: bool = True):
+        """mesh_keep: fraction of faces kept in heavy visual-only meshes (None = the original meshes).
+        exact_culling: draw only what can reach each picture (envs/mujoco_render.py; the same pixels as robosuite's
+        full passes, which False renders with)."""
         root = prepare()
         from libero.libero.envs import OffScreenRenderEnv
 
@@ -76,6 +79,13 @@ class LiberoEnv(gym.Env):
             ctx._set_mujoco_context_and_buffers()
         self._cam_ids = {v: model.camera_name2id(c) for v, c in self._cams.items()}
         self._geom_body = np.asarray(model.geom_bodyid, np.int32)
+        self._passes = None
+        if exact_culling:
+            ctx = self._sim._render_context_offscreen
+            if self.image_size > min(ctx.con.offWidth, ctx.con.offHeight):
+                ctx.update_offscreen_size(self.image_size, self.image_size)
+            self._passes = {v: SceneCamera(model._model, self._sim.data._data, ctx, cid, self.image_size)
+                            for v, cid in self._cam_ids.items()}
         self.body_names = [model.body_id2name(i) for i in range(model.nbody)]
         self.body_names[0] = "background"  # the world body: floor, walls and the static scene
         extent = float(model.stat.extent)
@@ -99,15 +109,21 @@ class LiberoEnv(gym.Env):
         # robosuite draws into whichever GL context is current: another scene made or closed in this process since
         # would leave ours drawing into that one, or into none (black images, depth from nowhere).
         ctx.gl_ctx.make_current()
-        ctx.render(s, s, camera_id=self._cam_ids[view], segmentation=False)
-        rgb, z = ctx.read_pixels(s, s, depth=True)
+        if self._passes is not None:
+            rgb, z = self._passes[view].rgb_depth()
+        else:
+            ctx.render(s, s, camera_id=self._cam_ids[view], segmentation=False)
+            rgb, z = ctx.read_pixels(s, s, depth=True)
         depth = self._near / (1.0 - z * (1.0 - self._near / self._far))  # normalised z-buffer -> metres
         depth = np.where(z < 1.0, depth, 0.0).astype(np.float32)  # nothing hit -> 0, as in ManiSkill
         # Both views are segmented: the wrist grid's points also need the body they sit on.
-        ctx.render(s, s, camera_id=self._cam_ids[view], segmentation=True)
-        objtype_id = ctx.read_pixels(s, s, segmentation=True)
-        geom = np.where(objtype_id[..., 0] == 5, objtype_id[..., 1], -1)  # mjOBJ_GEOM = 5
-        seg = np.where(geom >= 0, self._geom_body[np.maximum(geom, 0)], 0).astype(np.int32)[::-1].copy()
+        if self._passes is not None:
+            seg = self._passes[view].segmentation(self._geom_body)[::-1].copy()
+        else:
+            ctx.render(s, s, camera_id=self._cam_ids[view], segmentation=True)
+            objtype_id = ctx.read_pixels(s, s, segmentation=True)
+            geom = np.where(objtype_id[..., 0] == 5, objtype_id[..., 1], -1)  # mjOBJ_GEOM = 5
+            seg = np.where(geom >= 0, self._geom_body[np.maximum(geom, 0)], 0).astype(np.int32)[::-1].copy()
         # MuJoCo reads pixels bottom row first; OpenCV images (and our K, E) are top row first.
         return rgb[::-1].copy(), depth[::-1].copy(), seg
 
