@@ -3,7 +3,9 @@
 We render ourselves instead of through robosuite's camera observables: one pass gives RGB and depth of a camera,
 one more pass its geom segmentation, mapped to MuJoCo *body* ids so the ground-truth tracker can carry a pixel
 with its body. Rendering is triangle-bound on llvmpipe, so by default heavy visual-only meshes are decimated in
-memory (envs/mujoco_decimate.py) and MSAA is off (4x MSAA roughly doubles the cost); resets are soft
+memory (envs/mujoco_decimate.py), MSAA is off (4x MSAA roughly doubles the cost), each pass draws only the geoms
+in its camera's view and the fixed camera draws the scene's static geoms once (envs/mujoco_render.py: the same
+pixels as robosuite's full passes, fewer triangles); resets are soft
 (`hard_reset=False`: 0.3-2 s instead of 6-12 s, the scene XML is not reloaded).
 
 Initial states: seeds 0..49 are LIBERO's shipped init states of the task (its evaluation protocol); any other
@@ -104,11 +106,16 @@ class LiberoEnv(gym.Env):
         return [i for i, nm in enumerate(self.body_names) if nm in names]
 
     # -- rendering -------------------------------------------------------------------------------
-    def _render(self, view: str):
-        ctx, s = self._sim._render_context_offscreen, self.image_size
+    def _context(self):
+        ctx = self._sim._render_context_offscreen
         # robosuite draws into whichever GL context is current: another scene made or closed in this process since
         # would leave ours drawing into that one, or into none (black images, depth from nowhere).
         ctx.gl_ctx.make_current()
+        return ctx
+
+    def _render_rgb_depth(self, view: str) -> tuple[np.ndarray, np.ndarray]:
+        """One camera's RGB (H, W, 3) uint8 and depth (H, W) float32 metres, top row first."""
+        ctx, s = self._context(), self.image_size
         if self._passes is not None:
             rgb, z = self._passes[view].rgb_depth()
         else:
@@ -116,24 +123,27 @@ class LiberoEnv(gym.Env):
             rgb, z = ctx.read_pixels(s, s, depth=True)
         depth = self._near / (1.0 - z * (1.0 - self._near / self._far))  # normalised z-buffer -> metres
         depth = np.where(z < 1.0, depth, 0.0).astype(np.float32)  # nothing hit -> 0, as in ManiSkill
-        # Both views are segmented: the wrist grid's points also need the body they sit on.
-        if self._passes is not None:
-            seg = self._passes[view].segmentation(self._geom_body)[::-1].copy()
-        else:
-            ctx.render(s, s, camera_id=self._cam_ids[view], segmentation=True)
-            objtype_id = ctx.read_pixels(s, s, segmentation=True)
-            geom = np.where(objtype_id[..., 0] == 5, objtype_id[..., 1], -1)  # mjOBJ_GEOM = 5
-            seg = np.where(geom >= 0, self._geom_body[np.maximum(geom, 0)], 0).astype(np.int32)[::-1].copy()
         # MuJoCo reads pixels bottom row first; OpenCV images (and our K, E) are top row first.
-        return rgb[::-1].copy(), depth[::-1].copy(), seg
+        return rgb[::-1].copy(), depth[::-1].copy()
+
+    def _render_segmentation(self, view: str) -> np.ndarray:
+        """One camera's (H, W) int32 body ids (0: background, nothing or a site), top row first."""
+        ctx, s = self._context(), self.image_size
+        if self._passes is not None:
+            return self._passes[view].segmentation(self._geom_body)[::-1].copy()
+        ctx.render(s, s, camera_id=self._cam_ids[view], segmentation=True)
+        objtype_id = ctx.read_pixels(s, s, segmentation=True)
+        geom = np.where(objtype_id[..., 0] == 5, objtype_id[..., 1], -1)  # mjOBJ_GEOM = 5
+        return np.where(geom >= 0, self._geom_body[np.maximum(geom, 0)], 0).astype(np.int32)[::-1].copy()
 
     def _observation(self) -> dict:
         data = self._sim.data
         obs = {"rgb": {}, "depth": {}, "seg": {}, "cams": {}}
         s = self.image_size
         for view, cam_id in self._cam_ids.items():
-            rgb, depth, seg = self._render(view)
-            obs["rgb"][view], obs["depth"][view], obs["seg"][view] = rgb, depth, seg
+            obs["rgb"][view], obs["depth"][view] = self._render_rgb_depth(view)
+            # Both views are segmented: the wrist grid's points also need the body they sit on.
+            obs["seg"][view] = self._render_segmentation(view)
             f = 0.5 * s / np.tan(np.radians(self._sim.model.cam_fovy[cam_id]) / 2)
             K = np.array([[f, 0, s / 2], [0, f, s / 2], [0, 0, 1]], np.float64)
             E = _mj_to_opencv_world_to_cam(np.array(data.cam_xpos[cam_id]), np.array(data.cam_xmat[cam_id]))

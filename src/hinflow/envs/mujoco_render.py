@@ -44,7 +44,7 @@ class SceneCamera:
         fixed_camera = static_body[model.cam_bodyid[self.cam_id]] and model.cam_mode[self.cam_id] == 0
         # A transparent static geom would blend over the background of the static layer alone.
         self.cache_static = bool(cache_static and fixed_camera and not self._transparent[self._static].any())
-        self._layers = {}  # segmentation? -> (image, z, the static geoms' and the camera's pose it was drawn at)
+        self._layers = {}  # segmentation? -> (image, z, the state it was drawn in: see _static_layer)
         self._vp = mujoco.MjrRect(0, 0, self.size, self.size)
 
     # -- scene selection --------------------------------------------------------------------------
@@ -132,9 +132,11 @@ class SceneCamera:
         return lut[geom1]
 
     def _static_layer(self, segmentation: bool):
-        d, st = self.d, self._static
-        pose = (d.geom_xpos[st].copy(), d.geom_xmat[st].copy(), d.cam_xpos[self.cam_id].copy(),
-                d.cam_xmat[self.cam_id].copy())
+        m, d, st = self.m, self.d, self._static
+        # What the static layer's pixels depend on besides the geometry: its geoms' poses and colours, the camera,
+        # the lights (LIBERO's object states may switch a light).
+        pose = (d.geom_xpos[st].copy(), d.geom_xmat[st].copy(), m.geom_rgba[st].copy(), d.cam_xpos[self.cam_id].copy(),
+                d.cam_xmat[self.cam_id].copy(), d.light_xpos.copy(), d.light_xdir.copy(), m.light_active.copy())
         layer = self._layers.get(segmentation)
         if layer is None or not all(np.array_equal(a, b) for a, b in zip(pose, layer[2])):
             self._update(st, self._static_site)  # the whole static layer, culling aside: it is drawn once
