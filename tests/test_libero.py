@@ -128,3 +128,47 @@ def test_same_seed_same_rollout(libero_butter_env):
         env.step(np.array([0.0, 0.0, 0.0, -1.0], np.float32))
     # robosuite's gripper ramps its command; left as the last episode ended, the next reset opened it 3.8 mm less
     np.testing.assert_array_equal(rollout(2), first)
+
+
+def test_a_closed_scene_collected_later_leaves_the_others_rendering_as_before(libero_butter_env):
+    """robosuite frees a render context's GL objects in whichever GL context is current when it is collected; a scene
+    closed, then collected after another had rendered, once deleted that one's textures and framebuffer."""
+    import gc
+
+    from hinflow.envs import make_env
+
+    env = libero_butter_env
+    other = make_env("libero/place-butter")
+    other.reset(seed=0)
+    other.close()
+    first = env.reset(seed=0)[0]
+    del other
+    gc.collect()
+    again = env.reset(seed=0)[0]
+    for key in ("rgb", "depth", "seg"):
+        for view in ("third", "wrist"):
+            np.testing.assert_array_equal(again[key][view], first[key][view], err_msg=f"{key} {view}")
+
+
+def test_culled_layered_passes_equal_robosuite_full_passes(libero_butter_env):
+    """The default env's passes (envs/mujoco_render.py) against robosuite's own full render of the same scene, pixel
+    for pixel, over random motion from a shipped init state and a random placement."""
+    from hinflow.envs import make_env
+
+    env = libero_butter_env
+    assert env._passes["third"].cache_static and not env._passes["wrist"].cache_static  # the wrist camera moves
+    full = make_env("libero/place-butter", exact_culling=False)
+    rng = np.random.default_rng(0)
+    try:
+        for seed in (0, 1234):
+            obs = [env.reset(seed=seed)[0]], [full.reset(seed=seed)[0]]
+            for _ in range(8):
+                a = rng.uniform(-1, 1, env.action_space.shape)
+                obs[0].append(env.step(a)[0])
+                obs[1].append(full.step(a)[0])
+            for t, (o, f) in enumerate(zip(*obs)):
+                for key in ("rgb", "depth", "seg"):
+                    for view in ("third", "wrist"):
+                        np.testing.assert_array_equal(o[key][view], f[key][view], err_msg=f"{key} {view} seed {seed} t {t}")
+    finally:
+        full.close()

@@ -206,6 +206,12 @@ class LiberoEnv(gym.Env):
         return self._env.env
 
     def close(self):
+        # robosuite frees the render context's GL objects (textures, framebuffers, meshes: small integer names, the
+        # same in every context) in whichever GL context is current when the context object is collected. Make it
+        # ours and hold no reference that would put the collection off: freed later, with another scene's context
+        # current, it deleted that scene's textures and framebuffer instead (wrong colours, then garbage).
+        self._context()
+        self._passes = None
         self._env.close()
 
 

@@ -9,8 +9,9 @@ each of the four passes of a step (two cameras, each RGB + depth and segmentatio
   tables, fixtures) look the same from a fixed camera at every step: they are drawn once into an RGB + depth
   layer and each step draws only the moving geoms, the nearer fragment of the two winning per pixel, as the
   depth test of a full pass decides. Exact for opaque geometry without shadows or mirrors, which is what LIBERO's
-  scenes hold; a camera with a transparent geom in view falls back to the full (culled) pass, and the layer is
-  redrawn whenever a static geom or the camera has moved.
+  scenes hold (their lights cast no shadow); a pass with a transparent moving geom in view, a shadow-casting light
+  or a mirroring static geom falls back to the full (culled) pass, and the layer is redrawn whenever a static geom,
+  its colour, a light or the camera has changed.
 
 Segmentation passes are composited the same way, by their own depths: sites (invisible in RGB, opaque in
 segmentation, where they show as background) are split into the two layers with their bodies as geoms are.
@@ -42,6 +43,9 @@ class SceneCamera:
                         model.geom_rgba)
         self._transparent = self._shown & (rgba[:, 3] > 0) & (rgba[:, 3] < 1)
         fixed_camera = static_body[model.cam_bodyid[self.cam_id]] and model.cam_mode[self.cam_id] == 0
+        # MuJoCo mirrors the scene in reflective planes and boxes: a static mirror would show moving geoms.
+        reflective = np.where(model.geom_matid >= 0, model.mat_reflectance[np.maximum(model.geom_matid, 0)], 0) > 0
+        self._static_mirror = bool((self._static & reflective & np.isin(model.geom_type, [0, 6])).any())
         # A transparent static geom would blend over the background of the static layer alone.
         self.cache_static = bool(cache_static and fixed_camera and not self._transparent[self._static].any())
         self._layers = {}  # segmentation? -> (image, z, the state it was drawn in: see _static_layer)
@@ -104,10 +108,21 @@ class SceneCamera:
         return lut[np.where(idx <= scn.ngeom, idx, 0)], z
 
     # -- passes -----------------------------------------------------------------------------------
+    def _layered(self, view: np.ndarray, segmentation: bool) -> bool:
+        """Whether this pass may be composited over the static layer (see the module's docstring)."""
+        if not self.cache_static:
+            return False
+        if segmentation:  # no lighting, blending or mirrors in segmentation passes
+            return True
+        flags, m = self.ctx.scn.flags, self.m
+        shadows = flags[mujoco.mjtRndFlag.mjRND_SHADOW] and (m.light_castshadow & m.light_active).any()
+        mirrors = flags[mujoco.mjtRndFlag.mjRND_REFLECTION] and self._static_mirror
+        return not (shadows or mirrors or (self._transparent & view & ~self._static).any())
+
     def _pass(self, segmentation: bool):
-        """One pass as a full one would draw it: culled, and composited over the static layer where it is cached."""
+        """One pass as a full one would draw it: culled, and composited over the static layer where it may be."""
         view = self.in_view()
-        if not self.cache_static or (self._transparent & view & ~self._static).any():
+        if not self._layered(view, segmentation):
             self._update(view)
             return self._draw(segmentation)
         img0, z0 = self._static_layer(segmentation)
