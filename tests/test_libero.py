@@ -172,3 +172,33 @@ def test_culled_layered_passes_equal_robosuite_full_passes(libero_butter_env):
                         np.testing.assert_array_equal(o[key][view], f[key][view], err_msg=f"{key} {view} seed {seed} t {t}")
     finally:
         full.close()
+
+
+def test_render_only_renders_what_is_asked_and_the_episode_stays_the_same(libero_butter_env):
+    """Stages that read fewer images render fewer passes; the simulator, and so an expert's episode, is untouched."""
+    from hinflow.envs.base import EnvConfigError
+
+    env = libero_butter_env
+    a = np.array([0.3, -0.2, -0.4, 1.0], np.float32)
+
+    def rollout():
+        return [env.reset(seed=5)[0]] + [env.step(a)[0] for _ in range(4)]
+
+    full = rollout()
+    try:
+        env.render_only({"third": ("seg",)})
+        part = rollout()
+        env.render_only({})
+        bare = rollout()
+        with pytest.raises(EnvConfigError, match="third:depth"):
+            env.render_only({"third": ("depth",)})
+    finally:
+        env.render_only(None)
+    for f, p, b in zip(full, part, bare):
+        for o in (p, b):
+            np.testing.assert_array_equal(o["proprio"], f["proprio"])
+            np.testing.assert_array_equal(o["body_poses"], f["body_poses"])
+        np.testing.assert_array_equal(p["seg"]["third"], f["seg"]["third"])
+        assert set(p["seg"]) == {"third"} and not p["rgb"] and not p["depth"]
+        assert not b["rgb"] and not b["seg"] and not b["depth"]
+    np.testing.assert_array_equal(rollout()[-1]["rgb"]["wrist"], full[-1]["rgb"]["wrist"])

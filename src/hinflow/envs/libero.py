@@ -22,7 +22,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from hinflow.envs.base import check_image_size
+from hinflow.envs.base import VIEWS, EnvConfigError, check_image_size
 from hinflow.envs.libero_setup import prepare
 from hinflow.envs.mujoco_decimate import decimate_visual_meshes
 from hinflow.envs.mujoco_render import SceneCamera
@@ -31,6 +31,7 @@ from hinflow.tasks import TaskSpec
 
 _ROT_AXES = {"roll": 3, "pitch": 4, "yaw": 5}  # indices into OSC_POSE's 6-D delta (world-frame axis-angle)
 NUM_INIT_STATES = 50  # LIBERO ships 50 init states per task
+PASSES = ("rgb", "seg")  # per camera: RGB with depth (one pass), and body segmentation
 SETTLE_STEPS = 5  # zero-action physics steps after a reset so objects come to rest (LIBERO's own practice)
 
 
@@ -81,6 +82,7 @@ class LiberoEnv(gym.Env):
             ctx._set_mujoco_context_and_buffers()
         self._cam_ids = {v: model.camera_name2id(c) for v, c in self._cams.items()}
         self._geom_body = np.asarray(model.geom_bodyid, np.int32)
+        self._render_passes = {v: PASSES for v in VIEWS}
         self._passes = None
         if exact_culling:
             ctx = self._sim._render_context_offscreen
@@ -136,14 +138,28 @@ class LiberoEnv(gym.Env):
         geom = np.where(objtype_id[..., 0] == 5, objtype_id[..., 1], -1)  # mjOBJ_GEOM = 5
         return np.where(geom >= 0, self._geom_body[np.maximum(geom, 0)], 0).astype(np.int32)[::-1].copy()
 
+    def render_only(self, passes: dict[str, tuple[str, ...]] | None = None) -> None:
+        """Render just these passes from now on, {view: ("rgb", "seg")} ("rgb": RGB and depth, one pass); None: all
+        (the default). Observations then hold only what was rendered, so a reader of an image not rendered fails
+        at once instead of reading an old one. Experts and success read the simulator, not images: an expert's
+        episode is the same with nothing rendered."""
+        passes = {v: PASSES for v in VIEWS} if passes is None else dict(passes)
+        bad = [f"{v}:{p}" for v, ps in passes.items() for p in ps if v not in VIEWS or p not in PASSES]
+        if bad:
+            raise EnvConfigError(f"unknown render passes {', '.join(bad)}; views: {', '.join(VIEWS)}, "
+                                 f"passes: {', '.join(PASSES)}")
+        self._render_passes = {v: tuple(ps) for v, ps in passes.items()}
+
     def _observation(self) -> dict:
         data = self._sim.data
         obs = {"rgb": {}, "depth": {}, "seg": {}, "cams": {}}
         s = self.image_size
         for view, cam_id in self._cam_ids.items():
-            obs["rgb"][view], obs["depth"][view] = self._render_rgb_depth(view)
-            # Both views are segmented: the wrist grid's points also need the body they sit on.
-            obs["seg"][view] = self._render_segmentation(view)
+            wanted = self._render_passes.get(view, ())
+            if "rgb" in wanted:
+                obs["rgb"][view], obs["depth"][view] = self._render_rgb_depth(view)
+            if "seg" in wanted:  # both views by default: the wrist grid's points also need the body they sit on
+                obs["seg"][view] = self._render_segmentation(view)
             f = 0.5 * s / np.tan(np.radians(self._sim.model.cam_fovy[cam_id]) / 2)
             K = np.array([[f, 0, s / 2], [0, f, s / 2], [0, 0, 1]], np.float64)
             E = _mj_to_opencv_world_to_cam(np.array(data.cam_xpos[cam_id]), np.array(data.cam_xmat[cam_id]))

@@ -4,19 +4,19 @@ Why: on llvmpipe a pass costs ~0.1 us per triangle drawn, and a LIBERO scene sen
 each of the four passes of a step (two cameras, each RGB + depth and segmentation). Two exact savings:
 
 - **Frustum culling.** A geom whose bounding sphere lies wholly outside the camera's view volume adds no pixel;
-  it is left out of the scene before drawing (the wrist camera sees 40-65 % of the scene's triangles).
+  it is left out of the scene before drawing (LIBERO's wrist camera meets 38-76 % of its scene's triangles).
 - **A cached static layer for cameras fixed in the world.** Geoms of bodies welded to the world (backdrops,
   tables, fixtures) look the same from a fixed camera at every step: they are drawn once into an RGB + depth
   layer and each step draws only the moving geoms, the nearer fragment of the two winning per pixel, as the
-  depth test of a full pass decides. Exact for opaque geometry without shadows or mirrors, which is what LIBERO's
-  scenes hold (their lights cast no shadow); a pass with a transparent moving geom in view, a shadow-casting light
-  or a mirroring static geom falls back to the full (culled) pass, and the layer is redrawn whenever a static geom,
-  its colour, a light or the camera has changed.
+  depth test of a full pass decides (ties: see `_pass`). Exact for opaque geometry without shadows or mirrors, which is what LIBERO's
+  scenes hold (their lights cast no shadow); a pass with a transparent moving geom in view, or an RGB pass with a
+  shadow-casting light or a mirroring static geom, falls back to the full (culled) pass, and the layer is redrawn
+  whenever a static geom, its colour, a light or the camera has changed.
 
 Segmentation passes are composited the same way, by their own depths: sites (invisible in RGB, opaque in
 segmentation, where they show as background) are split into the two layers with their bodies as geoms are.
 
-`tests/test_libero.py` checks every pass against robosuite's own full render, pixel for pixel.
+`tests/test_mujoco_render.py` and `tests/test_libero.py` check the passes against full ones, pixel for pixel.
 """
 from __future__ import annotations
 
@@ -110,14 +110,14 @@ class SceneCamera:
     # -- passes -----------------------------------------------------------------------------------
     def _layered(self, view: np.ndarray, segmentation: bool) -> bool:
         """Whether this pass may be composited over the static layer (see the module's docstring)."""
-        if not self.cache_static:
-            return False
-        if segmentation:  # no lighting, blending or mirrors in segmentation passes
+        if not self.cache_static or (self._transparent & view & ~self._static).any():
+            return False  # transparent geoms are drawn last over what lies behind them, in segmentation passes too
+        if segmentation:  # no lighting or mirrors in segmentation passes
             return True
         flags, m = self.ctx.scn.flags, self.m
         shadows = flags[mujoco.mjtRndFlag.mjRND_SHADOW] and (m.light_castshadow & m.light_active).any()
         mirrors = flags[mujoco.mjtRndFlag.mjRND_REFLECTION] and self._static_mirror
-        return not (shadows or mirrors or (self._transparent & view & ~self._static).any())
+        return not (shadows or mirrors)
 
     def _pass(self, segmentation: bool):
         """One pass as a full one would draw it: culled, and composited over the static layer where it may be."""
@@ -128,9 +128,17 @@ class SceneCamera:
         img0, z0 = self._static_layer(segmentation)
         self._update(view & ~self._static, ~self._static_site)
         img, z = self._draw(segmentation)
-        # A full pass draws the static geoms first (they come first in the scene); with the depth test LEQUAL a
-        # later fragment at the same depth wins, so the moving layer takes ties.
+        # MuJoCo's depth test (LESS) keeps the first fragment drawn at a depth, and a pass draws the scene's geoms in
+        # model order, then its sites. In segmentation both fragments are known: the geom of lower id wins a tie,
+        # and a geom wins over a site (0). RGB cannot tell: the static layer wins, its geoms mostly coming first (no
+        # tie of an RGB fragment was seen in 3,600 steps over the four tasks; ties show with sites, never drawn in RGB).
         static_wins = z0 < z
+        if segmentation:
+            tie = (z0 == z) & (z < 1)
+            img[tie] = np.where((img0[tie] > 0) & (img[tie] > 0), np.minimum(img0[tie], img[tie]),
+                                np.maximum(img0[tie], img[tie]))
+        else:
+            static_wins |= z0 == z
         img[static_wins] = img0[static_wins]
         z[static_wins] = z0[static_wins]
         return img, z
