@@ -14,6 +14,7 @@ import json
 import time
 
 import numpy as np
+from filelock import FileLock
 
 from _common import RESULTS, save_json, stamp
 
@@ -60,20 +61,25 @@ def main() -> None:
     p.add_argument("--sets", nargs="*", default=list(SETS), choices=list(SETS))
     args = p.parse_args()
     path = RESULTS / "libero_experts.json"
-    per_task = json.loads(path.read_text())["per_task"] if path.exists() else {}
+    measured: dict = {}
     for task in args.tasks:
         env = make_env(task)
         env.render_only({})
         for name in args.sets:
             first, diverse = SETS[name]
             row = run_set(env, task, first, diverse, args.episodes)
-            per_task.setdefault(task, {})[name] = {**stamp(), **row}
+            measured.setdefault(task, {})[name] = {**stamp(), **row}
             print(task, name, f"{row['success_rate']:.0%}", "failed:", row["failed_seeds"], flush=True)
         env.close()
-    save_json(path, {"note": f"success of the scripted experts with collection's settings (fixed timing; episodes end "
-                             f"{SETTLE_STEPS} steps after the expert is done, or at the horizon); init = LIBERO's init "
-                             "states, videos/demos = the BDDL's random placements from collection's first seeds",
-                     "per_task": per_task})
+    # Two processes may measure different tasks side by side: merge into the file as it is now, one at a time.
+    with FileLock(str(path) + ".lock"):
+        per_task = json.loads(path.read_text())["per_task"] if path.exists() else {}
+        for task, sets in measured.items():
+            per_task.setdefault(task, {}).update(sets)
+        save_json(path, {"note": f"success of the scripted experts with collection's settings (fixed timing; episodes "
+                                 f"end {SETTLE_STEPS} steps after the expert is done, or at the horizon); init = LIBERO's init "
+                                 "states, videos/demos = the BDDL's random placements from collection's first seeds",
+                         "per_task": per_task})
     print("wrote", path)
 
 

@@ -202,3 +202,50 @@ def test_render_only_renders_what_is_asked_and_the_episode_stays_the_same(libero
         assert set(p["seg"]) == {"third"} and not p["rgb"] and not p["depth"]
         assert not b["rgb"] and not b["seg"] and not b["depth"]
     np.testing.assert_array_equal(rollout()[-1]["rgb"]["wrist"], full[-1]["rgb"]["wrist"])
+
+
+def test_evaluation_renders_what_the_agent_reads_and_acts_the_same(libero_butter_env):
+    """An evaluating agent reads RGB of both views and the third view's segmentation (its task-centric query points);
+    rendering just those, it sees the same pixels and takes the same actions. Oracle planners read everything."""
+    import torch
+
+    from hinflow.agent import HinFlowAgent
+    from hinflow.eval.rollouts import render_for
+    from hinflow.policy.configuration import PolicyConfig
+    from hinflow.policy.modeling import FlowPolicy
+    from hinflow.tracking.samplers import GridSampler, TaskCentricSampler
+
+    env = libero_butter_env
+    torch.manual_seed(0)
+    cfg = PolicyConfig(image_size=32, use_flows=False, dim=32, spatial_depth=1, temporal_depth=1, heads=2,
+                       head_hidden=32, conv_channels=8, proprio_dim=9, action_dim=4)
+    samplers = {"third": TaskCentricSampler.from_task(env.spec_, env.body_names), "wrist": GridSampler(128)}
+    agent = HinFlowAgent(FlowPolicy(cfg).eval(), None, samplers, 0, np.random.default_rng(0), env_image_size=128)
+    assert agent.render_passes() == {"third": ("rgb", "seg"), "wrist": ("rgb",)}
+
+    def episode():
+        agent.reset()
+        agent.rng = np.random.default_rng(4)
+        obs, out = env.reset(seed=4)[0], []
+        for _ in range(3):
+            a = agent(obs)
+            out.append((a, obs))
+            obs = env.step(a)[0]
+        return out
+
+    full = episode()
+    try:
+        render_for(env, agent)
+        part = episode()
+    finally:
+        env.render_only(None)
+    for (a, o), (b, p) in zip(full, part):
+        np.testing.assert_array_equal(a, b)
+        assert set(p["seg"]) == {"third"}  # depth comes with each RGB pass, read back at no extra cost
+        np.testing.assert_array_equal(p["rgb"]["wrist"], o["rgb"]["wrist"])
+
+    class Oracle:
+        is_oracle = True
+
+    agent.planner = Oracle()
+    assert agent.render_passes() is None

@@ -36,7 +36,7 @@ from hinflow.policy.modeling import FlowPolicy
 from hinflow.runlog import check_new_out, save_model_folder
 from hinflow.tasks import get_task
 from hinflow.tracking.label import default_samplers
-from hinflow.tracking.samplers import GridSampler
+from hinflow.tracking.samplers import GridSampler, TaskCentricSampler
 
 FORMAT = "hinflow-agent"
 FORMAT_VERSION = 1
@@ -121,6 +121,14 @@ class HinFlowAgent:
                 small = resize(obs["rgb"][v], self.planner.cfg.image_size).transpose(2, 0, 1)
                 push_padded(self.planner_frames[v], small)
         push_padded(self.proprio, obs["proprio"])
+
+    def render_passes(self) -> dict[str, tuple[str, ...]] | None:
+        """The camera passes this agent reads, for envs that can render fewer (LiberoEnv.render_only): RGB of both
+        views for the policy and planner, segmentation where query points are drawn from it; None (everything)
+        for planners that read the simulator (the oracle and those built on it lift points with depth)."""
+        if getattr(self.planner, "is_oracle", False):
+            return None
+        return {v: ("rgb", "seg") if isinstance(self.samplers[v], TaskCentricSampler) else ("rgb",) for v in VIEWS}
 
     def query_points(self, obs) -> np.ndarray:
         """(V, N, 2) in [0, 1]: this step's query points on every view (task-centric or grid, per the method)."""

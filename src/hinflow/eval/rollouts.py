@@ -48,6 +48,14 @@ def build_actor(policy_path, planner_path, env, rng, noise_std: float = 0.0, pol
     return with_exploration(agent, noise_std, gripper_flip_prob, gripper_hold, sticky_gripper)
 
 
+def render_for(env, actor) -> None:
+    """Where the env can render fewer passes (LIBERO), render only what the evaluating actor reads: evaluation
+    relabels nothing, so depth and the wrist camera's segmentation go unread unless the planner reads the simulator."""
+    passes = getattr(actor, "render_passes", None)
+    if passes is not None and hasattr(env, "render_only"):
+        env.render_only(passes())
+
+
 def flow_frames(observations, flows, scale: int = 4) -> list[np.ndarray]:
     frames = []
     for t, (obs, fl) in enumerate(zip(observations, flows)):
@@ -95,6 +103,7 @@ def worker_actor(policy_path: str, planner_path: str | None, actor_kwargs: dict 
     env = make_env(ckpt["task"], image_size=ckpt["env_image_size"])
     actor = build_actor(policy_path, planner_path, env, np.random.default_rng(0), policy=policy, ckpt=ckpt,
                         **(actor_kwargs or {}))
+    render_for(env, actor)
     return {"env": env, "policy": policy, "actor": actor}
 
 
@@ -167,6 +176,8 @@ def evaluate(policy_path: str | Path, planner_path: str | Path | None = None, ep
             actor = build_actor(policy_path, planner_path, env, np.random.default_rng(seed), policy=policy, ckpt=ckpt,
                                 device=dev, flow_noise=flow_noise)
             actor.precision = acting_precision(precision, dev)
+            if own_env and on_episode is None:  # a diagnostic seeing the episodes may read any image
+                render_for(env, actor)
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
         remote = helpers.submit(seeds[1::2], out, video_seeds, weights, max_steps) if helpers is not None else []
