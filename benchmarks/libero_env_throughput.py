@@ -3,7 +3,7 @@
 Per task, two envs of the same scene: `before` renders with robosuite's own full passes (exact_culling=False),
 `after` is the default. Measured, alternating between the two so both see the same machine load:
 - profile: ms per part of a step (physics + controller, each camera's RGB + depth pass and segmentation pass,
-  the whole observation);
+  the whole observation), each timed once a step over random-action steps;
 - rollout: env steps/s under seeded random actions with every observation kept, as online acting steps;
 - collection: the scripted expert's episodes from the same seeds in both envs (steps/s of stepping, and all-in
   with the ground-truth labelling that collection adds), with the expert's success in each;
@@ -23,21 +23,39 @@ from _common import RESULTS, save_json, stamp
 TASKS = ["libero/place-butter", "libero/place-book", "libero/hide-chocolate", "libero/close-microwave"]
 
 
-def _ms(f, n: int) -> float:
-    f()
-    t0 = time.perf_counter()
-    for _ in range(n):
-        f()
-    return 1000 * (time.perf_counter() - t0) / n
-
-
 def profile(env, rng, n: int = 20) -> dict:
-    """ms per part of one step, each part repeated n times on the state reached after a few random steps."""
-    out = {"physics_and_controller": _ms(lambda: env.sim.step(env._osc_action(rng.uniform(-1, 1, env.action_space.shape))), n)}
-    for view in env._cam_ids:
-        out[f"{view}_rgb_depth_pass"] = _ms(lambda: env._render_rgb_depth(view), n)
-        out[f"{view}_segmentation_pass"] = _ms(lambda: env._render_segmentation(view), n)
-    out["observation_all_passes"] = _ms(env._observation, n)
+    """Mean ms per part of a step over n random-action steps: each part timed once a step, in order, so that what
+    is cached between steps (the fixed camera's layer) is as warm as in a rollout and no warmer."""
+    parts: dict = {}
+
+    def timed(name, f):
+        t0 = time.perf_counter()
+        f()
+        parts[name] = parts.get(name, 0.0) + 1000 * (time.perf_counter() - t0) / n
+
+    for _ in range(n):
+        action = env._osc_action(rng.uniform(-1, 1, env.action_space.shape))
+        timed("physics_and_controller", lambda: env.sim.step(action))
+        for view in env._cam_ids:
+            timed(f"{view}_rgb_depth_pass", lambda: env._render_rgb_depth(view))
+            timed(f"{view}_segmentation_pass", lambda: env._render_segmentation(view))
+    for _ in range(n):
+        env.sim.step(env._osc_action(rng.uniform(-1, 1, env.action_space.shape)))
+        timed("observation_all_passes", env._observation)
+    return parts
+
+
+def triangles(env) -> dict:
+    """Per camera of the `after` env, now: triangles shown in the scene, in the camera's view, and in view but not
+    in its layer (what each layered pass draws)."""
+    out = {}
+    for view, cam in env._passes.items():
+        seen = cam._shown & cam.in_view()
+        row = {"scene": int(cam._faces[cam._shown].sum()), "in_view": int(cam._faces[seen].sum())}
+        layer = cam._layers.get(False)
+        if layer is not None:
+            row["in_view_outside_layer"] = int(cam._faces[seen & ~layer.members].sum())
+        out[view] = row
     return out
 
 
@@ -153,8 +171,10 @@ def main() -> None:
         row = {"static_layer_cached": {v: c.cache_static for v, c in envs["after"]._passes.items()},
                "static_mirror": {v: c._static_mirror for v, c in envs["after"]._passes.items()},
                "profile_ms": {n: profile(env, np.random.default_rng(1)) for n, env in envs.items()},
-               "rollout": rollout(envs, args.steps, args.block, seed=2),
-               "collection": collection(envs, args.seeds)}
+               "rollout": rollout(envs, args.steps, args.block, seed=2)}
+        row["triangles_after_rollout"] = triangles(envs["after"])
+        row["collection"] = collection(envs, args.seeds)
+        row["after_passes"] = {v: dict(c.stats) for v, c in envs["after"]._passes.items()}
         for env in envs.values():
             env.close()
         per_task[task] = row
@@ -163,8 +183,9 @@ def main() -> None:
     save_json(path, {
         **stamp(),
         "note": ("one process, both 128x128 cameras with RGB + depth + segmentation every step; before = robosuite's "
-                 "full passes, after = exact frustum culling + the fixed camera's cached static layer; the two envs "
-                 "alternate in blocks (rollout) or episodes (collection) on the same machine"),
+                 "full passes, after = exact frustum culling + the fixed camera's cached layer of geoms welded to the "
+                 "world or at rest; the two envs alternate in blocks (rollout) or episodes (collection) on the same "
+                 "machine; after_passes counts the after env's passes composited over the layer or drawn in full"),
         "summary": {t: {"rollout_speedup": r["rollout"]["speedup"], "collection_speedup": r["collection"]["speedup"],
                         "collection_speedup_with_labelling": r["collection"]["speedup_with_labelling"],
                         "after_rollout_steps_per_s": r["rollout"]["after_steps_per_s"],

@@ -26,7 +26,7 @@ SCENE = """
     </body>
     <body name="pane" pos="-0.2 -0.2 0.25">
       <joint type="slide" axis="1 0 0"/>
-      <geom type="box" size="0.15 0.01 0.15" material="glass"/>
+      <geom name="pane_glass" type="box" size="0.15 0.01 0.15" material="glass"/>
     </body>
   </worldbody>
 </mujoco>
@@ -94,15 +94,21 @@ def test_culled_layered_passes_equal_full_passes(scene, shadows):
     mujoco.mj_forward(model, data)
     view = rc.in_view()
     assert not view[model.geom("behind_camera").id] and view[model.geom("wall").id] and view[model.geom("floor").id]
-    drawn = []
-    for step in range(7):
-        # The cube passes behind the wall's edge and the post; the pane is out of view until step 5, then slides
-        # in front of the cube: a transparent geom in view makes the pass draw everything (culled).
-        data.qpos[:3] = [-0.35 + 0.12 * step, 0.1 - 0.1 * step, 0.3]
-        data.qpos[7] = 6.0 if step < 5 else 0.05 * step
+    drawn, paths = [], []
+    pane = model.geom("pane_glass").id
+    for step in range(14):
+        # Steps 0-3: the cube passes behind the wall's edge and the post, the pane out of view; the wall is
+        # recoloured at step 3. From step 4 the pane stands still in view (it joins the layer once at rest) and the
+        # cube moves in front of it, then from step 11 behind it: seen through the layer's glass, drawn in full.
+        if step < 4:
+            data.qpos[:3] = [-0.35 + 0.12 * step, 0.1 - 0.1 * step, 0.3]
+        else:
+            data.qpos[:3] = [-0.3 + 0.03 * step, -0.45 if step < 11 else 0.05, 0.25]
+        data.qpos[7] = 6.0 if step < 4 else 0.1
         if step == 3:
             model.geom_rgba[model.geom("wall").id] = [0.1, 0.1, 0.9, 1]  # a static geom recoloured
         mujoco.mj_forward(model, data)
+        before = dict(rc.stats)
         rgb, z = rc.rgb_depth()
         ref_rgb, ref_z = _full(model, data, ctx, cam, 64, False)
         np.testing.assert_array_equal(rgb, ref_rgb, err_msg=f"rgb, step {step}")
@@ -110,7 +116,14 @@ def test_culled_layered_passes_equal_full_passes(scene, shadows):
         seg = rc.segmentation(body_of)
         ref_seg, _ = _full(model, data, ctx, cam, 64, True)
         np.testing.assert_array_equal(seg, np.where(ref_seg > 0, ref_seg - 1, 0), err_msg=f"segmentation, step {step}")
-        if step == 0:  # which passes went through the static layer (segmentation has no shadows)
-            assert set(rc._layers) == ({True} if shadows else {False, True})
+        paths.append({k: rc.stats[k] - before[k] for k in before})
         drawn.append(rgb)
     assert len({d.tobytes() for d in drawn}) == len(drawn)  # the scene changed at every step
+    layered = [p["layered"] for p in paths]
+    if shadows:  # only the segmentation passes (no shadows there) are composited
+        assert max(layered) == 1
+    else:
+        assert layered[:4] == [2, 2, 2, 2] and layered[8:11] == [2, 2, 2]  # incl. the pane in the layer
+        assert rc._layers[False].members[pane] or paths[-1]["full"] > 0
+        assert all(p["full"] >= 1 for p in paths[11:])  # behind the glass
+    assert sum(p["layer_draws"] for p in paths[3:5]) >= 2  # the recoloured wall, then the pane come to rest

@@ -21,10 +21,46 @@ def tcp(rs) -> np.ndarray:
     return np.array(rs.sim.data.site_xpos[robot.eef_site_id], np.float64)
 
 
+HAND_HALF = np.array([0.035, 0.104])  # the Panda hand's half-extent in x and along the fingers (y), metres
+HAND_ABOVE_TCP = 0.024  # the hand's underside above the TCP
+BUTTER_SLACK = 0.015  # how far along the fingers the grasp may lie off the butter's centre (open fingers 8 cm, butter 4)
+
+
+def _clear_of_neighbours(rs, body: str, centre: np.ndarray, grasp_z: float) -> float:
+    """The offset along the finger axis (y, the hand's long side) within +-BUTTER_SLACK that keeps the hand furthest
+    from the other objects' collision boxes around `centre` when it is down at `grasp_z`: the hand is 21 cm long
+    and a tall neighbour within ~12 cm stops its descent (a milk carton, the basket's rim)."""
+    d, m = rs.sim.data, rs.sim.model
+    own = m.body_name2id(body)
+    boxes = []
+    for g in range(m.ngeom):
+        b = m.geom_bodyid[g]
+        if not (m.geom_contype[g] or m.geom_conaffinity[g]) or b == own or m.body_weldid[b] == 0:
+            continue  # only movable objects: the table and fixtures are below the hand
+        name = m.body_id2name(m.body_rootid[b]) or ""
+        if name.startswith(("robot", "gripper", "mount")):
+            continue
+        half = np.abs(d.geom_xmat[g].reshape(3, 3)) @ m.geom_size[g] if m.geom_type[g] == 6 else np.full(3, m.geom_rbound[g])
+        lo, hi = d.geom_xpos[g] - half, d.geom_xpos[g] + half
+        if hi[2] > grasp_z + HAND_ABOVE_TCP and np.all(np.abs((lo[:2] + hi[:2]) / 2 - centre[:2]) < 0.3):
+            boxes.append((lo, hi))
+
+    def clearance(shift):
+        hand_lo = centre[:2] + [0, shift] - HAND_HALF
+        hand_hi = centre[:2] + [0, shift] + HAND_HALF
+        gaps = [np.max(np.r_[lo[:2] - hand_hi, hand_lo - hi[:2]]) for lo, hi in boxes]
+        return min(gaps, default=np.inf)
+
+    shifts = np.linspace(-BUTTER_SLACK, BUTTER_SLACK, 7)
+    best = max(shifts, key=lambda s: (clearance(s), -abs(s)))
+    return float(best) if clearance(best) > clearance(0.0) else 0.0
+
+
 def place_butter(rs, rng, diverse):
     b0 = _body(rs, "butter_1_main")
     jitter = rng.uniform(-0.004, 0.004, 3) * [1, 1, 0] if diverse else np.zeros(3)
     lift = rng.uniform(0.18, 0.24) if diverse else 0.2
+    b0 = b0 + [0, _clear_of_neighbours(rs, "butter_1_main", b0, b0[2] + 0.005), 0]
 
     def basket():
         return _body(rs, "basket_1_main")
