@@ -249,3 +249,27 @@ def test_evaluation_renders_what_the_agent_reads_and_acts_the_same(libero_butter
 
     agent.planner = Oracle()
     assert agent.render_passes() is None
+
+
+@pytest.mark.parametrize("task", ["place-book", "hide-chocolate", "close-microwave"])
+def test_every_paper_task_renders_both_views_and_its_expert_succeeds(task):
+    """Place Butter has the tests above; the other three paper tasks: an observation of the shared format, the
+    fixed camera composited over its layer, and the scripted expert from a random placement (nothing rendered:
+    experts read the simulator)."""
+    from hinflow.envs import make_env
+    from hinflow.experts import expert_episode
+
+    env = make_env(f"libero/{task}")
+    try:
+        obs, _ = env.reset(seed=1_000_000)
+        for view in ("third", "wrist"):
+            assert obs["rgb"][view].shape == (128, 128, 3) and obs["rgb"][view].std() > 10
+            assert (obs["depth"][view] > 0).mean() > 0.95
+            assert 0 <= obs["seg"][view].min() and obs["seg"][view].max() < len(env.body_names)
+        assert env._passes["third"].stats["layered"] >= 1  # the static kitchen / study drawn once
+        for group in env.spec_.bodies:  # the task's objects, where its query points are drawn, are in view
+            assert np.isin(obs["seg"]["third"], env.seg_ids(list(group.seg_names))).sum() > 5, group.name
+        env.render_only({})
+        assert expert_episode(env, 1_000_000).succeeded
+    finally:
+        env.close()
