@@ -169,7 +169,7 @@ def main() -> None:
             for _ in range(5):
                 env.step(rng.uniform(-1, 1, env.action_space.shape))
         row = {"static_layer_cached": {v: c.cache_static for v, c in envs["after"]._passes.items()},
-               "static_mirror": {v: c._static_mirror for v, c in envs["after"]._passes.items()},
+               "mirror": {v: c._mirror for v, c in envs["after"]._passes.items()},
                "profile_ms": {n: profile(env, np.random.default_rng(1)) for n, env in envs.items()},
                "rollout": rollout(envs, args.steps, args.block, seed=2)}
         row["triangles_after_rollout"] = triangles(envs["after"])

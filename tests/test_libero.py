@@ -266,7 +266,10 @@ def test_every_paper_task_renders_both_views_and_its_expert_succeeds(task):
             assert obs["rgb"][view].shape == (128, 128, 3) and obs["rgb"][view].std() > 10
             assert (obs["depth"][view] > 0).mean() > 0.95
             assert 0 <= obs["seg"][view].min() and obs["seg"][view].max() < len(env.body_names)
-        assert env._passes["third"].stats["layered"] >= 1  # the static kitchen / study drawn once
+        hold = np.r_[np.zeros(env.action_space.shape[0] - 1), 1.0]
+        for _ in range(4):  # a transparent geom (the microwave's door) joins the layer once it has stood still
+            env.step(hold)
+        assert env._passes["third"].stats["layered"] >= 2  # the static kitchen / study drawn once, not every step
         for group in env.spec_.bodies:  # the task's objects, where its query points are drawn, are in view
             assert np.isin(obs["seg"]["third"], env.seg_ids(list(group.seg_names))).sum() > 5, group.name
         env.render_only({})

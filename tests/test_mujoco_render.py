@@ -37,10 +37,11 @@ SCENE = """
 def scene():
     from hinflow.envs.libero_setup import prepare
 
-    prepare()  # before mujoco is imported: the GL platform LIBERO renders with (EGL on llvmpipe)
+    prepare()  # the GL platform LIBERO renders with (EGL on llvmpipe), for PyOpenGL
     import mujoco
+    from mujoco.egl import GLContext  # not mujoco.GLContext: chosen when mujoco was first imported, maybe GLFW
 
-    gl = mujoco.GLContext(64, 64)
+    gl = GLContext(64, 64)
     gl.make_current()
     model = mujoco.MjModel.from_xml_string(SCENE)
     data = mujoco.MjData(model)

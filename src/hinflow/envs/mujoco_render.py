@@ -1,6 +1,6 @@
 """Camera passes over a MuJoCo scene that draw only what can reach the picture, with the same pixels as a full pass.
 
-Why: on llvmpipe a pass costs ~0.1 us per triangle drawn, and a LIBERO scene sends 160k-250k triangles through
+Why: on llvmpipe a pass costs ~0.1 us per triangle drawn, and a LIBERO scene sends 160k-270k triangles through
 each of the four passes of a step (two cameras, each RGB + depth and segmentation). Two exact savings:
 
 - **Frustum culling.** A geom whose bounding sphere lies wholly outside the camera's view volume adds no pixel;
@@ -14,7 +14,7 @@ each of the four passes of a step (two cameras, each RGB + depth and segmentatio
   geometry without shadows or mirrors, which is what LIBERO's scenes hold (their lights cast no shadow).
   Transparent geoms blend over what lies behind them: a pass with one in view outside the layer, or with a
   fragment of the other geoms behind one in the layer, is drawn in full (culled), as is an RGB pass under a
-  shadow-casting light or beside a mirroring static geom.
+  shadow-casting light or in a scene with a mirror.
 
 Segmentation passes are composited the same way, by their own depths: sites (invisible in RGB, opaque in
 segmentation, where they show as background) are in the layer or not as geoms are, by whether they move.
@@ -30,8 +30,6 @@ import numpy as np
 
 HIDDEN_GROUP = 5  # a geom group no scene option shows: geoms moved there are left out of the scene
 MESH = 7  # mjGEOM_MESH
-
-
 STILL_PASSES = 6  # passes in a row with the same pose before a geom joins the layer (~3 steps of both passes)
 MIN_GAIN_FACES = 2000  # a valid layer is redrawn to take in geoms come to rest only when they bring this many
 
@@ -48,8 +46,9 @@ class _Layer:
 
 
 class SceneCamera:
-    """Exact, cheaper passes of one fixed-mode camera. Images are returned as MuJoCo reads them (bottom row first);
-    depth is the raw z-buffer in [0, 1] (1 = nothing hit). `stats` counts passes composited and drawn in full."""
+    """Exact, cheaper passes of one camera of the model: culled always, composited over a layer where the camera
+    is fixed in the world (`cache_static`). Images are returned as MuJoCo reads them (bottom row first); depth is
+    the raw z-buffer in [0, 1] (1 = nothing hit). `stats` counts passes composited, drawn in full, layers drawn."""
 
     def __init__(self, model, data, ctx, cam_id: int, size: int, cull: bool = True, cache_static: bool = True):
         self.m, self.d, self.ctx, self.cam_id, self.size = model, data, ctx, int(cam_id), int(size)
@@ -66,9 +65,9 @@ class SceneCamera:
         mesh_faces = np.r_[model.mesh_facenum, 0]  # [-1]: geoms without a mesh
         self._faces = np.where(model.geom_type == MESH, mesh_faces[model.geom_dataid], 12)
         fixed_camera = static_body[model.cam_bodyid[self.cam_id]] and model.cam_mode[self.cam_id] == 0
-        # MuJoCo mirrors the scene in reflective planes and boxes: a static mirror would show moving geoms.
+        # MuJoCo mirrors the scene in reflective planes and boxes: a mirror in one layer would miss the other's geoms.
         reflective = np.where(model.geom_matid >= 0, model.mat_reflectance[np.maximum(model.geom_matid, 0)], 0) > 0
-        self._static_mirror = bool((self._static & reflective & np.isin(model.geom_type, [0, 6])).any())
+        self._mirror = bool((self._shown & reflective & np.isin(model.geom_type, [0, 6])).any())
         self.cache_static = bool(cache_static and fixed_camera)
         self._layers: dict[bool, _Layer] = {}  # segmentation? -> its layer
         self._pose = self._site_pose = None  # (ngeom | nsite, 12) float32 poses at the last pass
@@ -76,6 +75,7 @@ class SceneCamera:
         self._site_still = np.zeros(model.nsite, np.int64)
         self._vp = mujoco.MjrRect(0, 0, self.size, self.size)
         self.stats = {"layered": 0, "full": 0, "layer_draws": 0}
+
     # -- scene selection --------------------------------------------------------------------------
     def in_view(self) -> np.ndarray:
         """(ngeom,) bool: the geom's bounding sphere meets the view volume's side planes and lies in front."""
@@ -152,7 +152,7 @@ class SceneCamera:
             return True
         flags, m = self.ctx.scn.flags, self.m
         shadows = flags[mujoco.mjtRndFlag.mjRND_SHADOW] and (m.light_castshadow & m.light_active).any()
-        mirrors = flags[mujoco.mjtRndFlag.mjRND_REFLECTION] and self._static_mirror
+        mirrors = flags[mujoco.mjtRndFlag.mjRND_REFLECTION] and self._mirror
         return not (shadows or mirrors)
 
     def _full(self, view: np.ndarray, segmentation: bool):

@@ -197,8 +197,12 @@ def close_microwave(rs, rng, diverse):
 
     arc = [Waypoint(lambda d=deg: on_arc(d), CLOSED, tol=0.01, speed=0.02, max_steps=30, patience=10)
            for deg in np.linspace(start + 10, shut + 4, 8)]
+    over_door = max(dhi[2] + 0.05, mhi[2] + 0.06)  # the hand's underside (2.4 cm above the TCP) clears the door
     return [
-        # Behind the mug (the -x side), low, then push it along +x out of the door's sweep.
+        # Behind the mug (the -x side): across above the open door first (on the straight way down the hand hit the
+        # door's top edge where the mug stands near it, pushing the door half shut out of reach of the arc below),
+        # then low, and push the mug along +x out of the door's sweep.
+        Waypoint(lambda: np.r_[mlo[0] - 0.03, mug[1], over_door], CLOSED, tol=0.02),
         Waypoint(lambda: np.r_[mlo[0] - 0.03, mug[1], mhi[2] + 0.06], CLOSED, tol=0.015),
         Waypoint(lambda: np.r_[mlo[0] - 0.03, mug[1], z_mug], CLOSED, tol=0.01),
         Waypoint(lambda: np.r_[mlo[0] - 0.01 + shift, mug[1], z_mug], CLOSED, tol=0.008, speed=0.02, patience=10),
