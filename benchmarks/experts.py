@@ -18,17 +18,12 @@ from _common import RESULTS, command, git_rev, write
 def bench(task: str, episodes: int, diverse: bool) -> dict:
     from hinflow.data.collect import SETTLE_STEPS
     from hinflow.envs import make_env
-    from hinflow.envs.rollout import run_episode
-    from hinflow.experts import make_expert
+    from hinflow.experts import expert_episode
 
     env = make_env(task)
     ok, steps, lengths, t0 = [], 0, [], time.perf_counter()
     for seed in range(episodes):
-        rng = np.random.default_rng(seed)
-        h = {"n": 0}
-        ep = run_episode(env, lambda o: h["e"].act(), seed,
-                         on_reset=lambda o: h.update(e=make_expert(task, env, rng, diverse=diverse)),
-                         stop_when=lambda ep: (h.__setitem__("n", h["n"] + h["e"].done) or h["n"] > SETTLE_STEPS))
+        ep = expert_episode(env, seed, settle=SETTLE_STEPS, diverse=diverse)
         ok.append(ep.succeeded)
         steps += len(ep)
         if ep.succeeded:

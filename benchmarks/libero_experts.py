@@ -25,21 +25,12 @@ SETS = {"init": (0, False), "videos": (1_000_000, True), "demos": (2_000_000, Fa
 
 def run_set(env, task: str, first_seed: int, diverse: bool, episodes: int) -> dict:
     from hinflow.data.collect import SETTLE_STEPS
-    from hinflow.envs.rollout import run_episode
-    from hinflow.experts import make_expert
+    from hinflow.experts import expert_episode
 
     ok, steps, to_success, t0 = [], 0, [], time.perf_counter()
     seeds = range(first_seed, first_seed + episodes)
-    for seed in seeds:
-        rng = np.random.default_rng(seed)  # as collection's attempts: the expert draws from the seed's generator
-        h = {"done_for": 0}
-
-        def stop(_ep):
-            h["done_for"] += h["e"].done
-            return h["done_for"] > SETTLE_STEPS
-
-        ep = run_episode(env, lambda o: h["e"].act(), seed, stop_when=stop,
-                         on_reset=lambda o: h.update(e=make_expert(task, env, rng, diverse=diverse, fixed_timing=True)))
+    for seed in seeds:  # as collection's attempts: the expert draws from a generator seeded by the episode's seed
+        ep = expert_episode(env, seed, settle=SETTLE_STEPS, diverse=diverse, fixed_timing=True)
         ok.append(ep.succeeded)
         steps += len(ep)
         if ep.succeeded:

@@ -55,11 +55,18 @@ def expert_from_state(task_name: str, sim, rng: np.random.Generator) -> Waypoint
                             rotation_dofs=len(spec.rotation_dofs))
 
 
-def expert_episode(env, seed: int, rng: np.random.Generator | None = None):
-    """The scripted expert's episode in `env` from env seed `seed`, stopped once the expert is done (no settling
-    steps, no noise). `rng`: the expert's generator, by default one seeded by `seed`."""
+def expert_episode(env, seed: int, rng: np.random.Generator | None = None, settle: int = 0, diverse: bool = False,
+                   fixed_timing: bool = False):
+    """The scripted expert's episode in `env` from env seed `seed`, stopped `settle` steps after the expert is done
+    (or at the horizon), without action noise. `rng`: the expert's generator, by default one seeded by `seed`;
+    `diverse`, `fixed_timing`: as make_expert's."""
     rng = np.random.default_rng(seed) if rng is None else rng
-    holder = {}
-    return run_episode(env, lambda o: holder["e"].act(), seed=seed,
-                       on_reset=lambda o: holder.update(e=make_expert(env.spec_.name, env, rng)),
-                       stop_when=lambda ep: holder["e"].done)
+    holder = {"done_for": 0}
+
+    def stop(_ep):
+        holder["done_for"] += holder["e"].done
+        return holder["done_for"] > settle
+
+    return run_episode(env, lambda o: holder["e"].act(), seed=seed, stop_when=stop,
+                       on_reset=lambda o: holder.update(e=make_expert(env.spec_.name, env, rng, diverse=diverse,
+                                                                      fixed_timing=fixed_timing)))
