@@ -15,8 +15,8 @@ TINY_POLICY = ["--image-size", "32", "--dim", "32", "--spatial-depth", "1", "--t
 # ManiSkill or LIBERO envs, `e2e` runs whole commands end to end (also `sim`), `libero` needs `make libero`.
 # `make test` runs every tier; `make test-fast` runs `unit`.
 SIM_FIXTURES = {"place_sphere_env", "expert_episode", "tiny_pipeline", "tiny_run_root", "libero_butter_env",
-                "libero_butter_episode"}
-LIBERO_FIXTURES = {"libero_butter_env", "libero_butter_episode"}
+                "libero_butter_episode", "libero_env"}
+LIBERO_FIXTURES = {"libero_butter_env", "libero_butter_episode", "libero_env"}
 
 
 def pytest_collection_modifyitems(config, items):
@@ -179,6 +179,25 @@ def libero_butter_env():
     env = make_env("libero/place-butter")
     yield env
     env.close()
+
+
+@pytest.fixture(scope="session")
+def libero_env(libero_butter_env):
+    """task -> that LIBERO task's scene, built once (~15 s each), rendering every pass when handed out."""
+    from hinflow.envs import make_env
+
+    envs = {"libero/place-butter": libero_butter_env}
+
+    def get(task: str):
+        if task not in envs:
+            envs[task] = make_env(task)
+        envs[task].render_only(None)
+        return envs[task]
+
+    yield get
+    for env in envs.values():
+        if env is not libero_butter_env:
+            env.close()
 
 
 @pytest.fixture(scope="session")

@@ -252,14 +252,13 @@ def test_evaluation_renders_what_the_agent_reads_and_acts_the_same(libero_butter
 
 
 @pytest.mark.parametrize("task", ["place-book", "hide-chocolate", "close-microwave"])
-def test_every_paper_task_renders_both_views_and_its_expert_succeeds(task):
+def test_every_paper_task_renders_both_views_and_its_expert_succeeds(task, libero_env):
     """Place Butter has the tests above; the other three paper tasks: an observation of the shared format, the
     fixed camera composited over its layer, and the scripted expert from a random placement (nothing rendered:
     experts read the simulator)."""
-    from hinflow.envs import make_env
     from hinflow.experts import expert_episode
 
-    env = make_env(f"libero/{task}")
+    env = libero_env(f"libero/{task}")
     try:
         obs, _ = env.reset(seed=1_000_000)
         for view in ("third", "wrist"):
@@ -275,4 +274,4 @@ def test_every_paper_task_renders_both_views_and_its_expert_succeeds(task):
         env.render_only({})
         assert expert_episode(env, 1_000_000).succeeded
     finally:
-        env.close()
+        env.render_only(None)

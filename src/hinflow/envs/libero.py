@@ -221,6 +221,17 @@ class LiberoEnv(gym.Env):
         """The raw robosuite env (privileged state). Experts may read it; learners must not."""
         return self._env.env
 
+    def camera_mount(self, view: str) -> int | None:
+        """Segmentation id (MuJoCo body id) of the body `view`'s camera rides on, None for a camera fixed in the world."""
+        body = int(self._sim.model.cam_bodyid[self._cam_ids[view]])
+        return None if self._sim.model.body_weldid[body] == 0 else body
+
+    def physics_copy(self) -> "LiberoPhysics":
+        """This scene's state played ahead and put back (hinflow.planner.oracle, the event metrics)."""
+        from hinflow.envs.libero_physics import LiberoPhysics
+
+        return LiberoPhysics(self)
+
     def close(self):
         # robosuite frees the render context's GL objects (textures, framebuffers, meshes: small integer names, the
         # same in every context) in whichever GL context is current when the context object is collected. Make it

@@ -56,11 +56,22 @@ def _clear_of_neighbours(rs, body: str, centre: np.ndarray, grasp_z: float) -> f
     return float(best) if clearance(best) > clearance(0.0) else 0.0
 
 
-def place_butter(rs, rng, diverse):
+def _butter_grasp(rs) -> np.ndarray:
+    """Where the TCP grasps the butter (before the 5 mm above its centre): its centre, moved along the fingers
+    away from tall neighbours."""
     b0 = _body(rs, "butter_1_main")
+    return b0 + [0, _clear_of_neighbours(rs, "butter_1_main", b0, b0[2] + 0.005), 0]
+
+
+BUTTER_LIFT = 0.2  # how high the butter is carried above where it rested (the randomised expert: 0.18-0.24)
+
+
+def place_butter(rs, rng, diverse, grasp: np.ndarray | None = None):
+    """grasp: the grasp point (default: the butter's, _butter_grasp); its height is the butter's at rest, which
+    the lift and carry heights are measured from."""
     jitter = rng.uniform(-0.004, 0.004, 3) * [1, 1, 0] if diverse else np.zeros(3)
-    lift = rng.uniform(0.18, 0.24) if diverse else 0.2
-    b0 = b0 + [0, _clear_of_neighbours(rs, "butter_1_main", b0, b0[2] + 0.005), 0]
+    lift = rng.uniform(0.18, 0.24) if diverse else BUTTER_LIFT
+    b0 = _butter_grasp(rs) if grasp is None else np.asarray(grasp, np.float64)
 
     def basket():
         return _body(rs, "basket_1_main")
@@ -88,15 +99,28 @@ def _wrap_half_turn(a: float) -> float:
     return float((a + np.pi / 2) % np.pi - np.pi / 2)
 
 
+BOOK_GRASP_DEPTH = 0.025  # grasp this far below the book's top (the palm meets the book ~3 cm down)
+
+
+def _book_geometry(rs):
+    """The book's box centre and axes, its vertical extent and top, the caddy compartment's centre, and the height
+    the book is carried at (its bottom well above the caddy's walls)."""
+    g = _collision_geoms(rs, "black_book_1_main")[0]  # one box; the body origin is off its centre
+    centre = rs.sim.data.geom_xpos[g].copy()
+    axes = rs.sim.data.geom_xmat[g].reshape(3, 3).copy()
+    half = rs.sim.model.geom_size[g]
+    target = rs.sim.data.site_xpos[rs.sim.model.site_name2id("desk_caddy_1_left_contain_region")].copy()
+    height = 2 * float(np.abs(axes[2] * half).sum())  # vertical extent of the (upright) box
+    top = centre[2] + height / 2
+    carry = target[2] + 0.15 + height - BOOK_GRASP_DEPTH
+    return centre, axes, height, top, target, carry
+
+
 def place_book(rs, rng, diverse):
     """The book stands on its spine: turn the fingers across its thickness, grasp it near the top, carry it
     upright over the caddy's left compartment and lower it in."""
-    g = _collision_geoms(rs, "black_book_1_main")[0]  # one box; the body origin is off its centre
-    centre = rs.sim.data.geom_xpos[g].copy()
-    axes = rs.sim.data.geom_xmat[g].reshape(3, 3)
-    half = rs.sim.model.geom_size[g]
+    centre, axes, height, top, target, carry = _book_geometry(rs)
     left, right = (rs.sim.model.body_name2id(f"gripper0_{s}finger") for s in ("left", "right"))
-    target = rs.sim.data.site_xpos[rs.sim.model.site_name2id("desk_caddy_1_left_contain_region")].copy()
     jitter = rng.uniform(-0.004, 0.004, 3) * [1, 1, 0] if diverse else np.zeros(3)
     # The fingers close along the line between them; the book's thickness lies along its box's x axis.
     want = float(np.arctan2(axes[1, 0], axes[0, 0]))
@@ -106,10 +130,7 @@ def place_book(rs, rng, diverse):
         fingers = np.arctan2(between[1], between[0])
         return np.array([_wrap_half_turn(want - fingers) / 0.5])
 
-    height = 2 * float(np.abs(axes[2] * half).sum())  # vertical extent of the (upright) box
-    top = centre[2] + height / 2
-    depth = 0.025  # grasp this far below the top (the palm meets the book ~3 cm down)
-    carry = target[2] + 0.15 + height - depth  # the book's bottom well above the caddy's walls
+    depth = BOOK_GRASP_DEPTH
     return [
         Waypoint(lambda: np.r_[centre[:2] + jitter[:2], top + 0.08], OPEN, tol=0.01, rotation=turn, hold=8),
         Waypoint(lambda: np.r_[centre[:2] + jitter[:2], top - depth], OPEN, tol=0.006, speed=0.03, rotation=turn),
@@ -134,9 +155,14 @@ def _box_bounds(rs, body: str) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def hide_chocolate(rs, rng, diverse):
+def _drawer_nudge(front: float, grip: np.ndarray) -> float:
+    return max(0.0, front - (grip[1] - 0.125))  # the drawer front ends >= 12.5 cm short of the fingers
+
+
+def hide_chocolate(rs, rng, diverse, nudge: float | None = None):
     """Nudge the open top drawer in a little (the hand is ~9 cm wide either side of the fingers and would hit its
-    front panel reaching down for the pudding), pick the pudding, drop it into the drawer, push the drawer shut."""
+    front panel reaching down for the pudding), pick the pudding, drop it into the drawer, push the drawer shut.
+    nudge: how far to push the drawer in first (default: what the pudding's place takes)."""
     clo, chi = _box_bounds(rs, "chocolate_pudding_1_main")
     dlo, dhi = _box_bounds(rs, "wooden_cabinet_1_cabinet_top")  # the drawer, open towards +y
     grip = (clo + chi) / 2
@@ -144,7 +170,8 @@ def hide_chocolate(rs, rng, diverse):
     x = (dlo[0] + dhi[0]) / 2
     front = dhi[1]
     opened = abs(float(rs.sim.data.qpos[rs.sim.model.get_joint_qpos_addr("wooden_cabinet_1_top_level")]))
-    nudge = max(0.0, front - (grip[1] - 0.125))  # the drawer front ends >= 12.5 cm short of the fingers
+    if nudge is None:
+        nudge = _drawer_nudge(front, grip)
     push_z = dhi[2] - 0.008  # fingertips at the panel's top edge, so the hand passes over the cabinet's top
     above = dhi[2] + 0.1  # the carried pudding clears the drawer's sides
     drop_y = front - nudge - 0.06  # inside the part of the drawer still out of the cabinet
@@ -216,9 +243,137 @@ def close_microwave(rs, rng, diverse):
     ]
 
 
+# -- the experts started from any state (the oracle planner's) -------------------------------------------------
+# Each builds its task's waypoints from the state now and reads from it the phase to start at (holding the object
+# or not, over the target or not, lowered or not), so that from a state the expert itself passes through it goes
+# on as the expert would. Holding is geometry, not contact: the fingers closed on something (neither open nor
+# shut) with the object at the hand. None where no expert can go on: the object has fallen off the table.
+HELD_OPENING = (0.01, 0.06)  # finger opening (m) while holding: open is ~0.08, closed on nothing ~0.001
+MUG_CLEAR = 0.22  # the mug's centre this far along +x of the hinge is out of the door's way (pushed: >= 0.236 m
+# over 27 of the expert's episodes, where they start: <= 0.199 m)
+
+
+def _opening(rs) -> float:
+    robot = rs.robots[0]
+    q = rs.sim.data.qpos[robot._ref_gripper_joint_pos_indexes]
+    return float(q[0] - q[1])
+
+
+def _holds(rs, point: np.ndarray, near: float = 0.03) -> bool:
+    return HELD_OPENING[0] < _opening(rs) < HELD_OPENING[1] and float(np.linalg.norm(point - tcp(rs))) < near
+
+
+def _inside_xy(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    return bool(np.all(p[:2] > lo[:2]) and np.all(p[:2] < hi[:2]))
+
+
+def place_butter_from_state(rs, rng):
+    lo, _ = _box_bounds(rs, "butter_1_main")
+    blo, bhi = _box_bounds(rs, "basket_1_main")
+    if lo[2] < blo[2] - 0.05:  # the basket stands on the table: the butter is below its top
+        return None
+    s, hand, basket = _body(rs, "butter_1_main"), tcp(rs), _body(rs, "basket_1_main")
+    rest_z = blo[2] + (s[2] - lo[2])  # the butter's centre height when it rests on the table
+    if _holds(rs, s):
+        wps = place_butter(rs, rng, False, grasp=np.r_[hand[:2], rest_z])
+        if np.linalg.norm(hand[:2] - basket[:2]) < 0.015:  # over the basket: lower, or open once lowered
+            return wps, (6 if hand[2] < basket[2] + 0.12 + 0.004 else 5)
+        return wps, (4 if hand[2] >= rest_z + BUTTER_LIFT - 0.02 else 3)  # carry at lift height; lift first
+    wps = place_butter(rs, rng, False)
+    if _inside_xy(s, blo, bhi) and lo[2] < bhi[2]:  # in the basket: back off
+        return wps, 7
+    grasp = _butter_grasp(rs)
+    if np.linalg.norm(hand[:2] - grasp[:2]) < 0.01:  # over the grasp point: close once down at it, else go down
+        return wps, (2 if abs(hand[2] - (grasp[2] + 0.005)) < 0.008 else 1)
+    return wps, 0
+
+
+def place_book_from_state(rs, rng):
+    g = _collision_geoms(rs, "black_book_1_main")[0]
+    lo, _ = _box_bounds(rs, "black_book_1_main")
+    clo, chi = _box_bounds(rs, "desk_caddy_1_main")
+    if lo[2] < clo[2] - 0.05:
+        return None
+    centre, _, height, top, target, carry = _book_geometry(rs)
+    hand = tcp(rs)
+    wps = place_book(rs, rng, False)
+    grasp_z = top - BOOK_GRASP_DEPTH
+    if _holds(rs, np.r_[centre[:2], grasp_z], near=0.02):
+        if np.linalg.norm(hand[:2] - target[:2]) < 0.01:  # over the compartment: lower, or open once lowered
+            return wps, (6 if hand[2] < target[2] + height - BOOK_GRASP_DEPTH + 0.012 else 5)
+        return wps, (4 if hand[2] >= carry - 0.02 else 3)
+    if _inside_xy(rs.sim.data.geom_xpos[g], clo, chi) and lo[2] < chi[2]:  # in the caddy: back off
+        return wps, 7
+    if np.linalg.norm(hand[:2] - centre[:2]) < 0.01:
+        return wps, (2 if abs(hand[2] - grasp_z) < 0.008 else 1)
+    return wps, 0
+
+
+def hide_chocolate_from_state(rs, rng):
+    clo, chi = _box_bounds(rs, "chocolate_pudding_1_main")
+    dlo, dhi = _box_bounds(rs, "wooden_cabinet_1_cabinet_top")
+    if clo[2] < _box_bounds(rs, "table")[1][2] - 0.05:
+        return None
+    grip, hand = (clo + chi) / 2, tcp(rs)
+    x, front = (dlo[0] + dhi[0]) / 2, dhi[1]
+    push_z, above = dhi[2] - 0.008, dhi[2] + 0.1  # as hide_chocolate's
+    opened = abs(float(rs.sim.data.qpos[rs.sim.model.get_joint_qpos_addr("wooden_cabinet_1_top_level")]))
+    at_panel = abs(hand[2] - push_z) < 0.015 and abs(hand[0] - x) < 0.02  # where the hand pushes the drawer from
+    if _holds(rs, grip):
+        wps = hide_chocolate(rs, rng, False, nudge=0.0)
+        if np.linalg.norm(hand[:2] - [x, front - 0.06]) < 0.015:  # over the drop point: lower, or open once lowered
+            return wps, (10 if hand[2] < dhi[2] + 0.02 + 0.012 else 9)
+        return wps, (8 if hand[2] >= above - 0.02 else 7)
+    if _inside_xy(grip, dlo, dhi) and clo[2] < dhi[2] + 0.01:  # in the drawer: push it shut, then back off
+        wps = hide_chocolate(rs, rng, False, nudge=0.0)
+        if opened < 0.01:
+            return wps, len(wps) - 1
+        return wps, (13 if at_panel and hand[1] < front + 0.06 else 11)
+    nudge = _drawer_nudge(front, grip)
+    if nudge > 0.015:  # the drawer still in the hand's way: push it in first
+        wps = hide_chocolate(rs, rng, False)
+        return wps, (2 if at_panel and front - nudge < hand[1] < front + 0.06 else 0)
+    wps = hide_chocolate(rs, rng, False, nudge=0.0)
+    if np.linalg.norm(hand[:2] - grip[:2]) < 0.01:
+        return wps, (6 if abs(hand[2] - grip[2]) < 0.008 else 5)
+    return wps, 4
+
+
+def close_microwave_from_state(rs, rng):
+    mlo, mhi = _box_bounds(rs, "white_yellow_mug_1_main")
+    if mlo[2] < _box_bounds(rs, "table")[1][2] - 0.05:
+        return None
+    m = rs.sim.model
+    joint = m.joint_name2id("microwave_1_microjoint")
+    hinge = np.array(rs.sim.data.xpos[m.jnt_bodyid[joint]], np.float64)
+    opened = float(rs.sim.data.qpos[m.jnt_qposadr[joint]])
+    mug, hand = (mlo + mhi) / 2, tcp(rs)
+    wps = close_microwave(rs, rng, False)
+    if opened > -0.005:  # shut (LIBERO's closed range): back off
+        return wps, len(wps) - 1
+    if mug[0] - hinge[0] < MUG_CLEAR:  # push the mug out of the way first
+        behind = abs(hand[2] - (mlo[2] + 0.05)) < 0.015 and hand[0] < mlo[0] and abs(hand[1] - mug[1]) < 0.02
+        return wps, (3 if behind else 0)
+    dlo, dhi = _box_bounds(rs, "microwave_1_microdoorroot")
+    corners = np.array([[x, y] for x in (dlo[0], dhi[0]) for y in (dlo[1], dhi[1])])
+    length = float(np.max(np.linalg.norm(corners - hinge[:2], axis=1)))
+    on_arc = abs(hand[2] - hinge[2]) < 0.02 and abs(np.linalg.norm(hand[:2] - hinge[:2]) - 0.75 * length) < 0.04
+    return wps, (7 if on_arc else 5)  # round the arc from the door's angle now; else to the door's free end first
+
+
 EXPERTS = {  # keyed by TaskSpec.expert
     "place-butter": place_butter,
     "place-book": place_book,
     "hide-chocolate": hide_chocolate,
     "close-microwave": close_microwave,
+}
+
+
+# Experts that can start from any state a policy reaches (hinflow.planner.oracle), keyed like EXPERTS:
+# rs, rng -> (waypoints, index to start at), or None where the task cannot be finished from the state.
+FROM_STATE = {
+    "place-butter": place_butter_from_state,
+    "place-book": place_book_from_state,
+    "hide-chocolate": hide_chocolate_from_state,
+    "close-microwave": close_microwave_from_state,
 }

@@ -68,8 +68,9 @@ def _errors(pred: np.ndarray, gt: np.ndarray, vis: np.ndarray) -> dict:
 
 
 def has_event_metrics(task: str) -> bool:
-    """Whether `task` can be simulated for them: a ManiSkill task (its scene state can be copied)."""
-    return get_task(task).backend == "maniskill"
+    """Whether `task` can be simulated for them: a simulated task whose scene state can be played on (ManiSkill's
+    camera-free copy, LIBERO's hinflow.envs.libero_physics)."""
+    return get_task(task).backend in ("maniskill", "libero")
 
 
 def _arm_still(physics, env, obs, pts: np.ndarray, mounts: dict, rot: int, gripper: float) -> np.ndarray:
@@ -89,7 +90,7 @@ def evaluate_events(planner, task: str, episodes: int, seed0: int = EVENT_SEED0,
     by default; False: with them (`collect --no-fixed-timing`)."""
     spec = get_task(task)
     if not has_event_metrics(task):
-        raise HinflowError(f"{task}: the gripper-event metrics simulate ManiSkill tasks only")
+        raise HinflowError(f"{task}: the gripper-event metrics simulate ManiSkill and LIBERO tasks only")
     env = make_env(task, image_size=image_size)
     physics = env.physics_copy()
     mounts = {view: env.camera_mount(view) for view in VIEWS}

@@ -1,11 +1,12 @@
 """The oracle planner: flows that are right by construction, for simulated tasks.
 
-At each planning step it copies the simulator's state into a second scene of the task (physics only, no
-cameras), lets the task's scripted expert go on from that state for the planner's horizon, and returns where the
-current query points go over those steps, in the planner's output format: (V, H, N, 2) positions in [0, 1] of
-the same query points, views in VIEWS order. The points are attached to the bodies they lie on and carried by
+At each planning step it copies the simulator's state into a second scene of the task (ManiSkill: physics
+only, no cameras; LIBERO: the acting scene played ahead on a copy of its MuJoCo data and put back,
+hinflow.envs.libero_physics), lets the task's scripted expert go on from that state for the planner's horizon,
+and returns where the current query points go over those steps, in the planner's output format: (V, H, N, 2)
+positions in [0, 1] of the same query points, views in VIEWS order. The points are attached to the bodies they lie on and carried by
 the bodies' simulated poses, as the ground-truth tracker does; the wrist camera rides on its link. Where the
-expert cannot go on (the object has left the table) the flows are zero motion, counted in `stats`.
+expert cannot go on (an object has left the table) the flows are zero motion, counted in `stats`.
 
 It measures how good the flows must be for the online phase to work, apart from how good a learned planner is.
 The word `oracle` in place of a planner checkpoint path selects it (`--planner oracle`); it is built beside the
@@ -39,10 +40,10 @@ class OraclePlanner:
         hinflow.envs.maniskill_fast_arm saves)."""
         if not hasattr(env, "physics_copy"):
             raise HinflowError(f"{env.spec_.name}: oracle flows need a simulator whose state can be copied "
-                               f"(ManiSkill tasks)")
+                               f"(ManiSkill and LIBERO tasks)")
         check_state_expert(env.spec_.name)
         self.env, self.horizon = env, horizon
-        self.physics = env.physics_copy(sapien_arm)
+        self.physics = env.physics_copy() if sapien_arm else env.physics_copy(sapien_arm=False)
         self.mounts = {view: env.camera_mount(view) for view in VIEWS}
         self.rng = np.random.default_rng(0)  # the expert runs without video diversity: nothing is drawn from it
         # plans made, plans with no expert (zero motion), seconds spent planning

@@ -29,7 +29,10 @@ def models_root() -> Path:
 
 
 def short_name(task: str) -> str:
-    return get_task(task).name.split("/")[-1]
+    """The shipped folder's name: the task's, after its backend's outside ManiSkill (libero-place-butter)."""
+    spec = get_task(task)
+    name = spec.name.split("/")[-1]
+    return name if spec.backend == "maniskill" else f"{spec.backend}-{name}"
 
 
 def shipped_folder(task: str) -> Path:

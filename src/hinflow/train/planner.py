@@ -76,7 +76,7 @@ class TrainPlannerConfig:
     precision: Precision = "auto"  # bf16 autocast over fp32 weights; auto: bf16 only where measured faster
     loader_workers: int = 0  # processes preparing batches ahead of the learner (for a GPU learner)
     # held-out scripted-expert episodes, simulated after training, for the gripper-event metrics (errors near each
-    # grasp and release, event discrimination; hinflow.planner.events); ManiSkill tasks; 0 = none
+    # grasp and release, event discrimination; hinflow.planner.events); simulated tasks; 0 = none
     event_episodes: int = 0
     # start from this planner's weights (a planner.pt or planner folder, e.g. a shipped one) instead of random ones:
     # fine-tuning on more or other videos; its network options must be its own (training-only ones may differ)
@@ -299,7 +299,7 @@ def train_planner(cfg: TrainPlannerConfig) -> dict:
                 log.scalars(m, cfg.steps, f"eval/{name}/")
     if cfg.event_episodes:
         result["events"] = {task: evaluate_events(model.eval(), task, cfg.event_episodes) if has_event_metrics(task)
-                            else {"skipped": "the event metrics simulate a ManiSkill task"}
+                            else {"skipped": "the event metrics simulate ManiSkill and LIBERO tasks"}
                             for task in sorted({ep.task for ep in train_eps + val_eps})}
         for task, ev in result["events"].items():
             if ev.get("discrimination") is not None:
