@@ -57,8 +57,8 @@ def test_plans_leave_the_libero_episode_bit_for_bit_as_it_was(libero_env):
 @pytest.mark.parametrize("task", TASKS)
 def test_libero_oracle_plans_are_the_expert_s_own_continuation(task, libero_env):
     """From the episode's first states (the approach) the oracle's 16 steps are where the ground-truth tracker finds
-    the query points when the expert goes on in the acting scene; and along the whole episode the expert started
-    from the state mostly picks the phase the running expert is in, and never finds the task lost."""
+    the query points when the expert goes on in the acting scene; and the expert started from the state, rebuilt at
+    every step of an episode as the oracle replans, finishes the task."""
     from hinflow.experts import expert_from_state, make_expert
     from hinflow.planner.oracle import OraclePlanner
     from hinflow.tracking.base import Clip
@@ -87,19 +87,19 @@ def test_libero_oracle_plans_are_the_expert_s_own_continuation(task, libero_env)
         assert np.abs(pred - q[:, None]).max() > 3  # the points did move
 
     env.render_only({})  # the rest reads the simulator only
-    same = steps = succeeded = 0
-    try:
-        while not expert.done and steps < env.spec_.horizon:
+    try:  # the expert rebuilt from the state at every step, as the oracle replans, finishes the task
+        env.reset(seed=SEED + 1)
+        succeeded = False
+        for _ in range(env.spec_.horizon):
             ahead = expert_from_state(env.spec_.name, env.sim, np.random.default_rng(0))
             assert ahead is not None
-            same += len(ahead.wps) == len(expert.wps) - expert.i  # it starts where the running expert is
-            obs, _, _, _, info = env.step(expert.act())
-            steps += 1
-            succeeded |= info["success"]
+            obs, _, _, _, info = env.step(ahead.act())
+            if info["success"]:
+                succeeded = True
+                break
     finally:
         env.render_only(None)
     assert succeeded
-    assert same / steps > 0.7, same / steps
 
 
 def test_the_libero_oracle_plans_zero_motion_where_the_object_is_off_the_table(libero_env):

@@ -21,6 +21,14 @@ def test_the_place_sphere_planner_is_shipped():
     assert "place-sphere" in [p.name for p in SHIPPED]
 
 
+def test_a_libero_task_s_planner_is_shipped_under_its_backend_s_name():
+    from hinflow.planner.shipped import shipped_folder
+
+    assert shipped_folder("libero/place-butter") == REPO_PLANNERS / "libero-place-butter"
+    assert shipped_folder("maniskill/place-sphere") == REPO_PLANNERS / "place-sphere"
+    assert "libero-place-butter" in [p.name for p in SHIPPED]
+
+
 @pytest.mark.parametrize("folder", SHIPPED, ids=[p.name for p in SHIPPED])
 def test_a_shipped_planner_is_what_its_card_says(folder):
     card = check_shipped(folder)  # the weights' sha256 is the card's
@@ -39,7 +47,8 @@ def test_a_shipped_planner_is_what_its_card_says(folder):
 
 
 @pytest.mark.sim
-@pytest.mark.parametrize("folder", SHIPPED, ids=[p.name for p in SHIPPED])
+@pytest.mark.parametrize("folder", [pytest.param(p, marks=[pytest.mark.libero] * p.name.startswith("libero-"))
+                                    for p in SHIPPED], ids=[p.name for p in SHIPPED])
 def test_a_shipped_planner_plans_for_its_task(folder, tmp_path):
     """On a fresh expert video of its task (a seed no planner trained on), it predicts the points' next 16 steps
     better than leaving them where they are."""

@@ -249,6 +249,8 @@ def close_microwave(rs, rng, diverse):
 # on as the expert would. Holding is geometry, not contact: the fingers closed on something (neither open nor
 # shut) with the object at the hand. None where no expert can go on: the object has fallen off the table.
 HELD_OPENING = (0.01, 0.06)  # finger opening (m) while holding: open is ~0.08, closed on nothing ~0.001
+FINGERS_STILL = 0.005  # m/s: each finger's speed once closed on an object (closing: ~0.1)
+OVER = 0.015  # the hand this near above a grasp point (xy) is going down to it: the approach ends within 1 cm
 MUG_CLEAR = 0.22  # the mug's centre this far along +x of the hinge is out of the door's way (pushed: >= 0.236 m
 # over 27 of the expert's episodes, where they start: <= 0.199 m)
 
@@ -260,7 +262,18 @@ def _opening(rs) -> float:
 
 
 def _holds(rs, point: np.ndarray, near: float = 0.03) -> bool:
-    return HELD_OPENING[0] < _opening(rs) < HELD_OPENING[1] and float(np.linalg.norm(point - tcp(rs))) < near
+    """The fingers closed on something at `point`: between open and shut, and still (closing, they pass through
+    that opening at ~0.1 m/s, and lifting then would leave the object behind)."""
+    robot = rs.robots[0]
+    still = np.abs(rs.sim.data.qvel[robot._ref_gripper_joint_vel_indexes]).max() < FINGERS_STILL
+    return (HELD_OPENING[0] < _opening(rs) < HELD_OPENING[1] and still
+            and float(np.linalg.norm(point - tcp(rs))) < near)
+
+
+def _fingers_opening(rs) -> bool:
+    robot = rs.robots[0]
+    v = rs.sim.data.qvel[robot._ref_gripper_joint_vel_indexes]
+    return float(v[0] - v[1]) > 2 * FINGERS_STILL
 
 
 def _inside_xy(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
@@ -277,13 +290,13 @@ def place_butter_from_state(rs, rng):
     if _holds(rs, s):
         wps = place_butter(rs, rng, False, grasp=np.r_[hand[:2], rest_z])
         if np.linalg.norm(hand[:2] - basket[:2]) < 0.015:  # over the basket: lower, or open once lowered
-            return wps, (6 if hand[2] < basket[2] + 0.12 + 0.004 else 5)
+            return wps, (6 if hand[2] < basket[2] + 0.12 + 0.015 else 5)  # (lowered to within its 1.5 cm)
         return wps, (4 if hand[2] >= rest_z + BUTTER_LIFT - 0.02 else 3)  # carry at lift height; lift first
     wps = place_butter(rs, rng, False)
     if _inside_xy(s, blo, bhi) and lo[2] < bhi[2]:  # in the basket: back off
         return wps, 7
     grasp = _butter_grasp(rs)
-    if np.linalg.norm(hand[:2] - grasp[:2]) < 0.01:  # over the grasp point: close once down at it, else go down
+    if np.linalg.norm(hand[:2] - grasp[:2]) < OVER:  # over the grasp point: close once down at it, else go down
         return wps, (2 if abs(hand[2] - (grasp[2] + 0.005)) < 0.008 else 1)
     return wps, 0
 
@@ -304,7 +317,7 @@ def place_book_from_state(rs, rng):
         return wps, (4 if hand[2] >= carry - 0.02 else 3)
     if _inside_xy(rs.sim.data.geom_xpos[g], clo, chi) and lo[2] < chi[2]:  # in the caddy: back off
         return wps, 7
-    if np.linalg.norm(hand[:2] - centre[:2]) < 0.01:
+    if np.linalg.norm(hand[:2] - centre[:2]) < OVER:
         return wps, (2 if abs(hand[2] - grasp_z) < 0.008 else 1)
     return wps, 0
 
@@ -317,8 +330,12 @@ def hide_chocolate_from_state(rs, rng):
     grip, hand = (clo + chi) / 2, tcp(rs)
     x, front = (dlo[0] + dhi[0]) / 2, dhi[1]
     push_z, above = dhi[2] - 0.008, dhi[2] + 0.1  # as hide_chocolate's
-    opened = abs(float(rs.sim.data.qpos[rs.sim.model.get_joint_qpos_addr("wooden_cabinet_1_top_level")]))
+    drawer = float(rs.sim.data.qpos[rs.sim.model.get_joint_qpos_addr("wooden_cabinet_1_top_level")])  # < 0: out
     at_panel = abs(hand[2] - push_z) < 0.015 and abs(hand[0] - x) < 0.02  # where the hand pushes the drawer from
+
+    def above_point(y):  # in the column the hand goes down to the panel in (a step off it would go back up)
+        return np.linalg.norm(hand[:2] - [x, y]) < 0.02
+
     if _holds(rs, grip):
         wps = hide_chocolate(rs, rng, False, nudge=0.0)
         if np.linalg.norm(hand[:2] - [x, front - 0.06]) < 0.015:  # over the drop point: lower, or open once lowered
@@ -326,15 +343,23 @@ def hide_chocolate_from_state(rs, rng):
         return wps, (8 if hand[2] >= above - 0.02 else 7)
     if _inside_xy(grip, dlo, dhi) and clo[2] < dhi[2] + 0.01:  # in the drawer: push it shut, then back off
         wps = hide_chocolate(rs, rng, False, nudge=0.0)
-        if opened < 0.01:
+        if drawer > 0.0:  # shut (LIBERO's closed range): back off
             return wps, len(wps) - 1
-        return wps, (13 if at_panel and hand[1] < front + 0.06 else 11)
+        if _fingers_opening(rs) and np.linalg.norm(hand[:2] - [x, front - 0.06]) < 0.03:
+            return wps, 10  # letting go of it over the drop point: open all the way first
+        if at_panel and hand[1] < front + 0.06:
+            return wps, 13
+        return wps, (12 if above_point(front + 0.04) else 11)
     nudge = _drawer_nudge(front, grip)
     if nudge > 0.015:  # the drawer still in the hand's way: push it in first
         wps = hide_chocolate(rs, rng, False)
-        return wps, (2 if at_panel and front - nudge < hand[1] < front + 0.06 else 0)
+        if at_panel and front - nudge - 0.01 < hand[1] < front + 0.06:
+            return wps, 2
+        return wps, (1 if above_point(front + 0.05) else 0)
     wps = hide_chocolate(rs, rng, False, nudge=0.0)
-    if np.linalg.norm(hand[:2] - grip[:2]) < 0.01:
+    if hand[2] < dhi[2] + 0.03 and abs(hand[0] - x) < 0.05 and front - 0.03 < hand[1] < front + 0.08:
+        return wps, 3  # low at the drawer's front, where the nudge left it: up before going over to the pudding
+    if np.linalg.norm(hand[:2] - grip[:2]) < OVER:
         return wps, (6 if abs(hand[2] - grip[2]) < 0.008 else 5)
     return wps, 4
 
@@ -351,14 +376,22 @@ def close_microwave_from_state(rs, rng):
     wps = close_microwave(rs, rng, False)
     if opened > -0.005:  # shut (LIBERO's closed range): back off
         return wps, len(wps) - 1
-    if mug[0] - hinge[0] < MUG_CLEAR:  # push the mug out of the way first
-        behind = abs(hand[2] - (mlo[2] + 0.05)) < 0.015 and hand[0] < mlo[0] and abs(hand[1] - mug[1]) < 0.02
-        return wps, (3 if behind else 0)
+    if mug[0] - hinge[0] < MUG_CLEAR:  # push the mug out of the way first: down behind it, then along +x
+        behind = np.r_[mlo[0] - 0.03, mug[1]]
+        if abs(hand[2] - (mlo[2] + 0.05)) < 0.015 and hand[0] < mlo[0] and abs(hand[1] - mug[1]) < 0.02:
+            return wps, 3
+        if np.linalg.norm(hand[:2] - behind) < 0.02:  # over the place behind it: on the way down
+            return wps, (1 if hand[2] > mhi[2] + 0.06 + 0.015 else 2)
+        return wps, 0
     dlo, dhi = _box_bounds(rs, "microwave_1_microdoorroot")
     corners = np.array([[x, y] for x in (dlo[0], dhi[0]) for y in (dlo[1], dhi[1])])
     length = float(np.max(np.linalg.norm(corners - hinge[:2], axis=1)))
-    on_arc = abs(hand[2] - hinge[2]) < 0.02 and abs(np.linalg.norm(hand[:2] - hinge[:2]) - 0.75 * length) < 0.04
-    return wps, (7 if on_arc else 5)  # round the arc from the door's angle now; else to the door's free end first
+    if abs(hand[2] - hinge[2]) < 0.02 and abs(np.linalg.norm(hand[:2] - hinge[:2]) - 0.75 * length) < 0.04:
+        return wps, 7  # on the door's arc: round it from the door's angle now
+    if hand[2] < mhi[2] + 0.04 and np.linalg.norm(hand[:2] - mug[:2]) < 0.12:
+        return wps, 4  # low beside the mug it pushed: up first
+    approach = wps[6].target()  # beside the door's free end, at the door's height
+    return wps, (6 if np.linalg.norm(hand[:2] - approach[:2]) < 0.02 else 5)  # on the way down to it, or over to it
 
 
 EXPERTS = {  # keyed by TaskSpec.expert

@@ -200,7 +200,7 @@ def make_card(train_dir, task: str, commands: list[str] | None = None) -> dict:
     if cfg.get("init") and not init:
         raise HinflowError(f"{train_dir}: fine-tuned from {cfg['init']} before fine-tunes recorded what they started "
                            f"from: train it again to ship it")
-    source = (init or {}).get("card") or {}
+    source = (init or {}).get("card") or _training_record(init)
     # a fine-tune is made by its source's commands, then its own (the same videos' collection named once)
     commands = list(dict.fromkeys([*source.get("commands", []), *(commands or recorded)]))
     if not commands:
@@ -223,6 +223,17 @@ def make_card(train_dir, task: str, commands: list[str] | None = None) -> dict:
             "wall_s": res.get("wall_s_to_checkpoint", res["train_s"]), "wall_s_with_evaluations": res.get("wall_s"),
             "train_s": res["train_s"], "s_per_update": res["s_per_update"], "resumed_at": res.get("resumed_at"),
             "eval": res["eval"], "events": {k: v for k, v in events.items() if k != "rows"}}
+
+
+def _training_record(init: dict | None) -> dict:
+    """What a fine-tune's source planner.pt records of itself when it has no card: its train-planner folder's
+    planner_eval.json (updates, git, CPU, wall time), else nothing."""
+    path = Path(init["path"]).parent / "planner_eval.json" if init else None
+    if path is None or not path.exists():
+        return {}
+    res = json.loads(path.read_text())
+    return {"steps": res.get("steps"), "git": res.get("git"), "cpu": res.get("cpu"),
+            "wall_s": res.get("wall_s_to_checkpoint", res.get("train_s"))}
 
 
 def ship_planner(train_dir, task: str, commands: list[str] | None = None, git: str | None = None,
