@@ -28,13 +28,15 @@ class Planners:
         if not rows:
             print(f"no shipped planners in {models_root() / 'planners'}")
             return
-        print(f"{'name':<16} {'task (env)':<42} {'updates':>8} {'err@16 px (zero / const)':>26} {'start wrist@8':>13} "
-              f"{'grasp':>6} {'release':>8}  {'trained':<8} sha256")
-        for r in rows:
+        tasks = [f"{r['task']} ({r['env_id']})" for r in rows]
+        nw, tw = max(16, *(len(r["name"]) for r in rows)), max(42, *map(len, tasks))  # LIBERO's env ids are long
+        print(f"{'name':<{nw}} {'task (env)':<{tw}} {'updates':>8} {'err@16 px (zero / const)':>26} "
+              f"{'start wrist@8':>13} {'grasp':>6} {'release':>8}  {'trained':<8} sha256")
+        for r, task in zip(rows, tasks):
             err = r["px_err_at_16"]
             ref = f"{_px(err['planner'])} ({_px(err['zero_motion'])} / {_px(err['constant_velocity'])})"
             disc = r["event_discrimination"]
-            print(f"{r['name']:<16} {(r['task'] + ' (' + str(r['env_id']) + ')'):<42} {r['steps']:>8,} {ref:>26} "
+            print(f"{r['name']:<{nw}} {task:<{tw}} {r['steps']:>8,} {ref:>26} "
                   f"{_px(r['start_wrist_px_at_8']):>13} {_pct(disc['grasp']):>6} {_pct(disc['release']):>8}  "
                   f"{r['wall_s'] / 60:>5.1f} min "
                   f"{r['sha256'][:12]}  [{r['cpu']}]")
