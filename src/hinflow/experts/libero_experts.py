@@ -246,8 +246,8 @@ def close_microwave(rs, rng, diverse):
 # -- the experts started from any state (the oracle planner's) -------------------------------------------------
 # Each builds its task's waypoints from the state now and reads from it the phase to start at (holding the object
 # or not, over the target or not, lowered or not), so that from a state the expert itself passes through it goes
-# on as the expert would. Holding is geometry, not contact: the fingers closed on something (neither open nor
-# shut) with the object at the hand. None where no expert can go on: the object has fallen off the table.
+# on as the expert would. Holding is read from the fingers, not from contacts: closed on something (neither open
+# nor shut) and still, with the object at the hand. None where no expert can go on: the object fell off the table.
 HELD_OPENING = (0.01, 0.06)  # finger opening (m) while holding: open is ~0.08, closed on nothing ~0.001
 FINGERS_STILL = 0.005  # m/s: each finger's speed once closed on an object (closing: ~0.1)
 OVER = 0.015  # the hand this near above a grasp point (xy) is going down to it: the approach ends within 1 cm
