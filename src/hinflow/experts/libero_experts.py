@@ -292,10 +292,10 @@ def place_butter_from_state(rs, rng):
         if np.linalg.norm(hand[:2] - basket[:2]) < 0.015:  # over the basket: lower, or open once lowered
             return wps, (6 if hand[2] < basket[2] + 0.12 + 0.015 else 5)  # (lowered to within its 1.5 cm)
         return wps, (4 if hand[2] >= rest_z + BUTTER_LIFT - 0.02 else 3)  # carry at lift height; lift first
-    wps = place_butter(rs, rng, False)
+    grasp = _butter_grasp(rs)  # the clearance search over every geom: once per call
+    wps = place_butter(rs, rng, False, grasp=grasp)
     if _inside_xy(s, blo, bhi) and lo[2] < bhi[2]:  # in the basket: back off
         return wps, 7
-    grasp = _butter_grasp(rs)
     if np.linalg.norm(hand[:2] - grasp[:2]) < OVER:  # over the grasp point: close once down at it, else go down
         return wps, (2 if abs(hand[2] - (grasp[2] + 0.005)) < 0.008 else 1)
     return wps, 0
